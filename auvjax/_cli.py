@@ -1,0 +1,49 @@
+"""Shared helpers of the Hydra entry points."""
+
+from __future__ import annotations
+
+import functools
+import logging
+import sys
+from pathlib import Path
+
+from auvjax.errors import AuvjaxError
+
+log = logging.getLogger("auvjax")
+# JAX logs its backend probing (TPU, CUDA) at INFO; under Hydra that reads as an error
+logging.getLogger("jax._src.xla_bridge").setLevel(logging.WARNING)
+
+
+def clean_errors(fn):
+    """Report an :class:`AuvjaxError` as one readable line and exit 2, no traceback."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        try:
+            return fn(*args, **kwargs)
+        except AuvjaxError as exc:
+            print(f"auvjax: error: {exc}", file=sys.stderr)
+            raise SystemExit(2) from None
+
+    return wrapper
+
+
+def output_dir() -> Path:
+    """The Hydra run's output directory (``${hydra:runtime.output_dir}``)."""
+    from hydra.core.hydra_config import HydraConfig
+
+    return Path(HydraConfig.get().runtime.output_dir)
+
+
+def check_writable(folder: Path) -> None:
+    """Fail early, before hours of work, if results could not be written to ``folder``."""
+    import tempfile
+
+    from auvjax.errors import ConfigError
+
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".write-test-"):
+            pass
+    except OSError as exc:
+        raise ConfigError(f"output folder {folder} is not writable: {exc}") from None

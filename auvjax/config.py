@@ -1,0 +1,112 @@
+"""Structured (dataclass) configs: the schema every Hydra config is checked against.
+
+``load_data_config(cfg.data)`` merges the YAML over the dataclass, so an unknown key,
+a value of the wrong type or an impossible value (a negative duration, a noise
+standard deviation below zero, ...) is rejected with a clear
+:class:`~auvjax.errors.ConfigError` before any work starts.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+from auvjax.errors import ConfigError
+
+DEFAULT_FEATURES = ["udot", "vdot", "rdot", "u", "v", "r", "th1", "th2", "th3"]
+
+
+@dataclass
+class DataConfig:
+    """Dataset generation and windowing (the ``data`` group). Units: s, Hz, command units."""
+
+    path: str | None = None  # HDF5 file; None: a cache file keyed by a hash of this config
+    cache_dir: str | None = None  # None: $AUVJAX_CACHE or ~/.cache/auvjax
+    num_contexts: int = 10
+    duration_s: float = 40_000.0
+    sample_rate_hz: float = 1.0
+    seed: int = 0
+    amplitude: float = 12.0  # sinusoid amplitude, command units (<= command_limit)
+    period_range_s: list[float] = field(default_factory=lambda: [20.0, 70.0])
+    period_hold_s: float = 1000.0  # a period is redrawn after this long
+    damage_factor: float = 0.5  # gain of a damaged thruster
+    damping_factor: float = 2.0  # factor of the surge/yaw damping contexts
+    random_range: list[float] = field(default_factory=lambda: [0.5, 3.0])
+    solver: str = "tsit5"
+    substeps: int = 3
+    adaptive: bool = False
+    rtol: float = 1e-8
+    atol: float = 1e-10
+    # windowing (used by the gates)
+    series_length: int = 100
+    stride: int | None = None  # None: stride = series_length
+    noise_std: Any = 0.0  # one std for every feature, or one per feature (physical units)
+    noise_seed: int = 1
+    features: list[str] = field(default_factory=lambda: list(DEFAULT_FEATURES))
+
+    def validate(self) -> DataConfig:
+        from auvjax.simulate import SOLVERS
+
+        positive = {"duration_s": self.duration_s, "sample_rate_hz": self.sample_rate_hz,
+                    "period_hold_s": self.period_hold_s, "damping_factor": self.damping_factor,
+                    "amplitude": self.amplitude}
+        for key, value in positive.items():
+            if not value > 0:
+                raise ConfigError(f"data.{key} must be positive, got {value}")
+        if self.num_contexts < 1:
+            raise ConfigError(f"data.num_contexts must be at least 1, got {self.num_contexts}")
+        if self.damage_factor < 0:
+            raise ConfigError(f"data.damage_factor must be >= 0, got {self.damage_factor}")
+        for key in ("period_range_s", "random_range"):
+            lo_hi = list(getattr(self, key))
+            if len(lo_hi) != 2 or not 0 < lo_hi[0] <= lo_hi[1]:
+                raise ConfigError(f"data.{key} must be [low, high] with 0 < low <= high, got {lo_hi}")
+        if self.solver not in SOLVERS:
+            raise ConfigError(f"data.solver {self.solver!r} is unknown; valid solvers: {list(SOLVERS)}")
+        if self.substeps < 1:
+            raise ConfigError(f"data.substeps must be >= 1, got {self.substeps}")
+        if self.series_length < 1:
+            raise ConfigError(f"data.series_length must be >= 1, got {self.series_length}")
+        if self.stride is not None and self.stride < 1:
+            raise ConfigError(f"data.stride must be >= 1, got {self.stride}")
+        noise = self.noise_std if isinstance(self.noise_std, list | tuple) else [self.noise_std]
+        try:
+            noise = [float(x) for x in noise]
+        except (TypeError, ValueError):
+            raise ConfigError(f"data.noise_std must be a number or a list of numbers, got {self.noise_std!r}") from None
+        if any(x < 0 for x in noise):
+            raise ConfigError(f"data.noise_std must be >= 0, got {self.noise_std}")
+        if isinstance(self.noise_std, list | tuple) and len(noise) != len(self.features):
+            raise ConfigError(f"data.noise_std has {len(noise)} entries for {len(self.features)} features")
+        if not self.features:
+            raise ConfigError("data.features must name at least one column")
+        return self
+
+    def generation_dict(self) -> dict[str, Any]:
+        """The keys that determine the simulated data (the cache key)."""
+        keep = ("num_contexts", "duration_s", "sample_rate_hz", "seed", "amplitude",
+                "period_range_s", "period_hold_s", "damage_factor", "damping_factor",
+                "random_range", "solver", "substeps", "adaptive", "rtol", "atol")
+        d = dataclasses.asdict(self)
+        return {k: d[k] for k in keep}
+
+
+def structured(schema: type, cfg: DictConfig | dict | None, group: str):
+    """Merge ``cfg`` over the dataclass ``schema``; return a validated instance."""
+    try:
+        merged = OmegaConf.merge(OmegaConf.structured(schema), cfg if cfg is not None else {})
+        obj = OmegaConf.to_object(merged)
+    except OmegaConfBaseException as exc:
+        valid = [f.name for f in dataclasses.fields(schema)]
+        msg = str(exc).split("\n")[0]
+        raise ConfigError(f"invalid '{group}' config: {msg}. Valid keys: {valid}") from None
+    return obj.validate() if hasattr(obj, "validate") else obj
+
+
+def load_data_config(cfg: DictConfig | dict | None) -> DataConfig:
+    """The validated ``data`` group."""
+    return structured(DataConfig, cfg, "data")

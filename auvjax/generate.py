@@ -1,0 +1,144 @@
+"""Generate a multi-context dataset: ``python -m auvjax.generate experiment=ten_classes data.path=OUT.h5``.
+
+The library functions (:func:`build_dataset`, :func:`cached_dataset`) are what the
+CLI and :mod:`auvjax.run` call; the Hydra ``main`` only wires the config to them.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import hydra
+import numpy as np
+from flax import serialization
+from omegaconf import DictConfig, OmegaConf
+
+from auvjax._cli import check_writable, clean_errors, log, output_dir
+from auvjax.config import DataConfig, load_data_config
+from auvjax.contexts import context_table, stack_contexts
+from auvjax.dataset import Dataset, read_dataset, write_dataset
+from auvjax.errors import ConfigError, DatasetError
+from auvjax.inputs import draw_excitations
+from auvjax.simulate import simulate
+from auvjax.vehicle import Vehicle, load_vehicle, to_planar, vehicle_to_dict
+
+
+def dataset_columns(thruster_names: tuple[str, ...]) -> list[str]:
+    """Column order of ``/states``."""
+    return ["u", "v", "r", "udot", "vdot", "rdot", "x", "y", "psi", *thruster_names,
+            "tau_X", "tau_Y", "tau_N"]
+
+
+def build_dataset(data: DataConfig, vehicle: Vehicle, *, config_yaml: str = "",
+                  progress: bool = True) -> Dataset:
+    """Simulate every context of ``data`` for ``vehicle`` (the nominal context)."""
+    data.validate()
+    planar = to_planar(vehicle)
+    n = planar.thrusters.num_thrusters
+    limit = float(np.min(np.asarray(planar.thrusters.command_limit)))
+    if data.amplitude > limit:
+        raise ConfigError(f"data.amplitude = {data.amplitude} exceeds the thrusters' command "
+                          f"limit {limit} of vehicle {vehicle.name!r}")
+    specs = context_table(data.num_contexts, n, data.seed, damage_factor=data.damage_factor,
+                          damping_factor=data.damping_factor,
+                          random_range=tuple(data.random_range))
+    params = stack_contexts(planar, specs)
+    exc = draw_excitations(data.seed, data.num_contexts, n, data.duration_s,
+                           amplitude=data.amplitude, period_range_s=tuple(data.period_range_s),
+                           segment_s=data.period_hold_s)
+    descriptions = [s.description for s in specs]
+    sim = simulate(params, exc, data.duration_s, data.sample_rate_hz, solver=data.solver,
+                   substeps=data.substeps, adaptive=data.adaptive, rtol=data.rtol,
+                   atol=data.atol, descriptions=descriptions, progress=progress)
+    names = vehicle.thruster_names or tuple(f"th{j + 1}" for j in range(n))
+    states = np.concatenate([sim.nu, sim.nu_dot, sim.eta, sim.cmd, sim.tau], axis=-1)
+    return Dataset(
+        states=states,
+        columns=dataset_columns(names),
+        labels=np.asarray([s.label for s in specs], dtype=np.int64),
+        descriptions=descriptions,
+        time=np.asarray(sim.t),
+        sample_rate_hz=data.sample_rate_hz,
+        seed=data.seed,
+        config=config_yaml,
+        params=serialization.to_state_dict(params),
+        contexts={
+            "kind": np.asarray([s.kind for s in specs], dtype=object),
+            "damping_scale": np.asarray([s.damping_scale for s in specs]),
+            "thruster_gain": np.asarray([s.thruster_gain for s in specs]),
+        },
+        excitation={"amplitude": np.asarray(exc.amplitude), "period": np.asarray(exc.period),
+                    "phase0": np.asarray(exc.phase0)},
+    )
+
+
+def _jsonable(x: Any) -> Any:
+    return np.asarray(x).tolist() if hasattr(x, "shape") else x
+
+
+def cache_key(data: DataConfig, vehicle: Vehicle) -> str:
+    """Hash of everything that determines the simulated data."""
+    vehicle_dict = vehicle_to_dict(vehicle)
+    blob = json.dumps({"data": data.generation_dict(), "vehicle": vehicle_dict,
+                       "format": 1}, sort_keys=True, default=_jsonable)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def default_cache_dir(data: DataConfig) -> Path:
+    if data.cache_dir:
+        return Path(data.cache_dir).expanduser()
+    return Path(os.environ.get("AUVJAX_CACHE", Path.home() / ".cache" / "auvjax"))
+
+
+def cached_dataset(data: DataConfig, vehicle: Vehicle, *, config_yaml: str = "",
+                   progress: bool = True) -> tuple[Dataset, Path, bool]:
+    """The dataset for ``data``: reused from the cache when its key matches, else generated.
+
+    The cache file is named by :func:`cache_key`, a hash of the generating config and the
+    vehicle, so a changed config never reuses a stale file; files are written atomically,
+    so a half-written one is never found. A cached file that does not read back is
+    regenerated. Returns (dataset, path, reused).
+    """
+    key = cache_key(data, vehicle)
+    path = Path(data.path) if data.path else default_cache_dir(data) / f"dataset-{key}.h5"
+    if path.exists():
+        try:
+            ds = read_dataset(path)
+            if ds.cache_key == key:
+                return ds, path, True
+            log.warning("%s was generated from another config or vehicle (key %r, want %r): "
+                        "regenerating", path, ds.cache_key, key)
+        except DatasetError as exc:
+            log.warning("cached dataset unusable, regenerating: %s", exc)
+    ds = build_dataset(data, vehicle, config_yaml=config_yaml, progress=progress)
+    ds.cache_key = key
+    write_dataset(path, ds)
+    return ds, path, False
+
+
+def resolved_yaml(cfg: DictConfig) -> str:
+    return OmegaConf.to_yaml(cfg, resolve=True)
+
+
+@hydra.main(version_base="1.3", config_path="../conf", config_name="config")
+@clean_errors
+def main(cfg: DictConfig) -> None:
+    data = load_data_config(cfg.data)
+    vehicle = load_vehicle(OmegaConf.to_container(cfg.vehicle, resolve=True))
+    out = Path(data.path) if data.path else output_dir() / "dataset.h5"
+    check_writable(out.parent)
+    t0 = time.perf_counter()
+    log.info("simulating %d contexts x %.0f s at %g Hz (vehicle %s, solver %s)",
+             data.num_contexts, data.duration_s, data.sample_rate_hz, vehicle.name, data.solver)
+    ds = build_dataset(data, vehicle, config_yaml=resolved_yaml(cfg))
+    write_dataset(out, ds)
+    log.info("wrote %s: states %s in %.1f s", out, ds.states.shape, time.perf_counter() - t0)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,332 @@
+"""Integration of the planar model, vmapped over contexts.
+
+State y = (u, v, r, x, y, ψ). Thruster commands come from an open-loop
+:class:`~auvjax.inputs.SineExcitation`. Two kinds of integration:
+
+* **Fixed step** (default): an explicit Runge–Kutta method in a ``lax.scan`` with
+  ``substeps`` steps per output sample. ``solver`` picks the Butcher tableau: classic
+  ``"rk4"`` or diffrax's own ``"tsit5"``, ``"dopri5"``, ``"dopri8"``, ``"bosh3"``,
+  ``"heun"``. The default, Tsit5 with 3 steps per second (h = 1/3 s, 18 right-hand
+  sides per sample), is the cheapest choice that keeps the relative RMS velocity error
+  below 1e-4 over the 100-context table; RK4 needs h = 0.2 s (20 evaluations) for the
+  same. ``tests/test_simulate.py`` checks RK4's order and the errors against a tight
+  diffrax Dopri8 reference. At small steps every fixed-step method drops towards
+  order 3, because |ν|ν and n|n| have discontinuous second derivatives at zero
+  crossings; the adaptive solvers handle those by step rejection.
+* **Adaptive** (``adaptive=True``): ``diffrax.diffeqsolve`` with a PID controller that
+  is told where the excitation periods switch.
+
+The fixed-step hot path evaluates ν̇ in regressor form W φ(ν, n)
+(:func:`~auvjax.dynamics.planar_feature_weights`), so each RK stage is one fused
+loop, and advances the sinusoidal commands by exact rotations instead of evaluating
+sines at every stage. Time is never accumulated: sample k is at k·Δt in float64, so
+nothing drifts over 40,000 s. The run is split into chunks along time (one compiled
+program reused) to show progress and stop at the first diverging chunk.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from functools import partial
+
+import diffrax
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+from jaxtyping import Array, Float
+from tqdm.auto import tqdm
+
+from auvjax.dynamics import (
+    planar_accel,
+    planar_features,
+    planar_feature_weights,
+    planar_kinematics,
+)
+from auvjax.errors import ConfigError, SimulationDivergedError
+from auvjax.inputs import SineExcitation, command
+from auvjax.thrusters import thruster_tau
+from auvjax.vehicle import PlanarVehicle
+
+DIFFRAX_SOLVERS = {
+    "tsit5": diffrax.Tsit5,
+    "dopri5": diffrax.Dopri5,
+    "dopri8": diffrax.Dopri8,
+    "bosh3": diffrax.Bosh3,
+    "heun": diffrax.Heun,
+}
+SOLVERS = ("rk4", *DIFFRAX_SOLVERS)
+DEFAULT_SOLVER = "tsit5"
+DEFAULT_SUBSTEPS = 3
+
+# beyond these a simulated vehicle is physically implausible: it has diverged
+MAX_SPEED = 50.0  # m/s and rad/s
+
+
+@struct.dataclass
+class Simulation:
+    """Simulated trajectories of C contexts at T samples.
+
+    Attributes:
+        t: (T,) sample times, s.
+        nu: (C, T, 3) body velocity (u, v, r), m/s and rad/s.
+        eta: (C, T, 3) pose (x, y, ψ), m and rad.
+        nu_dot: (C, T, 3) body acceleration from the model, m/s² and rad/s².
+        cmd: (C, T, n) thruster commands.
+        tau: (C, T, 3) generalised force (X, Y, N), N and N·m.
+    """
+
+    t: Float[Array, " T"]
+    nu: Float[Array, "C T 3"]
+    eta: Float[Array, "C T 3"]
+    nu_dot: Float[Array, "C T 3"]
+    cmd: Float[Array, "C T n"]
+    tau: Float[Array, "C T 3"]
+
+
+def planar_rhs(Minv, params: PlanarVehicle, exc: SineExcitation, t, y):
+    """dy/dt for y = (ν, η) of one context at time t (s)."""
+    nu, eta = y[:3], y[3:]
+    nu_dot = planar_accel(Minv, params, nu, command(exc, t))
+    return jnp.concatenate([nu_dot, planar_kinematics(eta, nu)])
+
+
+def tableau(method: str) -> tuple[tuple[tuple[float, ...], ...], tuple[float, ...], tuple[float, ...]]:
+    """Butcher tableau (a, b, c) of a fixed-step explicit method, as Python floats.
+
+    ``"rk4"`` is the classic method; the others are diffrax's own tableaus. Trailing
+    stages with zero weight (the FSAL/error-estimate stages) are dropped: fixed steps
+    need no error estimate.
+    """
+    if method == "rk4":
+        return ((0.5,), (0.0, 0.5), (0.0, 0.0, 1.0)), (1 / 6, 1 / 3, 1 / 3, 1 / 6), (0.0, 0.5, 0.5, 1.0)
+    if method not in DIFFRAX_SOLVERS:
+        raise ConfigError(f"unknown solver {method!r}; valid solvers: {list(SOLVERS)}")
+    tab = DIFFRAX_SOLVERS[method].tableau
+    b = [float(x) for x in np.asarray(tab.b_sol)]
+    a = [tuple(float(x) for x in np.asarray(row)) for row in tab.a_lower]
+    c = [0.0] + [float(x) for x in np.asarray(tab.c)]
+    while b and b[-1] == 0.0:
+        b.pop()
+    s = len(b)
+    return tuple(a[: s - 1]), tuple(b), tuple(c[:s])
+
+
+def _features_rhs(W, y, cmd):
+    """dy/dt = (W φ(ν, n), R(ψ) ν): the fixed-step hot path."""
+    nu = y[:3]
+    u, v, r = nu[0], nu[1], nu[2]
+    cp, sp = jnp.cos(y[5]), jnp.sin(y[5])
+    phi = planar_features(nu, cmd)
+    # W φ unrolled into element-wise FMAs: XLA then fuses the stage into one loop kernel
+    # (a reduce would be a kernel of its own, and kernel launches dominate on CPU)
+    nu_dot = sum(W[:, f] * phi[f] for f in range(1, phi.shape[0])) + W[:, 0] * phi[0]
+    return jnp.concatenate([nu_dot, jnp.stack([cp * u - sp * v, sp * u + cp * v, r])])
+
+
+def _fixed_step_context(W, amplitude, omega, phase0, y0, *, samples_per_segment: int,
+                        dt: float, substeps: int, method: str, unroll: int):
+    """Fixed-step explicit RK over whole period segments of one context.
+
+    The commands a sin(φ0 + ω t) have constant ω within a segment, so (sin φ, cos φ) is
+    carried from sample to sample and advanced by exact precomputed rotations: no
+    transcendental function is evaluated for the commands at the RK stages.
+
+    Args:
+        W: (3, f) regressor weights (:func:`~auvjax.dynamics.planar_feature_weights`).
+        amplitude: (n,); omega, phase0: (S, n) angular frequency (rad/s) and start phase.
+        y0: (6,) state at the first segment's start.
+    Returns:
+        (S·L, 6) states at every sample and the (6,) state after the last one.
+    """
+    a, b, c = tableau(method)
+    h = dt / substeps
+    stage_offsets = [j * h + ci * h for j in range(substeps) for ci in c]
+    # stage times within a sample, then its end
+    offsets = jnp.asarray(stage_offsets + [dt], dtype=W.dtype)
+
+    def segment(y, seg):
+        w, ph = seg
+        rc, rs = jnp.cos(w * offsets[:, None]), jnp.sin(w * offsets[:, None])  # (K, n)
+
+        def sample(carry, _):
+            y, s, co = carry
+            cmds = amplitude * (s * rc + co * rs)  # commands at every stage time
+            yn = y
+            for j in range(substeps):
+                ks = []
+                for i in range(len(b)):
+                    yi = yn if i == 0 else yn + h * sum(aij * kj for aij, kj in zip(a[i - 1], ks) if aij)
+                    ks.append(_features_rhs(W, yi, cmds[j * len(c) + i]))
+                yn = yn + h * sum(bi * ki for bi, ki in zip(b, ks) if bi)
+            s_next = s * rc[-1] + co * rs[-1]
+            c_next = co * rc[-1] - s * rs[-1]
+            return (yn, s_next, c_next), y
+
+        (y, _, _), ys = jax.lax.scan(sample, (y, jnp.sin(ph), jnp.cos(ph)), None,
+                                     length=samples_per_segment, unroll=unroll)
+        return y, ys
+
+    y_end, ys = jax.lax.scan(segment, y0, (omega, phase0))
+    return ys.reshape(-1, ys.shape[-1]), y_end
+
+
+def _diffrax_context(params, exc, y0, k0, num_samples: int, dt: float, solver: str,
+                     rtol: float, atol: float, max_steps: int):
+    Minv = jnp.linalg.inv(params.M)
+    term = diffrax.ODETerm(lambda t, y, args: planar_rhs(Minv, params, exc, t, y))
+    t0 = k0 * dt
+    ts = t0 + jnp.arange(num_samples + 1) * dt
+    S = exc.period.shape[0]
+    jumps = jnp.arange(1, S) * exc.segment_s  # period switches: slope kinks
+    controller = diffrax.ClipStepSizeController(
+        diffrax.PIDController(rtol=rtol, atol=atol), jump_ts=jumps
+    )
+    sol = diffrax.diffeqsolve(
+        term, DIFFRAX_SOLVERS[solver](), t0=ts[0], t1=ts[-1], dt0=min(dt, 0.1), y0=y0,
+        saveat=diffrax.SaveAt(ts=ts), stepsize_controller=controller, max_steps=max_steps,
+    )
+    return sol.ys[:-1], sol.ys[-1]
+
+
+@partial(jax.jit, static_argnames=("samples_per_segment", "dt", "substeps", "method", "unroll"))
+def _fixed_step_chunk(params, amplitude, omega, phase0, y0, *, samples_per_segment, dt,
+                      substeps, method, unroll):
+    W = jax.vmap(planar_feature_weights)(params)
+    one = partial(_fixed_step_context, samples_per_segment=samples_per_segment, dt=dt,
+                  substeps=substeps, method=method, unroll=unroll)
+    # per-field axes: everything is per context (axis 0)
+    return jax.vmap(one)(W, amplitude, omega, phase0, y0)
+
+
+@partial(jax.jit, static_argnames=("num_samples", "dt", "solver", "rtol", "atol", "max_steps"))
+def _diffrax_chunk(params, exc, y0, k0, *, num_samples, dt, solver, rtol, atol, max_steps):
+    one = partial(_diffrax_context, num_samples=num_samples, dt=dt, solver=solver,
+                  rtol=rtol, atol=atol, max_steps=max_steps)
+    # per-field axes: parameters, excitation and initial state per context; start index shared
+    return jax.vmap(one, in_axes=(0, 0, 0, None))(params, exc, y0, k0)
+
+
+@jax.jit
+def outputs(params: PlanarVehicle, exc: SineExcitation, t: Float[Array, " T"],
+            states: Float[Array, "C T 6"]):
+    """Commands, τ and ν̇ at the sample times, vectorised over contexts and samples."""
+
+    def per_context(p, e, ys):
+        Minv = jnp.linalg.inv(p.M)
+        cmd = jax.vmap(command, in_axes=(None, 0))(e, t)
+        tau = thruster_tau(p.thrusters, cmd)
+        nu_dot = jax.vmap(lambda nu, c: planar_accel(Minv, p, nu, c))(ys[:, :3], cmd)
+        return cmd, tau, nu_dot
+
+    return jax.vmap(per_context)(params, exc, states)
+
+
+def _check_chunk(states: np.ndarray, t: np.ndarray, descriptions: Sequence[str] | None):
+    bad = ~np.isfinite(states).all(-1) | (np.abs(states[..., :3]) > MAX_SPEED).any(-1)
+    if bad.any():
+        c, k = np.argwhere(bad)[0]
+        what = f" ({descriptions[c]})" if descriptions is not None else ""
+        raise SimulationDivergedError(
+            f"simulation diverged in context {c}{what} at t = {t[k]:.2f} s: the state is "
+            f"non-finite or exceeds {MAX_SPEED} m/s (rad/s). Check the vehicle parameters "
+            f"(damping, mass matrix) and the command amplitude.",
+            context=int(c), time_s=float(t[k]),
+            description=descriptions[c] if descriptions is not None else "",
+        )
+
+
+def simulate(
+    params: PlanarVehicle,
+    excitation: SineExcitation,
+    duration_s: float = 40_000.0,
+    sample_rate_hz: float = 1.0,
+    *,
+    solver: str = DEFAULT_SOLVER,
+    substeps: int = DEFAULT_SUBSTEPS,
+    adaptive: bool = False,
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    y0: Float[Array, "C 6"] | None = None,
+    chunk_samples: int = 10_000,
+    unroll: int = 1,
+    descriptions: Sequence[str] | None = None,
+    progress: bool = False,
+) -> Simulation:
+    """Simulate every context of a batched parameter pytree, one vmapped call per chunk.
+
+    Args:
+        params: planar parameters with a leading context axis (C, ...).
+        excitation: excitation with the same leading axis.
+        duration_s: simulated time per context, s; T = round(duration_s · rate) samples.
+        sample_rate_hz: output sample rate, Hz.
+        solver: ``"rk4"`` or a diffrax solver name (see ``SOLVERS``).
+        substeps: fixed steps per output sample (ignored when ``adaptive``).
+        adaptive: integrate with diffrax's PID step-size control instead of fixed steps.
+        rtol, atol: tolerances of the adaptive solve.
+        y0: (C, 6) initial (u, v, r, x, y, ψ); at rest at the origin by default.
+        chunk_samples: samples per compiled call (progress and early divergence stop).
+        unroll: ``lax.scan`` unroll factor of the fixed-step loop.
+        descriptions: context descriptions, used in divergence errors.
+        progress: show a progress bar.
+    Raises:
+        SimulationDivergedError: naming the first diverging context and time.
+        ConfigError: for invalid arguments.
+    """
+    if solver not in SOLVERS:
+        raise ConfigError(f"unknown solver {solver!r}; valid solvers: {list(SOLVERS)}")
+    if adaptive and solver == "rk4":
+        raise ConfigError("rk4 has no error estimate: choose an adaptive solver such as 'tsit5'")
+    if not sample_rate_hz > 0:
+        raise ConfigError(f"sample_rate_hz must be positive, got {sample_rate_hz}")
+    if not duration_s > 0:
+        raise ConfigError(f"duration_s must be positive, got {duration_s}")
+    if int(substeps) < 1:
+        raise ConfigError(f"substeps must be >= 1, got {substeps}")
+    dt = 1.0 / float(sample_rate_hz)
+    T = int(round(duration_s * sample_rate_hz))
+    C = params.M.shape[0]
+    y = jnp.zeros((C, 6)) if y0 is None else jnp.asarray(y0, dtype=jnp.float64)
+    t = np.arange(T) * dt
+    if not adaptive:
+        L = excitation.segment_s * sample_rate_hz
+        if abs(L - round(L)) > 1e-9 or round(L) < 1:
+            raise ConfigError(
+                f"fixed-step simulation needs a whole number of samples per period segment; "
+                f"{excitation.segment_s} s at {sample_rate_hz} Hz gives {L:g}"
+            )
+        L = int(round(L))
+        chunk = max(1, min(int(chunk_samples), T) // L) * L
+        omega_all = 2.0 * np.pi / np.asarray(excitation.period)
+        phase_all = np.asarray(excitation.phase0)
+    else:
+        chunk = max(1, min(int(chunk_samples), T))
+    pieces = []
+    bar = tqdm(total=T, unit="sample", desc=f"simulating {C} contexts", disable=not progress,
+               leave=False)
+    # every chunk has the same length (the last is padded, its extra samples dropped), so
+    # the compiled program is reused
+    for k0 in range(0, T, chunk):
+        if not adaptive:
+            segs = np.minimum(np.arange(k0 // L, (k0 + chunk) // L), omega_all.shape[1] - 1)
+            ys, y = _fixed_step_chunk(
+                params, jnp.asarray(excitation.amplitude), jnp.asarray(omega_all[:, segs]),
+                jnp.asarray(phase_all[:, segs]), y, samples_per_segment=L, dt=dt,
+                substeps=int(substeps), method=solver, unroll=int(unroll),
+            )
+        else:
+            ys, y = _diffrax_chunk(
+                params, excitation, y, jnp.asarray(k0), num_samples=chunk, dt=dt,
+                solver=solver, rtol=float(rtol), atol=float(atol),
+                max_steps=int(64 * chunk * max(1.0, dt)) + 4096,
+            )
+        n = min(chunk, T - k0)
+        ys = np.asarray(ys[:, :n])
+        _check_chunk(ys, t[k0:k0 + n], descriptions)
+        pieces.append(ys)
+        bar.update(n)
+    bar.close()
+    states = np.concatenate(pieces, axis=1)
+    cmd, tau, nu_dot = outputs(params, excitation, jnp.asarray(t), jnp.asarray(states))
+    return Simulation(t=t, nu=states[..., :3], eta=states[..., 3:], nu_dot=np.asarray(nu_dot),
+                      cmd=np.asarray(cmd), tau=np.asarray(tau))

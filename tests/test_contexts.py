@@ -1,0 +1,78 @@
+"""The context table (Table I) and the excitation signals."""
+
+import numpy as np
+import pytest
+
+from auvjax.contexts import apply_context, context_table, stack_contexts
+from auvjax.errors import ConfigError
+from auvjax.inputs import command, draw_excitation, draw_excitations
+
+
+def test_each_context_differs_from_nominal_exactly_as_specified(planar):
+    specs = context_table(100, 3, seed=7, damage_factor=0.4, damping_factor=2.5)
+    kinds = [s.kind for s in specs[:10]]
+    assert kinds == ["nominal", "thruster_damaged", "damping_surge", "thruster_broken", "damping_yaw",
+                     "random_damping", "random_damping", "random_damping",
+                     "random_thruster", "random_thruster"]
+    P = stack_contexts(planar, specs)
+    D0, L0 = np.asarray(planar.D), np.asarray(planar.D_lin)
+    g0 = np.asarray(planar.thrusters.gain)
+    for k, s in enumerate(specs):
+        scale = np.sqrt(np.asarray(s.damping_scale))
+        S = scale[:, None] * scale[None, :]
+        np.testing.assert_allclose(P.D[k], D0 * S[None], rtol=1e-14)
+        np.testing.assert_allclose(P.D_lin[k], L0 * S, rtol=1e-14)
+        np.testing.assert_allclose(P.thrusters.gain[k], g0 * np.asarray(s.thruster_gain))
+        np.testing.assert_array_equal(P.M[k], planar.M)  # mass never changes
+        np.testing.assert_array_equal(P.thrusters.allocation[k], planar.thrusters.allocation)
+    assert specs[1].thruster_gain == (0.4, 1.0, 1.0)
+    assert specs[3].thruster_gain == (0.0, 1.0, 1.0)
+    assert specs[2].damping_scale == (2.5, 1.0, 1.0) and specs[4].damping_scale == (1.0, 1.0, 2.5)
+    # diagonal damping entries scale exactly by the factor
+    assert float(P.D[2][0, 0, 0]) == pytest.approx(2.5 * float(D0[0, 0, 0]))
+    random = [s for s in specs if s.kind.startswith("random")]
+    factors = np.concatenate([np.r_[s.damping_scale, s.thruster_gain] for s in random])
+    changed = factors[factors != 1.0]
+    assert changed.min() >= 0.5 and changed.max() <= 3.0 and len(random) == 95
+    assert len({s.description for s in specs}) == 100
+
+
+def test_contexts_are_deterministic_and_prefix_stable():
+    a = context_table(100, 3, seed=3)
+    b = context_table(10, 3, seed=3)
+    assert a[:10] == b  # D10 is the first ten contexts of D100
+    assert context_table(10, 3, seed=4)[5] != b[5]
+
+
+def test_context_validation(planar):
+    with pytest.raises(ConfigError):
+        context_table(0, 3)
+    with pytest.raises(ConfigError):
+        context_table(10, 3, random_range=(2.0, 1.0))
+    spec = context_table(9, 3)[8]
+    with pytest.raises(ConfigError, match="thruster gains"):
+        apply_context(planar, spec.__class__(8, "x", "x", (1, 1, 1), (1.0, 2.0)))
+
+
+def test_excitation_is_phase_continuous_and_in_range():
+    exc = draw_excitation(0, 2, 3, 5000.0, amplitude=11.0)
+    assert exc.period.shape == (5, 3)
+    assert exc.period.min() >= 20.0 and exc.period.max() <= 70.0
+    assert len(np.unique(exc.period)) == 15  # drawn independently per segment and thruster
+    t = np.arange(0.0, 5000.0, 0.05)
+    n = np.stack([np.asarray(command(exc, ti)) for ti in t[::10]])
+    assert np.abs(n).max() <= 11.0 + 1e-12
+    # no jump at segment boundaries: left and right limits agree
+    for b in (1000.0, 2000.0, 3000.0, 4000.0):
+        left, right = np.asarray(command(exc, b - 1e-7)), np.asarray(command(exc, b))
+        np.testing.assert_allclose(left, right, atol=1e-5)
+
+
+def test_excitation_deterministic_and_independent_per_context():
+    a = draw_excitations(5, 4, 3, 3000.0, amplitude=10.0)
+    b = draw_excitations(5, 4, 3, 3000.0, amplitude=10.0)
+    np.testing.assert_array_equal(a.period, b.period)
+    assert not np.allclose(a.period[0], a.period[1])
+    np.testing.assert_array_equal(draw_excitation(5, 2, 3, 3000.0, 10.0).period, a.period[2])
+    with pytest.raises(ConfigError):
+        draw_excitation(0, 0, 3, 100.0, 1.0, period_range_s=(0.0, 5.0))

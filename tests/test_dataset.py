@@ -1,0 +1,162 @@
+"""The HDF5 dataset contract and the generation pipeline."""
+
+import json
+import subprocess
+import sys
+
+import h5py
+import numpy as np
+import pytest
+
+from auvjax import dataset as dsm
+from auvjax.config import DataConfig, load_data_config
+from auvjax.errors import ConfigError, DatasetError
+from auvjax.generate import build_dataset, cached_dataset
+
+from .conftest import ROOT
+
+SMALL = dict(num_contexts=4, duration_s=1200.0, seed=3)
+
+
+@pytest.fixture(scope="module")
+def small(vehicle):
+    return build_dataset(DataConfig(**SMALL), vehicle, config_yaml="data: {}\n", progress=False)
+
+
+def test_layout_and_round_trip(small, tmp_path):
+    path = dsm.write_dataset(tmp_path / "d.h5", small)
+    with h5py.File(path) as f:
+        assert f["states"].shape == (4, 1200, 15)
+        cols = json.loads(f["states"].attrs["columns"])
+        for c in "u v r udot vdot rdot x y psi th1 th2 th3".split():
+            assert c in cols
+        assert f["labels"][()].tolist() == [0, 1, 2, 3]
+        assert f["time"].shape == (1200,)
+        for key in ("sample_rate_hz", "seed", "config", "auvjax_version"):
+            assert key in f.attrs
+        assert "M" in f["params"] and "allocation" in f["params/thrusters"]
+    back = dsm.read_dataset(path)
+    np.testing.assert_array_equal(back.states, small.states)
+    assert back.descriptions == small.descriptions and back.columns == small.columns
+    assert back.config == "data: {}\n" and back.seed == 3
+    np.testing.assert_array_equal(back.params["thrusters"]["gain"], small.params["thrusters"]["gain"])
+    assert list(back.contexts["kind"]) == ["nominal", "thruster_damaged", "damping_surge", "thruster_broken"]
+    sub = back.subset([1, 3])
+    assert sub.labels.tolist() == [1, 3] and sub.features(["u", "th1"]).shape == (2, 1200, 2)
+
+
+def test_generation_is_deterministic(small, vehicle):
+    again = build_dataset(DataConfig(**SMALL), vehicle, progress=False)
+    np.testing.assert_array_equal(again.states, small.states)
+    other = build_dataset(DataConfig(**{**SMALL, "seed": 4}), vehicle, progress=False)
+    assert not np.array_equal(other.states, small.states)
+
+
+def test_interrupted_write_leaves_no_file(small, tmp_path, monkeypatch):
+    target = tmp_path / "d.h5"
+    real = h5py.Group.create_dataset
+
+    def failing(self, name, *a, **k):
+        if name == "time":
+            raise KeyboardInterrupt  # as if the job were killed mid-write
+        return real(self, name, *a, **k)
+
+    monkeypatch.setattr(h5py.Group, "create_dataset", failing)
+    with pytest.raises(KeyboardInterrupt):
+        dsm.write_dataset(target, small)
+    assert not target.exists()
+    assert list(tmp_path.iterdir()) == []  # no temporary file left either
+
+
+def test_overwrite_is_atomic(small, tmp_path):
+    target = dsm.write_dataset(tmp_path / "d.h5", small)
+    dsm.write_dataset(target, small.subset([0]))
+    assert dsm.read_dataset(target).num_contexts == 1
+
+
+@pytest.mark.parametrize("damage", ["truncate", "garbage", "empty", "foreign", "no_states",
+                                    "bad_columns", "nan", "bad_version"])
+def test_bad_files_give_clear_errors(small, tmp_path, damage):
+    path = dsm.write_dataset(tmp_path / "d.h5", small)
+    if damage == "truncate":
+        data = path.read_bytes()
+        path.write_bytes(data[: len(data) // 3])
+    elif damage == "garbage":
+        path.write_bytes(b"\x89HDF\r\n" + b"\x00" * 100)
+    elif damage == "empty":
+        path.write_bytes(b"")
+    elif damage == "foreign":
+        with h5py.File(path, "w") as f:
+            f["x"] = np.arange(3)
+    else:
+        with h5py.File(path, "a") as f:
+            if damage == "no_states":
+                del f["states"]
+            elif damage == "bad_columns":
+                f["states"].attrs["columns"] = "not json ["
+            elif damage == "nan":
+                f["states"][1, 5, 0] = np.nan
+            elif damage == "bad_version":
+                f.attrs["format_version"] = 99
+    expected = {"truncate": "HDF5", "garbage": "HDF5", "empty": "HDF5", "foreign": "not an auvjax dataset",
+                "no_states": "/states is missing", "bad_columns": "columns", "nan": "non-finite",
+                "bad_version": "version 99"}[damage]
+    with pytest.raises(DatasetError, match=expected) as info:
+        dsm.read_dataset(path)
+    assert str(path) in str(info.value)
+
+
+def test_missing_file():
+    with pytest.raises(DatasetError, match="no such dataset"):
+        dsm.read_dataset("/nonexistent/d.h5")
+
+
+def test_cache_reuses_only_a_matching_file(vehicle, tmp_path):
+    cfg = DataConfig(**SMALL, cache_dir=str(tmp_path))
+    first, path, reused = cached_dataset(cfg, vehicle, progress=False)
+    assert not reused and path.parent == tmp_path
+    again, path2, reused = cached_dataset(cfg, vehicle, progress=False)
+    assert reused and path2 == path
+    changed, path3, reused = cached_dataset(DataConfig(**{**SMALL, "amplitude": 9.0}, cache_dir=str(tmp_path)),
+                                            vehicle, progress=False)
+    assert not reused and path3 != path
+    # a damaged cache file is regenerated, never served
+    path.write_bytes(b"junk")
+    fixed, _, reused = cached_dataset(cfg, vehicle, progress=False)
+    assert not reused
+    np.testing.assert_array_equal(fixed.states, first.states)
+
+
+def test_data_config_validation():
+    with pytest.raises(ConfigError, match="duration_s"):
+        load_data_config({"duration_s": -5})
+    with pytest.raises(ConfigError, match="noise_std"):
+        load_data_config({"noise_std": -0.1})
+    with pytest.raises(ConfigError, match="Valid keys"):
+        load_data_config({"num_context": 3})
+    with pytest.raises(ConfigError, match="solver"):
+        load_data_config({"solver": "magic"})
+    assert load_data_config({"num_contexts": 3}).num_contexts == 3
+
+
+def run_cli(*args, cwd=ROOT):
+    return subprocess.run([sys.executable, "-m", *args], cwd=cwd, capture_output=True, text=True,
+                          timeout=300)
+
+
+def test_generate_cli(tmp_path):
+    out = tmp_path / "smoke.h5"
+    r = run_cli("auvjax.generate", "experiment=smoke", f"data.path={out}", "data.duration_s=1000",
+                f"hydra.run.dir={tmp_path / 'run'}")
+    assert r.returncode == 0, r.stderr
+    ds = dsm.read_dataset(out)
+    assert ds.states.shape == (3, 1000, 15)
+    assert "num_contexts: 3" in ds.config  # the resolved config travels with the data
+
+
+def test_generate_cli_reports_bad_values_without_traceback(tmp_path):
+    r = run_cli("auvjax.generate", "experiment=smoke", "data.duration_s=-3", f"hydra.run.dir={tmp_path}")
+    assert r.returncode == 2
+    assert "data.duration_s must be positive" in r.stderr and "Traceback" not in r.stderr
+    r = run_cli("auvjax.generate", "experiment=twelve_classes", f"hydra.run.dir={tmp_path}")
+    assert r.returncode != 0 and "ten_classes" in r.stderr  # Hydra lists the valid experiments

@@ -1,0 +1,124 @@
+"""Batched simulation: accuracy, convergence, batching and divergence."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from auvjax import simulate as S
+from auvjax.contexts import context_table, stack_contexts
+from auvjax.errors import ConfigError, SimulationDivergedError
+from auvjax.inputs import command, draw_excitations
+
+
+@pytest.fixture(scope="module")
+def setup(planar):
+    specs = context_table(10, 3, seed=0)
+    params = stack_contexts(planar, specs)
+    exc = draw_excitations(0, 10, 3, 1500.0, amplitude=12.0)
+    ref = S.simulate(params, exc, 1500.0, 1.0, solver="dopri8", adaptive=True, rtol=1e-12, atol=1e-12)
+    return params, exc, ref
+
+
+def rel_err(sim, ref):
+    return float(np.sqrt(((sim.nu - ref.nu) ** 2).sum() / (ref.nu**2).sum()))
+
+
+def test_rk4_convergence_and_agreement_with_tsit5(setup):
+    """RK4 shows order 4; Tsit5 is cheaper at equal error; both agree with tight diffrax solves.
+
+    (At small steps every fixed-step method drops towards order 3: |ν|ν and n|n| have
+    discontinuous second derivatives where a velocity or command crosses zero.)
+    """
+    params, exc, ref = setup
+    rk4 = [rel_err(S.simulate(params, exc, 1500.0, 1.0, solver="rk4", substeps=s), ref) for s in (2, 4)]
+    assert 3.5 < np.log2(rk4[0] / rk4[1]) < 4.6, rk4
+    tsit5_12_evals = rel_err(S.simulate(params, exc, 1500.0, 1.0, solver="tsit5", substeps=2), ref)
+    assert tsit5_12_evals < rk4[1] / 2  # 12 evaluations per sample beat RK4's 16
+    # the default step is justified: far below 1e-4 relative RMS error (measured 6e-6)
+    default = S.simulate(params, exc, 1500.0, 1.0)
+    assert rel_err(default, ref) < 2e-5
+    # and the adaptive diffrax Tsit5 agrees with the Dopri8 reference at tight tolerance
+    tsit = S.simulate(params, exc, 1500.0, 1.0, solver="tsit5", adaptive=True, rtol=1e-10, atol=1e-12)
+    assert rel_err(tsit, ref) < 1e-7
+
+
+def test_vmap_equals_loop_over_contexts(setup):
+    params, exc, _ = setup
+    batched = S.simulate(params, exc, 300.0, 1.0)
+    for c in (0, 3, 9):
+        p = _index(params, c)
+        e = _index(exc, c)
+        single = S.simulate(p, e, 300.0, 1.0)
+        np.testing.assert_allclose(batched.nu[c], single.nu[0], rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(batched.eta[c], single.eta[0], rtol=1e-12, atol=1e-12)
+
+
+def _index(tree, c):
+    import jax
+
+    return jax.tree.map(lambda x: np.asarray(x)[c:c + 1], tree)
+
+
+def test_outputs_are_consistent(setup):
+    params, exc, _ = setup
+    sim = S.simulate(params, exc, 600.0, 1.0)
+    assert sim.nu.shape == (10, 600, 3) and sim.cmd.shape == (10, 600, 3)
+    np.testing.assert_array_equal(sim.t, np.arange(600.0))
+    # commands are the excitation at the sample times
+    np.testing.assert_allclose(sim.cmd[4, 123], command(_index(exc, 4).replace(
+        amplitude=exc.amplitude[4], period=exc.period[4], phase0=exc.phase0[4]), 123.0), rtol=1e-12)
+    # ν̇ agrees with a central finite difference of ν sampled at 20 Hz
+    fast = S.simulate(params, exc, 60.0, 20.0, substeps=1)
+    fd = (fast.nu[:, 2:] - fast.nu[:, :-2]) / (2 * 0.05)
+    mid = fast.nu_dot[:, 1:-1]
+    assert np.sqrt(((fd - mid) ** 2).mean()) < 2e-3 * np.sqrt((mid**2).mean())
+    # pose: ψ is the integral of r
+    psi_trap = np.concatenate([[0.0], np.cumsum(0.5 * (sim.nu[0, 1:, 2] + sim.nu[0, :-1, 2]))])
+    assert np.abs(psi_trap - sim.eta[0, :, 2]).max() < 0.05 * np.abs(sim.eta[0, :, 2]).max() + 0.05
+
+
+def test_long_runs_keep_time_exact(planar):
+    specs = context_table(1, 3)
+    params = stack_contexts(planar, specs)
+    exc = draw_excitations(0, 1, 3, 40_000.0, amplitude=5.0)
+    sim = S.simulate(params, exc, 40_000.0, 1.0, solver="rk4", substeps=1, chunk_samples=20_000)
+    assert sim.t[-1] == 39_999.0 and sim.t.dtype == np.float64
+    # the command at the last sample equals the analytic excitation there (no phase drift)
+    one = exc.replace(amplitude=exc.amplitude[0], period=exc.period[0], phase0=exc.phase0[0])
+    np.testing.assert_allclose(sim.cmd[0, -1], command(one, 39_999.0), rtol=1e-9)
+
+
+def test_chunking_does_not_change_results(setup):
+    params, exc, _ = setup
+    a = S.simulate(params, exc, 3000.0, 1.0, chunk_samples=1000)
+    b = S.simulate(params, exc, 3000.0, 1.0, chunk_samples=3000)
+    np.testing.assert_array_equal(a.nu, b.nu)
+
+
+def test_divergence_raises_clear_error(planar):
+    specs = context_table(3, 3)
+    params = stack_contexts(planar, specs)
+    # context 2 gets negative damping (bypassing the loader's validation) and blows up
+    bad_D = np.array(params.D)
+    bad_D[2] *= -50.0
+    bad_lin = np.array(params.D_lin)
+    bad_lin[2] *= -50.0
+    params = params.replace(D=jnp.asarray(bad_D), D_lin=jnp.asarray(bad_lin))
+    exc = draw_excitations(0, 3, 3, 2000.0, amplitude=12.0)
+    with pytest.raises(SimulationDivergedError) as info:
+        S.simulate(params, exc, 2000.0, 1.0, descriptions=[s.description for s in specs])
+    err = info.value
+    assert err.context == 2 and 0 < err.time_s < 2000
+    assert "context 2" in str(err) and "surge damping" in str(err)
+
+
+def test_bad_arguments_are_rejected(setup):
+    params, exc, _ = setup
+    with pytest.raises(ConfigError, match="unknown solver"):
+        S.simulate(params, exc, 10.0, solver="euler-maruyama")
+    with pytest.raises(ConfigError, match="duration_s"):
+        S.simulate(params, exc, -1.0)
+    with pytest.raises(ConfigError, match="sample_rate_hz"):
+        S.simulate(params, exc, 10.0, 0.0)
+    with pytest.raises(ConfigError, match="whole number of samples"):
+        S.simulate(params, exc, 10.0, 0.3333)
