@@ -178,10 +178,9 @@ def _diffrax_context(params, exc, y0, k0, num_samples: int, dt: float, solver: s
     t0 = k0 * dt
     ts = t0 + jnp.arange(num_samples + 1) * dt
     S = exc.period.shape[0]
-    jumps = jnp.arange(1, S) * exc.segment_s  # period switches: slope kinks
-    controller = diffrax.ClipStepSizeController(
-        diffrax.PIDController(rtol=rtol, atol=atol), jump_ts=jumps
-    )
+    controller = diffrax.PIDController(rtol=rtol, atol=atol)
+    if S > 1:  # tell the controller where the periods switch (slope kinks)
+        controller = diffrax.ClipStepSizeController(controller, jump_ts=jnp.arange(1, S) * exc.segment_s)
     sol = diffrax.diffeqsolve(
         term, DIFFRAX_SOLVERS[solver](), t0=ts[0], t1=ts[-1], dt0=min(dt, 0.1), y0=y0,
         saveat=diffrax.SaveAt(ts=ts), stepsize_controller=controller, max_steps=max_steps,

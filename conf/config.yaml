@@ -2,7 +2,8 @@
 # (smoke | three_classes | six_classes | ten_classes | hundred_classes).
 defaults:
   - data: default
-  - vehicle: dagon_provisional
+  - sysid: default
+  - vehicle: dagon
   - hydra: default
   - _self_
   - experiment: null

@@ -1,0 +1,113 @@
+"""Identify a vehicle from logs: ``python -m auvjax.identify sysid.data=PATH [sysid.eval_runs=[6]]``.
+
+Writes to the Hydra output directory: ``vehicle.yaml`` (loadable as
+``conf/vehicle/<name>.yaml``), ``report.json``, ``eval_predictions.csv``, ``fit.png``
+and ``history.json``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import hydra
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+
+from auvjax._cli import check_writable, clean_errors, log, output_dir
+from auvjax.config import structured
+from auvjax.logs import load_log
+from auvjax.sysid import DOF, Identification, SysIdConfig, free_simulation, identify
+from auvjax.vehicle import CONF_DIR, load_vehicle, save_vehicle
+
+PROJECT_ROOT = CONF_DIR.parent
+
+
+def resolve_path(path: str) -> Path:
+    """A relative path is tried against the working directory, then the project root."""
+    p = Path(path).expanduser()
+    if p.is_absolute() or p.exists():
+        return p
+    return PROJECT_ROOT / p if (PROJECT_ROOT / p).exists() else p
+
+
+def write_outputs(result: Identification, out: Path, substeps: int = 1) -> None:
+    """vehicle.yaml, report.json, history.json, eval_predictions.csv and fit.png in ``out``."""
+    notes = ("Identified by auvjax.identify from logs; planar terms fitted, heave/roll/pitch "
+             f"from the prior. Eval NRMSE (30 s free simulation): "
+             + ", ".join(f"{d} {result.report['eval']['nrmse_sim_30s'][d]:.3f}" for d in DOF))
+    save_vehicle(result.vehicle, out / "vehicle.yaml", notes=notes)
+    (out / "report.json").write_text(json.dumps(result.report, indent=1))
+    h = result.history
+    (out / "history.json").write_text(json.dumps(
+        {"step": h.step, "train_loss": h.train_loss, "val_loss": h.val_loss, "seconds": h.seconds}, indent=1))
+    _, win, sim = free_simulation(result.W, result.eval_log, substeps=substeps)
+    with (out / "eval_predictions.csv").open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["run", "window", "step", "u", "v", "r", "u_sim", "v_sim", "r_sim"])
+        for k in range(win.nu.shape[0]):
+            for s in range(win.nu.shape[1]):
+                w.writerow([int(win.run[k]), k, s, *(f"{x:.6g}" for x in win.nu[k, s]),
+                            *(f"{x:.6g}" for x in sim[k, s])])
+    plot_fit(win, sim, out / "fit.png", result.report)
+
+
+def plot_fit(win, sim, path: Path, report: dict, max_windows: int = 4) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    picks = np.linspace(0, win.nu.shape[0] - 1, min(max_windows, win.nu.shape[0])).astype(int)
+    units = {"u": "m/s", "v": "m/s", "r": "rad/s"}
+    fig, axes = plt.subplots(3, len(picks), figsize=(3.2 * len(picks), 6.5), sharex=True, squeeze=False)
+    t = np.arange(win.nu.shape[1]) * win.dt
+    for j, k in enumerate(picks):
+        for i, d in enumerate(DOF):
+            ax = axes[i, j]
+            ax.plot(t, win.nu[k, :, i], "k-", lw=1.2, label="measured")
+            ax.plot(t, sim[k, :, i], "C1--", lw=1.2, label="simulated")
+            if j == 0:
+                ax.set_ylabel(f"{d} [{units[d]}]")
+            if i == 0:
+                ax.set_title(f"run {win.run[k]}, t0 = {win.start[k] * win.dt:.0f} s", fontsize=9)
+            if i == 2:
+                ax.set_xlabel("time in window [s]")
+    axes[0, 0].legend(fontsize=8)
+    e = report["eval"]["nrmse_sim_30s"]
+    fig.suptitle("Free simulation from the measured state on eval runs "
+                 f"(NRMSE u {e['u']:.2f}, v {e['v']:.2f}, r {e['r']:.2f})", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+@hydra.main(version_base="1.3", config_path="../conf", config_name="config")
+@clean_errors
+def main(cfg: DictConfig) -> None:
+    scfg: SysIdConfig = structured(SysIdConfig, cfg.sysid, "sysid")
+    out = output_dir()
+    check_writable(out)
+    data = load_log(resolve_path(scfg.data), sample_period_s=scfg.sample_period_s)
+    eval_log = (load_log(resolve_path(scfg.eval_data), sample_period_s=scfg.sample_period_s)
+                if scfg.eval_data else None)
+    prior = load_vehicle(scfg.prior)
+    log.info("identifying %s from %s: runs %s (%d samples)", scfg.name, data.source, data.run_ids,
+             sum(len(r) for r in data.runs))
+    result = identify(data, prior, scfg, eval_log)
+    write_outputs(result, out, scfg.substeps)
+    r = result.report
+    for split in ("train", "eval"):
+        log.info("%s NRMSE 30 s sim: %s | accel: %s", split,
+                 {k: round(v, 3) for k, v in r[split]["nrmse_sim_30s"].items()},
+                 {k: round(v, 3) for k, v in r[split].get("nrmse_accel", {}).items()})
+    log.info("equation-error baseline eval 30 s sim: %s",
+             {k: round(v, 3) for k, v in r["equation_error"]["eval"]["nrmse_sim_30s"].items()})
+    log.info("done in %.0f s; wrote vehicle.yaml, report.json, eval_predictions.csv, fit.png to %s",
+             r["timing"]["total_s"], out)
+    OmegaConf.save(cfg, out / "config.yaml")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,221 @@
+"""Real-log loader: vehicle logs (CSV or HDF5) split into runs, validated.
+
+A log has one row per sample with at least the velocity columns (``u v r``, m/s and
+rad/s) and the thruster command columns (``th1 th2 th3``). Optional columns: ``run``
+(an integer run id; rows of one run are consecutive), accelerations (``udot vdot rdot``)
+and a time column ``t`` in seconds (otherwise ``sample_period_s`` sets it, 0.25 s by
+default, as for the Dagon logs). Runs are kept apart: nothing is ever integrated or
+differenced across a run boundary.
+
+HDF5 logs hold one 1-D dataset per column, at the root or under ``/log``.
+
+Every problem (missing column, NaN or inf, non-numeric cell, a run too short, time
+going backwards, an empty file) raises :class:`~auvjax.errors.LogError` naming the
+file, the column and the row (1-based data rows, the header not counted).
+"""
+
+from __future__ import annotations
+
+import csv
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from auvjax.errors import LogError
+
+VELOCITIES = ("u", "v", "r")
+ACCELERATIONS = ("udot", "vdot", "rdot")
+COMMANDS = ("th1", "th2", "th3")
+
+
+@dataclass(frozen=True)
+class Run:
+    """One contiguous run of a log.
+
+    Attributes:
+        run_id: the run's id.
+        t: (T,) sample times, s.
+        nu: (T, 3) body velocities (u, v, r).
+        cmd: (T, n) thruster commands.
+        nu_dot: (T, 3) logged accelerations, or None.
+    """
+
+    run_id: int
+    t: np.ndarray
+    nu: np.ndarray
+    cmd: np.ndarray
+    nu_dot: np.ndarray | None
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.t[-1] - self.t[0])
+
+    def __len__(self) -> int:
+        return self.t.shape[0]
+
+
+@dataclass(frozen=True)
+class Log:
+    """A validated log: its runs and where it came from."""
+
+    runs: tuple[Run, ...]
+    source: str
+    sample_period_s: float
+    command_columns: tuple[str, ...]
+
+    def select(self, run_ids: Sequence[int] | None) -> Log:
+        """The log restricted to some run ids (all runs for None)."""
+        if run_ids is None:
+            return self
+        have = {r.run_id for r in self.runs}
+        missing = sorted(set(run_ids) - have)
+        if missing:
+            raise LogError(f"{self.source}: runs {missing} not in the log (runs: {sorted(have)})")
+        return Log(tuple(r for r in self.runs if r.run_id in set(run_ids)), self.source,
+                   self.sample_period_s, self.command_columns)
+
+    @property
+    def run_ids(self) -> list[int]:
+        return [r.run_id for r in self.runs]
+
+    def concat(self, field: str) -> np.ndarray:
+        """One field of all runs, concatenated along time (for statistics only)."""
+        return np.concatenate([getattr(r, field) for r in self.runs], axis=0)
+
+
+def _read_csv(path: Path) -> dict[str, np.ndarray]:
+    try:
+        with path.open(newline="", encoding="utf-8") as fh:
+            reader = csv.reader(fh)
+            try:
+                header = [h.strip() for h in next(reader)]
+            except StopIteration:
+                raise LogError(f"{path}: empty file (no header row)") from None
+            rows = [row for row in reader if row and any(cell.strip() for cell in row)]
+    except UnicodeDecodeError as exc:
+        raise LogError(f"{path}: not UTF-8 text: {exc}") from None
+    if len(set(header)) != len(header):
+        raise LogError(f"{path}: duplicate column names in header {header}")
+    if not rows:
+        raise LogError(f"{path}: no data rows")
+    data = np.empty((len(rows), len(header)))
+    for i, row in enumerate(rows):
+        if len(row) != len(header):
+            raise LogError(f"{path}: row {i + 1} has {len(row)} fields, the header has {len(header)}")
+        for j, cell in enumerate(row):
+            try:
+                data[i, j] = float(cell)
+            except ValueError:
+                raise LogError(f"{path}: column {header[j]!r}, row {i + 1}: not a number: {cell!r}") from None
+    return {name: data[:, j] for j, name in enumerate(header)}
+
+
+def _read_hdf5(path: Path) -> dict[str, np.ndarray]:
+    try:
+        with h5py.File(path, "r") as f:
+            group = f["log"] if "log" in f else f
+            out = {}
+            for name, item in group.items():
+                if not isinstance(item, h5py.Dataset):
+                    continue
+                if item.ndim != 1:
+                    raise LogError(f"{path}: column {name!r} must be 1-D, has shape {item.shape}")
+                if item.dtype.kind not in "fiub":
+                    raise LogError(f"{path}: column {name!r} is not numeric (dtype {item.dtype})")
+                out[name] = np.asarray(item[()], dtype=float)
+    except LogError:
+        raise
+    except (OSError, KeyError, ValueError, TypeError) as exc:
+        raise LogError(f"{path}: not a readable HDF5 log: {exc}") from None
+    if not out:
+        raise LogError(f"{path}: no columns found")
+    lengths = {k: v.shape[0] for k, v in out.items()}
+    if len(set(lengths.values())) != 1:
+        raise LogError(f"{path}: columns have different lengths: {lengths}")
+    if next(iter(lengths.values())) == 0:
+        raise LogError(f"{path}: no data rows")
+    return out
+
+
+def load_log(
+    path: str | Path,
+    *,
+    sample_period_s: float = 0.25,
+    velocity_columns: Sequence[str] = VELOCITIES,
+    command_columns: Sequence[str] = COMMANDS,
+    accel_columns: Sequence[str] | None = ACCELERATIONS,
+    run_column: str = "run",
+    time_column: str = "t",
+    min_run_samples: int = 2,
+) -> Log:
+    """Load and validate a CSV or HDF5 log (see the module docstring).
+
+    Args:
+        sample_period_s: used when the log has no time column, s.
+        accel_columns: logged accelerations; None or absent columns: no accelerations.
+        min_run_samples: shortest acceptable run (e.g. one fitting window).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise LogError(f"{path}: no such log file")
+    if not sample_period_s > 0:
+        raise LogError(f"sample_period_s must be positive, got {sample_period_s}")
+    if path.suffix.lower() in (".h5", ".hdf5", ".hdf"):
+        cols = _read_hdf5(path)
+    else:
+        if path.stat().st_size == 0:
+            raise LogError(f"{path}: empty file")
+        cols = _read_csv(path)
+    needed = list(velocity_columns) + list(command_columns)
+    missing = [c for c in needed if c not in cols]
+    if missing:
+        raise LogError(f"{path}: missing required column(s) {missing}; columns present: {sorted(cols)}")
+    use_acc = accel_columns is not None and all(c in cols for c in accel_columns)
+    checked = needed + (list(accel_columns) if use_acc else [])
+    checked += [c for c in (run_column, time_column) if c in cols]
+    for c in checked:
+        bad = ~np.isfinite(cols[c])
+        if bad.any():
+            row = int(np.argmax(bad)) + 1
+            raise LogError(f"{path}: column {c!r}, row {row}: value {cols[c][row - 1]} is NaN or inf")
+    n = cols[needed[0]].shape[0]
+    run_ids = cols[run_column] if run_column in cols else np.zeros(n)
+    if np.any(run_ids != np.round(run_ids)):
+        row = int(np.argmax(run_ids != np.round(run_ids))) + 1
+        raise LogError(f"{path}: column {run_column!r}, row {row}: run ids must be integers")
+    # a run is a maximal block of consecutive rows with the same id
+    starts = np.flatnonzero(np.r_[True, run_ids[1:] != run_ids[:-1]])
+    ends = np.r_[starts[1:], n]
+    seen: set[int] = set()
+    runs = []
+    for s, e in zip(starts, ends):
+        rid = int(run_ids[s])
+        if rid in seen:
+            raise LogError(f"{path}: column {run_column!r}, row {s + 1}: run {rid} appears in two "
+                           f"separate blocks; rows of one run must be consecutive")
+        seen.add(rid)
+        if e - s < min_run_samples:
+            raise LogError(f"{path}: run {rid} (rows {s + 1}-{e}) has {e - s} samples, fewer than "
+                           f"the {min_run_samples} needed")
+        if time_column in cols:
+            t = cols[time_column][s:e]
+            back = np.flatnonzero(np.diff(t) <= 0)
+            if back.size:
+                row = s + int(back[0]) + 2
+                raise LogError(f"{path}: column {time_column!r}, row {row}: time is not increasing "
+                               f"({t[back[0]]} then {t[back[0] + 1]})")
+        else:
+            t = np.arange(e - s) * sample_period_s
+        runs.append(Run(
+            run_id=rid,
+            t=np.asarray(t, float),
+            nu=np.stack([cols[c][s:e] for c in velocity_columns], -1),
+            cmd=np.stack([cols[c][s:e] for c in command_columns], -1),
+            nu_dot=np.stack([cols[c][s:e] for c in accel_columns], -1) if use_acc else None,
+        ))
+    period = float(np.median(np.concatenate([np.diff(r.t) for r in runs]))) if time_column in cols \
+        else sample_period_s
+    return Log(tuple(runs), str(path), period, tuple(command_columns))

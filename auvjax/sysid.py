@@ -1,0 +1,623 @@
+"""System identification of the planar model from logs: equation error and simulation error.
+
+Parametrisation (unconstrained reals θ -> :class:`~auvjax.vehicle.PlanarVehicle`):
+
+* M = L Lᵀ with L lower-triangular and a positive diagonal (exp), so M is symmetric
+  positive definite by construction. L₀₀ = √M₀₀ is fixed to the prior's M₀₀
+  (surge mass + added mass): forces, M and damping can all be scaled by one factor
+  without changing ν̇, and fixing one mass entry makes the problem well posed.
+* Quadratic damping ``"coupled"``: D_i = B_i B_iᵀ (full PSD), or ``"diagonal"``:
+  D_i = d_i e_i e_iᵀ with d_i = softplus(·) ≥ 0. Both are dissipative by construction.
+* Linear damping ``"full"`` (L_d L_dᵀ), ``"diagonal"`` (softplus) or ``"none"``.
+* Thrusters: signed k_quad and/or k_lin per thruster (``thruster_terms``), lever arm
+  ℓ_j (the N moment per N of thrust), and optionally the thrust direction angle α_j;
+  allocation column j = [cos α_j, sin α_j, ℓ_j].
+
+Estimators:
+
+1. :func:`fit_equation_error` — least squares on the logged accelerations
+   (Levenberg–Marquardt, optimistix). Fast; it initialises the next one and is a
+   baseline.
+2. :func:`fit_simulation_error` — multiple shooting: windows of ``window_s`` start
+   from the measured state, commands are linearly interpolated between samples
+   (``diffrax.LinearInterpolation``), one diffrax solve is vmapped over all windows,
+   and optax Adam descends the normalised velocity error, with early stopping on
+   held-out runs; then optionally Levenberg–Marquardt (optimistix, forward-mode
+   through diffrax) or L-BFGS, kept only if the held-out loss improves. Non-finite losses or gradients (a step that
+   made a window diverge) are skipped by ``optax.apply_if_finite``, so parameters
+   never become NaN.
+3. :func:`fit_linear_regression` — the unconstrained baseline: ordinary least squares
+   of ν̇ on the physical features φ(ν, n) (:func:`~auvjax.dynamics.planar_features`).
+
+The dynamics are the project's own (:func:`~auvjax.dynamics.planar_feature_weights`,
+the same functions the simulator uses): nothing is re-implemented here.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import diffrax
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import optimistix as optx
+from tqdm.auto import tqdm
+
+from auvjax.dynamics import planar_feature_weights, planar_features
+from auvjax.errors import ConfigError, LogError
+from auvjax.logs import Log, Run
+from auvjax.vehicle import PLANAR_DOF, PlanarVehicle, Thrusters, Vehicle, to_planar
+
+DOF = ("u", "v", "r")
+
+
+@dataclass
+class SysIdConfig:
+    """Settings of an identification (the ``sysid`` config group). Times in s."""
+
+    data: str = "../shared/data/dagon/dagon_runs.csv"
+    eval_data: str | None = None  # evaluate on another log (default: eval_runs of data)
+    fit_runs: list[int] | None = field(default_factory=lambda: [1, 2, 3, 4, 5])
+    eval_runs: list[int] | None = field(default_factory=lambda: [6])
+    val_runs: list[int] | None = None  # early-stopping runs, taken out of fit_runs; None: the last fit run
+    sample_period_s: float = 0.25
+    prior: str = "dagon_provisional"  # vehicle giving M00, initial values and non-planar terms
+    name: str = "dagon"
+    damping: str = "coupled"  # coupled | diagonal
+    linear_damping: str = "full"  # full | diagonal | none
+    thruster_terms: str = "both"  # quad | lin | both
+    fit_directions: bool = True
+    command_lead: Any = "auto"  # samples the logged commands lead the motion: an int, or "auto"
+    max_command_lead: int = 8  # largest lead "auto" tries
+    window_s: float = 20.0
+    window_stride_s: float = 5.0
+    substeps: int = 1  # RK steps per log sample in the windowed solves
+    steps: int = 1500  # Adam steps of the simulation-error fit
+    learning_rate: float = 0.02
+    refine: str = "lm"  # after Adam: lm (Levenberg–Marquardt) | lbfgs | none; kept only if val improves
+    refine_steps: int = 20
+    eval_every: int = 10
+    patience: int = 30  # evaluations without validation improvement
+    eq_steps: int = 100  # Levenberg–Marquardt iterations of the equation-error fit
+    seed: int = 0
+    progress: bool = True
+
+    def validate(self) -> SysIdConfig:
+        choices = {"damping": ("coupled", "diagonal"), "linear_damping": ("full", "diagonal", "none"),
+                   "thruster_terms": ("quad", "lin", "both"), "refine": ("lm", "lbfgs", "none")}
+        for key, valid in choices.items():
+            if getattr(self, key) not in valid:
+                raise ConfigError(f"sysid.{key} = {getattr(self, key)!r}; valid: {list(valid)}")
+        for key in ("sample_period_s", "window_s", "window_stride_s", "learning_rate"):
+            if not getattr(self, key) > 0:
+                raise ConfigError(f"sysid.{key} must be positive, got {getattr(self, key)}")
+        if self.command_lead != "auto" and not (isinstance(self.command_lead, int) and self.command_lead >= 0):
+            raise ConfigError(f"sysid.command_lead must be 'auto' or an integer >= 0, got {self.command_lead!r}")
+        for key in ("substeps", "eval_every"):
+            if getattr(self, key) < 1:
+                raise ConfigError(f"sysid.{key} must be >= 1")
+        return self
+
+
+# ------------------------------------------------------------------ parametrisation
+
+
+def _softplus_inv(y):
+    y = np.maximum(np.asarray(y, float), 1e-9)
+    return y + np.log(-np.expm1(-y))
+
+
+def _sym_sqrt(A):
+    w, V = np.linalg.eigh(0.5 * (A + A.T))
+    return V @ np.diag(np.sqrt(np.maximum(w, 1e-12))) @ V.T
+
+
+def _tril_params(A):
+    """Unconstrained entries of L with A = L Lᵀ: log-diagonal and strict lower part."""
+    L = np.linalg.cholesky(0.5 * (A + A.T) + 1e-9 * np.eye(A.shape[0]))
+    return {"log_diag": np.log(np.diag(L)), "lower": L[np.tril_indices(A.shape[0], -1)]}
+
+
+def _tril(p, n, fixed00=None):
+    L = jnp.zeros((n, n))
+    L = L.at[np.tril_indices(n, -1)].set(p["lower"])
+    diag = jnp.exp(p["log_diag"])
+    if fixed00 is not None:
+        diag = diag.at[0].set(fixed00)
+    return L + jnp.diag(diag)
+
+
+@dataclass(frozen=True)
+class Parametrisation:
+    """Maps unconstrained θ to planar parameters (see the module docstring)."""
+
+    M00: float
+    damping: str
+    linear_damping: str
+    thruster_terms: str
+    fit_directions: bool
+    directions: tuple[float, ...]  # fixed α_j when not fitted
+    command_limit: tuple[float, ...]
+
+    def init(self, prior: PlanarVehicle) -> dict[str, Any]:
+        """θ whose vehicle equals ``prior`` (up to the chosen structure)."""
+        M = np.asarray(prior.M)
+        D = np.asarray(prior.D)
+        th: dict[str, Any] = {"M": _tril_params(M)}
+        if self.damping == "coupled":
+            th["B"] = np.stack([_sym_sqrt(D[i]) for i in range(3)])
+        else:
+            th["d"] = _softplus_inv([D[i, i, i] for i in range(3)])
+        if self.linear_damping == "full":
+            th["L_lin"] = _tril_params(np.asarray(prior.D_lin) + 1e-6 * np.eye(3))
+        elif self.linear_damping == "diagonal":
+            th["d_lin"] = _softplus_inv(np.diag(np.asarray(prior.D_lin)))
+        A = np.asarray(prior.thrusters.allocation)
+        th["lever"] = A[2].copy()
+        if self.fit_directions:
+            th["alpha"] = np.arctan2(A[1], A[0])
+        kq, kl = np.asarray(prior.thrusters.k_quad), np.asarray(prior.thrusters.k_lin)
+        if self.thruster_terms in ("quad", "both"):
+            th["k_quad"] = kq.copy()
+        if self.thruster_terms in ("lin", "both"):
+            # a linear term of similar size to the quadratic at a third of full command
+            th["k_lin"] = kl + (kq * np.asarray(self.command_limit) / 3.0 if self.thruster_terms == "lin" else 0.0)
+        return jax.tree.map(jnp.asarray, th)
+
+    def vehicle(self, th: dict[str, Any]) -> PlanarVehicle:
+        Lm = _tril(th["M"], 3, fixed00=np.sqrt(self.M00))
+        M = Lm @ Lm.T
+        if self.damping == "coupled":
+            D = jnp.einsum("ijk,ilk->ijl", th["B"], th["B"])
+        else:
+            D = jnp.zeros((3, 3, 3)).at[jnp.arange(3), jnp.arange(3), jnp.arange(3)].set(
+                jax.nn.softplus(th["d"]))
+        if self.linear_damping == "full":
+            Ll = _tril(th["L_lin"], 3)
+            D_lin = Ll @ Ll.T
+        elif self.linear_damping == "diagonal":
+            D_lin = jnp.diag(jax.nn.softplus(th["d_lin"]))
+        else:
+            D_lin = jnp.zeros((3, 3))
+        alpha = th["alpha"] if self.fit_directions else jnp.asarray(self.directions)
+        n = alpha.shape[0]
+        allocation = jnp.stack([jnp.cos(alpha), jnp.sin(alpha), th["lever"]])
+        thrusters = Thrusters(
+            allocation=allocation,
+            k_quad=th.get("k_quad", jnp.zeros(n)),
+            k_lin=th.get("k_lin", jnp.zeros(n)),
+            gain=jnp.ones(n),
+            command_limit=jnp.asarray(self.command_limit),
+        )
+        return PlanarVehicle(M=M, D=D, D_lin=D_lin, thrusters=thrusters)
+
+
+def make_parametrisation(cfg: SysIdConfig, prior: PlanarVehicle) -> Parametrisation:
+    A = np.asarray(prior.thrusters.allocation)
+    return Parametrisation(
+        M00=float(prior.M[0, 0]), damping=cfg.damping, linear_damping=cfg.linear_damping,
+        thruster_terms=cfg.thruster_terms, fit_directions=cfg.fit_directions,
+        directions=tuple(float(a) for a in np.arctan2(A[1], A[0])),
+        command_limit=tuple(float(x) for x in np.asarray(prior.thrusters.command_limit)),
+    )
+
+
+def embed_planar(planar: PlanarVehicle, prior: Vehicle, name: str) -> Vehicle:
+    """A 6-DOF vehicle whose planar restriction is ``planar``; heave, roll and pitch from ``prior``.
+
+    Couplings between the plane and heave/roll/pitch are dropped, so the result is
+    symmetric positive definite and :func:`~auvjax.vehicle.to_planar` returns ``planar``.
+    """
+    P = np.asarray(PLANAR_DOF)
+    other = np.setdiff1d(np.arange(6), P)
+    M = np.zeros((6, 6))
+    M[np.ix_(other, other)] = np.asarray(prior.M)[np.ix_(other, other)]
+    M[np.ix_(P, P)] = np.asarray(planar.M)
+    D = np.zeros((6, 6, 6))
+    Dp = np.asarray(prior.D)
+    for i in other:
+        D[i][np.ix_(other, other)] = Dp[i][np.ix_(other, other)]
+    for a, i in enumerate(P):
+        D[i][np.ix_(P, P)] = np.asarray(planar.D)[a]
+    D_lin = np.zeros((6, 6))
+    D_lin[np.ix_(other, other)] = np.asarray(prior.D_lin)[np.ix_(other, other)]
+    D_lin[np.ix_(P, P)] = np.asarray(planar.D_lin)
+    A = np.zeros((6, planar.thrusters.num_thrusters))
+    A[P] = np.asarray(planar.thrusters.allocation)
+    norm = np.linalg.norm(A[:2], axis=0)
+    # keep the allocation exact: unit direction in the plane, moment N scaled with it
+    thrusters = Thrusters(
+        allocation=jnp.asarray(A / norm),
+        k_quad=jnp.asarray(np.asarray(planar.thrusters.k_quad) * norm),
+        k_lin=jnp.asarray(np.asarray(planar.thrusters.k_lin) * norm),
+        gain=jnp.ones_like(planar.thrusters.gain),
+        command_limit=planar.thrusters.command_limit,
+    )
+    return Vehicle(M=jnp.asarray(M), D=jnp.asarray(D), D_lin=jnp.asarray(D_lin), W=prior.W, B=prior.B,
+                   r_g=prior.r_g, r_b=prior.r_b, thrusters=thrusters, name=name,
+                   thruster_names=prior.thruster_names)
+
+
+# ------------------------------------------------------------------ data preparation
+
+
+@dataclass(frozen=True)
+class Windows:
+    """Multiple-shooting windows cut from the runs of a log.
+
+    Attributes:
+        nu: (N, W+1, 3) measured velocities over each window.
+        cmd: (N, W+1, n) commands at the window's samples.
+        run: (N,) run id of each window.
+        start: (N,) index of the window's first sample in its run.
+        dt: sample period, s.
+    """
+
+    nu: np.ndarray
+    cmd: np.ndarray
+    run: np.ndarray
+    start: np.ndarray
+    dt: float
+
+
+def make_windows(log: Log, window_s: float, stride_s: float) -> Windows:
+    """Windows of ``window_s`` every ``stride_s`` inside each run (never across a boundary)."""
+    dt = log.sample_period_s
+    W = max(1, int(round(window_s / dt)))
+    S = max(1, int(round(stride_s / dt)))
+    nus, cmds, runs, starts = [], [], [], []
+    for r in log.runs:
+        for s in range(0, len(r) - W, S):
+            nus.append(r.nu[s:s + W + 1])
+            cmds.append(r.cmd[s:s + W + 1])
+            runs.append(r.run_id)
+            starts.append(s)
+    if not nus:
+        raise LogError(f"{log.source}: runs {log.run_ids} are all shorter than one {window_s} s window")
+    return Windows(np.stack(nus), np.stack(cmds), np.asarray(runs), np.asarray(starts), dt)
+
+
+def _accel_targets(log: Log) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(ν, n, ν̇) samples: logged accelerations, or central differences inside each run."""
+    nus, cmds, accs = [], [], []
+    for r in log.runs:
+        if r.nu_dot is not None:
+            nus.append(r.nu), cmds.append(r.cmd), accs.append(r.nu_dot)
+        else:
+            acc = (r.nu[2:] - r.nu[:-2]) / (r.t[2:] - r.t[:-2])[:, None]
+            nus.append(r.nu[1:-1]), cmds.append(r.cmd[1:-1]), accs.append(acc)
+    return np.concatenate(nus), np.concatenate(cmds), np.concatenate(accs)
+
+
+def shift_commands(log: Log, lead: int) -> Log:
+    """The log with each run's commands advanced by ``lead`` samples (run ends trimmed).
+
+    In the Dagon logs the motion responds to the command logged ~0.5 s later (a
+    timestamp offset between the command and navigation channels); pairing ν(t) with
+    n(t + lead·Δt) removes it. Runs are shifted separately, never across a boundary.
+    """
+    if lead == 0:
+        return log
+    runs = []
+    for r in log.runs:
+        if len(r) <= lead + 1:
+            raise LogError(f"{log.source}: run {r.run_id} is too short for a command lead of {lead}")
+        runs.append(Run(r.run_id, r.t[:-lead], r.nu[:-lead], r.cmd[lead:],
+                        None if r.nu_dot is None else r.nu_dot[:-lead]))
+    return Log(tuple(runs), log.source, log.sample_period_s, log.command_columns)
+
+
+def choose_command_lead(train: Log, val: Log, max_lead: int) -> tuple[int, dict[int, float]]:
+    """The lead (samples) whose linear-regression acceleration fit is best on ``val``."""
+    scores = {}
+    for lead in range(max_lead + 1):
+        W = fit_linear_regression(shift_commands(train, lead))
+        scores[lead] = float(np.mean(list(nrmse_accel(W, shift_commands(val, lead)).values())))
+    return min(scores, key=scores.get), scores
+
+
+# ------------------------------------------------------------------ simulation of windows
+
+
+def simulate_windows(W_feat, nu0, cmd, dt: float, substeps: int = 1, forward_mode: bool = False):
+    """Free simulations ν̇ = W φ(ν, n(t)) of many windows through diffrax.
+
+    Args:
+        W_feat: (3, f) regressor weights of the model.
+        nu0: (N, 3) initial velocities.
+        cmd: (N, K, n) commands at the K window samples (linearly interpolated between).
+        dt: sample period, s.
+        forward_mode: differentiate in forward mode (``diffrax.ForwardMode``), as
+            Levenberg–Marquardt's Jacobian-vector products need; reverse mode otherwise.
+    Returns:
+        (N, K, 3) simulated velocities at the samples (the first is ``nu0``).
+    """
+    K = cmd.shape[1]
+    ts = jnp.arange(K) * dt
+
+    def one(nu_init, c):
+        n_of_t = diffrax.LinearInterpolation(ts=ts, ys=c)
+        term = diffrax.ODETerm(lambda t, y, args: W_feat @ planar_features(y, n_of_t.evaluate(t)))
+        sol = diffrax.diffeqsolve(term, diffrax.Tsit5(), t0=0.0, t1=ts[-1], dt0=dt / substeps,
+                                  y0=nu_init, saveat=diffrax.SaveAt(ts=ts),
+                                  stepsize_controller=diffrax.ConstantStepSize(),
+                                  max_steps=(K - 1) * substeps + 1,
+                                  adjoint=diffrax.ForwardMode() if forward_mode else
+                                  diffrax.RecursiveCheckpointAdjoint())
+        return sol.ys
+
+    return jax.vmap(one)(nu0, cmd)
+
+
+def _weights_fn(param: Parametrisation | None) -> Callable:
+    if param is None:  # θ is the regression matrix itself
+        return lambda th: th
+    return lambda th: planar_feature_weights(param.vehicle(th))
+
+
+def sim_loss(th, weights_fn, win: Windows, scale, substeps: int):
+    nu = jnp.asarray(win.nu)
+    sim = simulate_windows(weights_fn(th), nu[:, 0], jnp.asarray(win.cmd), win.dt, substeps)
+    return jnp.mean(((sim[:, 1:] - nu[:, 1:]) / scale) ** 2)
+
+
+# ------------------------------------------------------------------ estimators
+
+
+def _lbfgs(loss, th0, steps: int):
+    opt = optax.lbfgs()
+    value_and_grad = optax.value_and_grad_from_state(loss)
+
+    @jax.jit
+    def step(th, state):
+        value, grad = value_and_grad(th, state=state)
+        updates, state = opt.update(grad, state, th, value=value, grad=grad, value_fn=loss)
+        return optax.apply_updates(th, updates), state, value
+
+    th, state = th0, opt.init(th0)
+    best, best_th = np.inf, th0
+    for _ in range(steps):
+        new_th, state, value = step(th, state)
+        value = float(value)
+        if not np.isfinite(value) or not all(np.isfinite(np.asarray(x)).all() for x in jax.tree.leaves(new_th)):
+            break
+        if value < best:
+            best, best_th = value, th
+        th = new_th
+    final = float(loss(th))
+    return (th, final) if np.isfinite(final) and final <= best else (best_th, best)
+
+
+def _levenberg_marquardt(residuals, th0, args, steps: int):
+    """Minimise ½‖r(θ)‖² with optimistix's Levenberg–Marquardt; θ0 back if it fails."""
+    sol = optx.least_squares(residuals, optx.LevenbergMarquardt(rtol=1e-8, atol=1e-10), th0,
+                             args=args, max_steps=steps, throw=False)
+    ok = all(np.isfinite(np.asarray(x)).all() for x in jax.tree.leaves(sol.value))
+    return sol.value if ok else th0
+
+
+def fit_equation_error(log: Log, param: Parametrisation, th0, steps: int = 100):
+    """Least squares of the model's ν̇ on the logged accelerations (Levenberg–Marquardt).
+
+    Gauss–Newton steps are insensitive to the very different scales of the parameters
+    (thrust coefficients ~0.05 N, damping ~50 N s²/m²), where gradient methods crawl.
+    Returns (θ, mean squared normalised residual).
+    """
+    nu, cmd, acc = (jnp.asarray(x) for x in _accel_targets(log))
+    scale = jnp.asarray(np.std(np.asarray(acc), axis=0))
+    Phi = jax.vmap(planar_features)(nu, cmd)
+
+    def residuals(th, _):
+        return ((Phi @ planar_feature_weights(param.vehicle(th)).T - acc) / scale).reshape(-1)
+
+    th = _levenberg_marquardt(residuals, th0, None, steps)
+    return th, float(jnp.mean(residuals(th, None) ** 2))
+
+
+def fit_linear_regression(log: Log) -> np.ndarray:
+    """Unconstrained OLS of ν̇ on φ(ν, n): returns W (3, f)."""
+    nu, cmd, acc = _accel_targets(log)
+    Phi = np.asarray(jax.vmap(planar_features)(jnp.asarray(nu), jnp.asarray(cmd)))
+    W, *_ = np.linalg.lstsq(Phi, acc, rcond=None)
+    return W.T
+
+
+@dataclass
+class FitHistory:
+    step: list[int] = field(default_factory=list)
+    train_loss: list[float] = field(default_factory=list)
+    val_loss: list[float] = field(default_factory=list)
+    seconds: list[float] = field(default_factory=list)
+    refined: dict[str, Any] = field(default_factory=dict)
+
+
+def fit_simulation_error(train: Windows, val: Windows, param: Parametrisation, th0, cfg: SysIdConfig,
+                         scale) -> tuple[Any, FitHistory]:
+    """Adam (then L-BFGS) on the multiple-shooting loss, early-stopped on ``val``."""
+    wfn = _weights_fn(param)
+    scale = jnp.asarray(scale)
+    loss = lambda th: sim_loss(th, wfn, train, scale, cfg.substeps)  # noqa: E731
+    val_loss = jax.jit(lambda th: sim_loss(th, wfn, val, scale, cfg.substeps))
+    schedule = optax.warmup_cosine_decay_schedule(0.0, cfg.learning_rate, min(50, cfg.steps // 10 + 1),
+                                                  max(cfg.steps, 2), cfg.learning_rate * 0.05)
+    opt = optax.apply_if_finite(optax.chain(optax.clip_by_global_norm(1.0), optax.adam(schedule)),
+                                max_consecutive_errors=50)
+    state = opt.init(th0)
+
+    @jax.jit
+    def step(th, state):
+        value, grad = jax.value_and_grad(loss)(th)
+        updates, state = opt.update(grad, state, th)
+        return optax.apply_updates(th, updates), state, value
+
+    hist = FitHistory()
+    th, best_th = th0, th0
+    best = float(val_loss(th0))
+    since_best = 0
+    t0 = time.perf_counter()
+    bar = tqdm(range(cfg.steps), desc="simulation-error fit", disable=not cfg.progress, leave=False)
+    for i in bar:
+        th, state, value = step(th, state)
+        if (i + 1) % cfg.eval_every == 0 or i + 1 == cfg.steps:
+            v = float(val_loss(th))
+            hist.step.append(i + 1), hist.train_loss.append(float(value))
+            hist.val_loss.append(v), hist.seconds.append(time.perf_counter() - t0)
+            bar.set_postfix(train=f"{float(value):.4f}", val=f"{v:.4f}")
+            if np.isfinite(v) and v < best - 1e-6:
+                best, best_th, since_best = v, th, 0
+            else:
+                since_best += 1
+                if since_best >= cfg.patience:
+                    break
+    bar.close()
+    if cfg.refine != "none" and cfg.refine_steps > 0:
+        if cfg.refine == "lm":
+            nu, cmd = jnp.asarray(train.nu), jnp.asarray(train.cmd)
+
+            def residuals(th, _):
+                sim = simulate_windows(wfn(th), nu[:, 0], cmd, train.dt, cfg.substeps, forward_mode=True)
+                return ((sim[:, 1:] - nu[:, 1:]) / scale).reshape(-1)
+
+            th_r = _levenberg_marquardt(residuals, best_th, None, cfg.refine_steps)
+        else:
+            th_r, _ = _lbfgs(loss, best_th, cfg.refine_steps)
+        v = float(val_loss(th_r))
+        accepted = bool(np.isfinite(v) and v < best)
+        if accepted:
+            best, best_th = v, th_r
+        hist.refined = {"method": cfg.refine, "val_loss": v, "accepted": accepted}
+        hist.step.append((hist.step[-1] if hist.step else 0) + cfg.refine_steps)
+        hist.train_loss.append(float(loss(best_th))), hist.val_loss.append(best)
+        hist.seconds.append(time.perf_counter() - t0)
+    return best_th, hist
+
+
+# ------------------------------------------------------------------ evaluation
+
+
+def nrmse_accel(W_feat, log: Log) -> dict[str, float]:
+    """One-step acceleration NRMSE per DOF: RMSE(ν̇_model - ν̇_logged) / std(ν̇_logged)."""
+    nu, cmd, acc = _accel_targets(log)
+    pred = np.asarray(jax.vmap(planar_features)(jnp.asarray(nu), jnp.asarray(cmd)) @ jnp.asarray(W_feat).T)
+    return {d: float(np.sqrt(np.mean((pred[:, i] - acc[:, i]) ** 2)) / np.std(acc[:, i]))
+            for i, d in enumerate(DOF)}
+
+
+def free_simulation(W_feat, log: Log, window_s: float = 30.0, restart_s: float = 15.0,
+                    substeps: int = 1) -> tuple[dict[str, float], Windows, np.ndarray]:
+    """Free simulation over ``window_s`` windows restarted every ``restart_s`` from the measured state.
+
+    Returns the NRMSE per DOF (RMSE over all window samples / std of the measured
+    velocity over the split), the windows and the simulated velocities.
+    """
+    win = make_windows(log, window_s, restart_s)
+    sim = np.asarray(jax.jit(simulate_windows, static_argnames=("dt", "substeps"))(
+        jnp.asarray(W_feat), jnp.asarray(win.nu[:, 0]), jnp.asarray(win.cmd), dt=win.dt, substeps=substeps))
+    std = log.concat("nu").std(axis=0)
+    err = sim[:, 1:] - win.nu[:, 1:]
+    nrmse = {d: float(np.sqrt(np.mean(err[..., i] ** 2)) / std[i]) for i, d in enumerate(DOF)}
+    if not np.isfinite(sim).all():
+        nrmse = {d: float("inf") for d in DOF}
+    return nrmse, win, sim
+
+
+def split_metrics(W_feat, log: Log, substeps: int = 1) -> dict[str, Any]:
+    out: dict[str, Any] = {"nrmse_sim_30s": free_simulation(W_feat, log, substeps=substeps)[0]}
+    if any(r.nu_dot is not None for r in log.runs):
+        out["nrmse_accel"] = nrmse_accel(W_feat, log)
+    return out
+
+
+@dataclass
+class Identification:
+    """Result of :func:`identify`."""
+
+    vehicle: Vehicle
+    planar: PlanarVehicle
+    W: np.ndarray
+    report: dict[str, Any]
+    history: FitHistory
+    eval_log: Log
+
+
+def split_logs(log: Log, eval_log: Log | None, cfg: SysIdConfig) -> tuple[Log, Log, Log]:
+    """(fit, validation, eval) logs from the config's run lists."""
+    fit_ids = cfg.fit_runs if cfg.fit_runs is not None else [
+        r for r in log.run_ids if r not in (cfg.eval_runs or [])]
+    if cfg.val_runs is not None:
+        val_ids = list(cfg.val_runs)
+    else:
+        val_ids = [fit_ids[-1]] if len(fit_ids) > 1 else []
+    train_ids = [r for r in fit_ids if r not in val_ids]
+    if not train_ids:
+        raise ConfigError(f"no runs left to fit on (fit_runs={fit_ids}, val_runs={val_ids})")
+    train = log.select(train_ids)
+    val = log.select(val_ids) if val_ids else train
+    if eval_log is None:
+        eval_ids = cfg.eval_runs if cfg.eval_runs is not None else []
+        overlap = set(eval_ids) & set(fit_ids)
+        if overlap:
+            raise ConfigError(f"runs {sorted(overlap)} are both fitted and evaluated")
+        eval_log = log.select(eval_ids) if eval_ids else val
+    else:
+        eval_log = eval_log.select(cfg.eval_runs) if cfg.eval_runs is not None else eval_log
+    return train, val, eval_log
+
+
+def identify(log: Log, prior: Vehicle, cfg: SysIdConfig, eval_log: Log | None = None) -> Identification:
+    """Equation-error initialisation, then the simulation-error fit; metrics of all estimators."""
+    cfg.validate()
+    t_start = time.perf_counter()
+    train, val, ev = split_logs(log, eval_log, cfg)
+    if any(r.nu_dot is None for r in train.runs + val.runs) and cfg.command_lead == "auto":
+        lead, lead_scores = 0, {}
+    elif cfg.command_lead == "auto":
+        lead, lead_scores = choose_command_lead(train, val, cfg.max_command_lead)
+    else:
+        lead, lead_scores = int(cfg.command_lead), {}
+    fit_log = shift_commands(log.select(sorted(set(train.run_ids) | set(val.run_ids))), lead)
+    train, val, ev = (shift_commands(x, lead) for x in (train, val, ev))
+    prior_planar = to_planar(prior)
+    if prior_planar.thrusters.num_thrusters != len(log.command_columns):
+        raise ConfigError(f"prior vehicle has {prior_planar.thrusters.num_thrusters} thrusters, "
+                          f"the log {len(log.command_columns)} command columns")
+    param = make_parametrisation(cfg, prior_planar)
+    th0 = param.init(prior_planar)
+
+    t0 = time.perf_counter()
+    th_eq, _ = fit_equation_error(train, param, th0, cfg.eq_steps)
+    t_eq = time.perf_counter() - t0
+    W_lr = fit_linear_regression(train)
+
+    scale = np.maximum(train.concat("nu").std(axis=0), 1e-6)
+    win_train = make_windows(train, cfg.window_s, cfg.window_stride_s)
+    win_val = make_windows(val, cfg.window_s, cfg.window_stride_s)
+    t0 = time.perf_counter()
+    th_sim, hist = fit_simulation_error(win_train, win_val, param, th_eq, cfg, scale)
+    t_sim = time.perf_counter() - t0
+
+    planar = param.vehicle(th_sim)
+    W = np.asarray(planar_feature_weights(planar))
+    W_eq = np.asarray(planar_feature_weights(param.vehicle(th_eq)))
+    report = {
+        "train": split_metrics(W, fit_log, cfg.substeps),
+        "eval": split_metrics(W, ev, cfg.substeps),
+        "equation_error": {"train": split_metrics(W_eq, fit_log, cfg.substeps),
+                           "eval": split_metrics(W_eq, ev, cfg.substeps)},
+        "linear_regression": {"train": split_metrics(W_lr, fit_log, cfg.substeps),
+                              "eval": split_metrics(W_lr, ev, cfg.substeps)},
+        "runs": {"train": train.run_ids, "val": val.run_ids, "eval": ev.run_ids, "eval_source": ev.source},
+        "command_lead": {"samples": lead, "seconds": lead * log.sample_period_s,
+                         "val_nrmse_accel_by_lead": lead_scores},
+        "timing": {"equation_error_s": t_eq, "simulation_error_s": t_sim,
+                   "total_s": time.perf_counter() - t_start,
+                   "steps": hist.step[-1] if hist.step else 0, "refinement": hist.refined,
+                   "windows": int(win_train.nu.shape[0])},
+    }
+    vehicle = embed_planar(planar, prior, cfg.name)
+    return Identification(vehicle=vehicle, planar=planar, W=W, report=report, history=hist, eval_log=ev)

@@ -1,0 +1,105 @@
+"""The real-log loader: splitting into runs and clear errors for bad input."""
+
+import h5py
+import numpy as np
+import pytest
+
+from auvjax.errors import LogError
+from auvjax.logs import load_log
+
+HEADER = "run,u,v,r,th1,th2,th3,udot,vdot,rdot"
+
+
+def write_csv(path, rows, header=HEADER):
+    path.write_text(header + "\n" + "\n".join(",".join(str(x) for x in row) for row in rows) + "\n")
+    return path
+
+
+def rows(run_lengths, rng=np.random.default_rng(0)):
+    out = []
+    for run, n in run_lengths:
+        for _ in range(n):
+            out.append([run, *np.round(rng.normal(size=9), 4)])
+    return out
+
+
+def test_runs_are_split_and_never_joined(tmp_path):
+    log = load_log(write_csv(tmp_path / "a.csv", rows([(1, 5), (2, 7), (4, 3)])), sample_period_s=0.5)
+    assert log.run_ids == [1, 2, 4]
+    assert [len(r) for r in log.runs] == [5, 7, 3]
+    np.testing.assert_allclose(log.runs[1].t, np.arange(7) * 0.5)  # time restarts in every run
+    assert log.runs[0].nu.shape == (5, 3) and log.runs[0].cmd.shape == (5, 3)
+    assert log.runs[0].nu_dot.shape == (5, 3)
+    assert log.select([2]).run_ids == [2]
+    with pytest.raises(LogError, match="runs \\[9\\]"):
+        log.select([9])
+
+
+def test_time_column_and_optional_accelerations(tmp_path):
+    p = tmp_path / "t.csv"
+    p.write_text("t,u,v,r,th1,th2,th3\n0,0,0,0,1,1,1\n0.2,0,0,0,1,1,1\n0.4,0,0,0,1,1,1\n")
+    log = load_log(p)
+    assert log.runs[0].nu_dot is None and log.sample_period_s == pytest.approx(0.2)
+
+
+@pytest.mark.parametrize("case,match", [
+    ("missing", "missing required column.*'th3'"),
+    ("nan", "column 'v', row 3: value nan"),
+    ("inf", "column 'rdot', row 2: value inf"),
+    ("text", "column 'u', row 1: not a number"),
+    ("short", "run 2 .* has 1 samples"),
+    ("time", "column 't', row 3: time is not increasing"),
+    ("empty", "empty file"),
+    ("header_only", "no data rows"),
+    ("split_run", "run 1 appears in two separate blocks"),
+    ("ragged", "row 2 has 3 fields"),
+    ("binary", "not UTF-8"),
+])
+def test_bad_logs_name_file_column_and_row(tmp_path, case, match):
+    p = tmp_path / f"{case}.csv"
+    good = rows([(1, 4), (2, 4)])
+    if case == "missing":
+        write_csv(p, [r[:-4] + r[-3:] for r in good], header=HEADER.replace(",th3", ""))
+    elif case in ("nan", "inf"):
+        good[2 if case == "nan" else 1][2 if case == "nan" else 9] = case
+        write_csv(p, good)
+    elif case == "text":
+        good[0][1] = "fast"
+        write_csv(p, good)
+    elif case == "short":
+        write_csv(p, rows([(1, 4), (2, 1)]))
+    elif case == "time":
+        p.write_text("t,u,v,r,th1,th2,th3\n0,0,0,0,1,1,1\n1,0,0,0,1,1,1\n0.5,0,0,0,1,1,1\n")
+    elif case == "empty":
+        p.write_text("")
+    elif case == "header_only":
+        p.write_text(HEADER + "\n")
+    elif case == "split_run":
+        write_csv(p, rows([(1, 3), (2, 3), (1, 3)]))
+    elif case == "ragged":
+        p.write_text(HEADER + "\n" + ",".join(["1"] * 10) + "\n1,2,3\n")
+    elif case == "binary":
+        p.write_bytes(b"\xff\xfe\x00run,u\n\x80\x81")
+    before = p.read_bytes()
+    with pytest.raises(LogError, match=match) as info:
+        load_log(p, min_run_samples=2)
+    assert str(p) in str(info.value)
+    assert p.read_bytes() == before  # input never modified
+
+
+def test_hdf5_logs(tmp_path):
+    p = tmp_path / "log.h5"
+    with h5py.File(p, "w") as f:
+        g = f.create_group("log")
+        for name in ["run", "u", "v", "r", "th1", "th2", "th3"]:
+            g[name] = np.r_[np.ones(5), 2 * np.ones(6)] if name == "run" else np.arange(11.0)
+    log = load_log(p)
+    assert log.run_ids == [1, 2] and log.runs[1].nu_dot is None
+    bad = tmp_path / "bad.h5"
+    bad.write_bytes(b"not hdf5 at all")
+    with pytest.raises(LogError, match="not a readable HDF5 log"):
+        load_log(bad)
+    with h5py.File(tmp_path / "ragged.h5", "w") as f:
+        f["u"], f["v"] = np.arange(3.0), np.arange(4.0)
+    with pytest.raises(LogError, match="different lengths"):
+        load_log(tmp_path / "ragged.h5")

@@ -1,0 +1,186 @@
+"""System identification: synthetic recovery, gradients, robustness, CLI outputs."""
+
+import dataclasses
+import json
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from auvjax.contexts import context_table, stack_contexts
+from auvjax.dynamics import planar_feature_weights
+from auvjax.inputs import draw_excitations
+from auvjax.logs import Log, Run
+from auvjax.simulate import simulate
+from auvjax.sysid import (
+    SysIdConfig,
+    embed_planar,
+    fit_equation_error,
+    fit_simulation_error,
+    make_parametrisation,
+    make_windows,
+    shift_commands,
+    sim_loss,
+    _weights_fn,
+)
+from auvjax.vehicle import load_vehicle, to_planar, vehicle_from_dict, vehicle_to_dict
+
+from .conftest import ROOT
+
+FAST = dict(damping="diagonal", linear_damping="diagonal", thruster_terms="quad",
+            fit_directions=False, command_lead=0, progress=False)
+
+
+def synthetic_log(planar, seconds=400.0, runs=3, noise=0.0, seed=0):
+    """Runs simulated by the core simulator at 4 Hz, one excitation per run."""
+    params = stack_contexts(planar, context_table(1, 3))
+    params = jax.tree.map(lambda x: jnp.repeat(x, runs, axis=0), params)
+    exc = draw_excitations(seed, runs, 3, seconds, amplitude=12.0, segment_s=100.0)
+    sim = simulate(params, exc, seconds, 4.0)
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(runs):
+        nu = sim.nu[k] + noise * rng.normal(size=sim.nu[k].shape) * sim.nu[k].std(0)
+        acc = sim.nu_dot[k] + noise * rng.normal(size=sim.nu[k].shape) * sim.nu_dot[k].std(0)
+        out.append(Run(k + 1, sim.t, nu, sim.cmd[k], acc))
+    return Log(tuple(out), "synthetic", 0.25, ("th1", "th2", "th3"))
+
+
+def perturbed(planar, factor):
+    """The planar vehicle with every identifiable entry off by ``factor`` (M00 kept)."""
+    M = np.asarray(planar.M).copy()
+    M[1, 1] *= factor
+    M[2, 2] *= factor
+    t = planar.thrusters
+    A = np.asarray(t.allocation).copy()
+    A[2] *= factor
+    return planar.replace(M=jnp.asarray(M), D=planar.D * factor, D_lin=planar.D_lin / factor,
+                          thrusters=t.replace(k_quad=t.k_quad * factor, allocation=jnp.asarray(A)))
+
+
+def identifiable(planar):
+    return np.r_[np.diag(planar.M)[1:], [planar.D[i, i, i] for i in range(3)], np.diag(planar.D_lin),
+                 planar.thrusters.k_quad, planar.thrusters.allocation[2]]
+
+
+@pytest.fixture(scope="module")
+def truth(planar):
+    return planar
+
+
+def test_equation_error_recovers_parameters_exactly_without_noise(truth):
+    log = synthetic_log(truth, runs=2)
+    param = make_parametrisation(SysIdConfig(**FAST), truth)
+    th0 = param.init(perturbed(truth, 1.3))
+    th, loss = fit_equation_error(log, param, th0, steps=200)
+    got = identifiable(param.vehicle(th))
+    np.testing.assert_allclose(got, identifiable(truth), rtol=1e-4)
+
+
+def test_simulation_error_fit_recovers_parameters_within_5_percent(truth):
+    """The diffrax multiple-shooting fit alone, started 25% off, recovers the truth."""
+    log = synthetic_log(truth, runs=3)
+    cfg = SysIdConfig(**FAST, steps=400, learning_rate=0.03, window_s=20.0, window_stride_s=10.0,
+                      refine_steps=10, patience=100)
+    param = make_parametrisation(cfg, truth)
+    th0 = param.init(perturbed(truth, 1.25))
+    train, val = make_windows(log.select([1, 2]), 20.0, 10.0), make_windows(log.select([3]), 20.0, 10.0)
+    scale = log.concat("nu").std(0)
+    th, hist = fit_simulation_error(train, val, param, th0, cfg, scale)
+    rel = np.abs(identifiable(param.vehicle(th)) / identifiable(truth) - 1)
+    assert rel.max() < 0.05, rel
+    assert hist.val_loss[-1] < 1e-3 * hist.val_loss[0]  # and the trajectories are reproduced
+
+
+def test_noise_degrades_gracefully(truth):
+    """With 5% sensor noise the equation-error fit stays within 25% (reported in the README)."""
+    log = synthetic_log(truth, runs=2, noise=0.05, seed=3)
+    param = make_parametrisation(SysIdConfig(**FAST), truth)
+    th, _ = fit_equation_error(log, param, param.init(perturbed(truth, 1.3)), steps=200)
+    rel = np.abs(identifiable(param.vehicle(th)) / identifiable(truth) - 1)
+    assert rel.max() < 0.25, rel
+
+
+def test_gradient_through_the_solve_matches_finite_differences(truth):
+    log = synthetic_log(truth, runs=1, seconds=60.0)
+    cfg = SysIdConfig(**{**FAST, "damping": "coupled", "linear_damping": "full",
+                         "thruster_terms": "both", "fit_directions": True})
+    param = make_parametrisation(cfg, truth)
+    th = param.init(perturbed(truth, 1.2))
+    win = make_windows(log, 10.0, 10.0)
+    scale = jnp.asarray(log.concat("nu").std(0))
+    f = jax.jit(lambda t: sim_loss(t, _weights_fn(param), win, scale, 1))
+    g = jax.grad(lambda t: sim_loss(t, _weights_fn(param), win, scale, 1))(th)
+    flat, unravel = jax.flatten_util.ravel_pytree(th)
+    gflat = jax.flatten_util.ravel_pytree(g)[0]
+    rng = np.random.default_rng(0)
+    for _ in range(4):
+        d = rng.normal(size=flat.shape)
+        d /= np.linalg.norm(d)
+        eps = 1e-5
+        fd = (f(unravel(flat + eps * d)) - f(unravel(flat - eps * d))) / (2 * eps)
+        assert float(gflat @ d) == pytest.approx(float(fd), rel=1e-5, abs=1e-10)
+
+
+def test_diverging_steps_never_produce_nan_parameters(truth):
+    log = synthetic_log(truth, runs=2, seconds=100.0)
+    cfg = SysIdConfig(**FAST, steps=30, learning_rate=50.0, eval_every=5, refine="none")
+    param = make_parametrisation(cfg, truth)
+    win = make_windows(log, 20.0, 10.0)
+    th, hist = fit_simulation_error(win, win, param, param.init(truth), cfg, log.concat("nu").std(0))
+    assert all(np.isfinite(np.asarray(x)).all() for x in jax.tree.leaves(th))
+    assert np.isfinite(float(sim_loss(th, _weights_fn(param), win, jnp.asarray(log.concat("nu").std(0)), 1)))
+
+
+def test_shift_commands_stays_inside_runs(truth):
+    log = synthetic_log(truth, runs=2, seconds=20.0)
+    shifted = shift_commands(log, 2)
+    assert len(shifted.runs[0]) == len(log.runs[0]) - 2
+    np.testing.assert_array_equal(shifted.runs[1].cmd[0], log.runs[1].cmd[2])
+    np.testing.assert_array_equal(shifted.runs[1].nu[0], log.runs[1].nu[0])
+
+
+def test_identified_vehicle_round_trips_through_yaml(truth, vehicle):
+    v = embed_planar(perturbed(truth, 1.1), vehicle, "fitted")
+    again = vehicle_from_dict(vehicle_to_dict(v))
+    np.testing.assert_allclose(planar_feature_weights(to_planar(again)),
+                               planar_feature_weights(perturbed(truth, 1.1)), rtol=1e-10, atol=1e-12)
+
+
+def test_identify_cli_writes_its_outputs(truth, tmp_path):
+    log = synthetic_log(truth, runs=3, seconds=200.0, noise=0.01)
+    csv = tmp_path / "log.csv"
+    with csv.open("w") as fh:
+        fh.write("run,u,v,r,th1,th2,th3,udot,vdot,rdot\n")
+        for r in log.runs:
+            for k in range(len(r)):
+                fh.write(",".join(str(x) for x in [r.run_id, *r.nu[k], *r.cmd[k], *r.nu_dot[k]]) + "\n")
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "auvjax.identify", f"sysid.data={csv}", "sysid.fit_runs=[1,2]",
+           "sysid.eval_runs=[3]", "sysid.steps=20", "sysid.refine_steps=3", "sysid.eq_steps=30",
+           "sysid.progress=false", f"hydra.run.dir={out}"]
+    r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    report = json.loads((out / "report.json").read_text())
+    for split in ("train", "eval"):
+        assert set(report[split]["nrmse_sim_30s"]) == {"u", "v", "r"}
+        assert set(report[split]["nrmse_accel"]) == {"u", "v", "r"}
+    assert report["eval"]["nrmse_sim_30s"]["u"] < 0.3
+    assert "equation_error" in report and "linear_regression" in report
+    header = (out / "eval_predictions.csv").read_text().splitlines()[0]
+    assert header == "run,window,step,u,v,r,u_sim,v_sim,r_sim"
+    assert (out / "fit.png").stat().st_size > 10_000
+    v = load_vehicle(out / "vehicle.yaml")  # loadable as conf/vehicle/<name>.yaml
+    assert v.name == "dagon"
+    bad = subprocess.run([*cmd[:3], "sysid.data=/nonexistent.csv", f"hydra.run.dir={out}"], cwd=ROOT,
+                         capture_output=True, text=True, timeout=300)
+    assert bad.returncode == 2 and "no such log file" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_config_validation():
+    with pytest.raises(Exception, match="damping"):
+        SysIdConfig(damping="magic").validate()
+    assert dataclasses.asdict(SysIdConfig())["window_s"] == 20.0
