@@ -1,0 +1,211 @@
+"""Context gates: ``fit`` a classifier on windows, ``load`` it back.
+
+    from auvjax.gate import fit, load
+    gate = fit(X_train, y_train, X_val, y_val, model="light_lstm", max_epochs=50)
+    gate.evaluate(X_test, y_test)["accuracy"]
+    gate.save("my_gate"); gate = load("my_gate")
+
+X is a float array (n, l, f) of windows in physical units and y the integer class
+of each window (0..K-1, every class present in train). The temporal models
+(``lstm``, ``light_lstm``) classify whole windows; the per-sample models (``mlp``,
+``svm``, ``rf``, the paper's baselines) classify every sample of the windows, so
+their ``predict`` returns n·l labels and ``evaluate`` scores per sample, as in the
+paper. Inputs are standardised with statistics of the training data, stored with
+the gate.
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+import time
+from dataclasses import asdict, fields
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+import orbax.checkpoint as ocp
+
+from auvjax.errors import GateError
+from auvjax.gate.baselines import fit_baseline
+from auvjax.gate.models import TEMPORAL, build_model, count_params
+from auvjax.gate.train import History, TrainConfig, make_predict, train_network
+from auvjax.windows import Scaler
+
+MODELS = ("lstm", "light_lstm", "mlp", "svm", "rf")
+__all__ = ["MODELS", "Gate", "fit", "load", "TrainConfig"]
+
+
+def _check_inputs(X, y=None, *, num_features=None, num_classes=None, name="X"):
+    X = np.asarray(X)
+    if X.ndim != 3:
+        raise GateError(f"{name} must have shape (windows, length, features), got {X.shape}")
+    if X.shape[0] == 0:
+        raise GateError(f"{name} is empty")
+    if X.dtype.kind not in "fiu":
+        raise GateError(f"{name} must be numeric, got dtype {X.dtype}")
+    if num_features is not None and X.shape[2] != num_features:
+        raise GateError(f"{name} has {X.shape[2]} features, the gate was trained on {num_features}")
+    if not np.isfinite(X).all():
+        w, t, f = np.argwhere(~np.isfinite(X))[0]
+        raise GateError(f"{name} contains NaN or inf (window {w}, step {t}, feature {f})")
+    if y is None:
+        return X.astype(np.float64), None
+    y = np.asarray(y)
+    if y.shape != (X.shape[0],):
+        raise GateError(f"labels must have shape ({X.shape[0]},) for {X.shape[0]} windows, got {y.shape}")
+    if y.dtype.kind not in "iu" and not (y.dtype.kind == "f" and np.all(y == np.round(y))):
+        raise GateError(f"labels must be integers, got dtype {y.dtype}")
+    y = y.astype(np.int64)
+    if y.min() < 0 or (num_classes is not None and y.max() >= num_classes):
+        raise GateError(f"labels out of range: {y.min()}..{y.max()}, the gate has classes 0..{num_classes - 1}"
+                        if num_classes is not None else f"labels must be >= 0, got {y.min()}")
+    return X.astype(np.float64), y
+
+
+class Gate:
+    """A trained context gate (see the module docstring)."""
+
+    def __init__(self, model: str, num_classes: int, scaler: Scaler, estimator: Any, *,
+                 params: Any = None, history: History | None = None, info: dict | None = None,
+                 model_kwargs: dict | None = None, train_time_s: float = 0.0):
+        self.model, self.num_classes, self.scaler = model, num_classes, scaler
+        self.estimator, self.params = estimator, params
+        self.history = history
+        self.info = info or {}
+        self.model_kwargs = model_kwargs or {}
+        self.train_time_s = train_time_s
+        self._predict = make_predict(estimator) if params is not None else None
+
+    @property
+    def temporal(self) -> bool:
+        return self.model in TEMPORAL
+
+    @property
+    def num_params(self) -> int | None:
+        """Trainable parameters of the neural models (None for SVM and RF)."""
+        return count_params(self.params) if self.params is not None else None
+
+    @property
+    def num_features(self) -> int:
+        return int(self.scaler.mean.shape[0])
+
+    def _inputs(self, X) -> np.ndarray:
+        X, _ = _check_inputs(X, num_features=self.num_features)
+        X = self.scaler(X)
+        return X if self.temporal else X.reshape(-1, X.shape[-1])
+
+    def predict_proba(self, X) -> np.ndarray:
+        """Class probabilities: (n, K) per window, or (n·l, K) per sample."""
+        Z = self._inputs(X)
+        if self.params is not None:
+            return np.asarray(jax.nn.softmax(self._predict(self.params, Z), axis=-1))
+        if hasattr(self.estimator, "predict_proba"):
+            return self.estimator.predict_proba(Z)
+        onehot = np.zeros((len(Z), self.num_classes))  # SVC without probability: hard votes
+        onehot[np.arange(len(Z)), self.estimator.predict(Z)] = 1.0
+        return onehot
+
+    def predict(self, X) -> np.ndarray:
+        if self.params is None:
+            return self.estimator.predict(self._inputs(X)).astype(np.int64)
+        return self.predict_proba(X).argmax(-1)
+
+    def evaluate(self, X, y) -> dict[str, Any]:
+        """Accuracy, confusion matrix (rows: true class) and per-class recall."""
+        X, y = _check_inputs(X, y, num_features=self.num_features, num_classes=self.num_classes)
+        pred = self.predict(X)
+        truth = y if self.temporal else np.repeat(y, X.shape[1])
+        cm = np.zeros((self.num_classes, self.num_classes), dtype=np.int64)
+        np.add.at(cm, (truth, pred), 1)
+        support = cm.sum(1)
+        recall = np.where(support > 0, np.diag(cm) / np.maximum(support, 1), np.nan)
+        return {"accuracy": float((pred == truth).mean()), "confusion_matrix": cm.tolist(),
+                "per_class_recall": recall.tolist(), "samples": int(len(truth))}
+
+    def save(self, directory: str | Path) -> Path:
+        d = Path(directory).absolute()
+        d.mkdir(parents=True, exist_ok=True)
+        meta = {"model": self.model, "num_classes": self.num_classes,
+                "scaler": {"mean": self.scaler.mean.tolist(), "std": self.scaler.std.tolist()},
+                "history": self.history.as_dict() if self.history else None, "info": self.info,
+                "model_kwargs": self.model_kwargs, "train_time_s": self.train_time_s,
+                "num_params": self.num_params, "format": "auvjax.gate", "format_version": 1}
+        if self.params is not None:
+            with ocp.StandardCheckpointer() as ckpt:
+                target = d / "params"
+                if target.exists():
+                    import shutil
+
+                    shutil.rmtree(target)
+                ckpt.save(target, self.params)
+        else:
+            (d / "estimator.pkl").write_bytes(pickle.dumps(self.estimator))
+        (d / "gate.json").write_text(json.dumps(meta, indent=1))
+        return d
+
+
+def load(directory: str | Path) -> Gate:
+    """A gate saved by :meth:`Gate.save`."""
+    d = Path(directory).absolute()
+    try:
+        meta = json.loads((d / "gate.json").read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise GateError(f"{d}: not a saved auvjax gate ({exc})") from None
+    if meta.get("format") != "auvjax.gate":
+        raise GateError(f"{d}: not a saved auvjax gate")
+    scaler = Scaler(np.asarray(meta["scaler"]["mean"]), np.asarray(meta["scaler"]["std"]))
+    hist = History(**meta["history"]) if meta.get("history") else None
+    if (d / "params").exists():
+        model = build_model(meta["model"], meta["num_classes"], **meta["model_kwargs"])
+        shape = (1, 2, scaler.mean.shape[0]) if meta["model"] in TEMPORAL else (1, scaler.mean.shape[0])
+        abstract = jax.eval_shape(lambda: model.init(jax.random.key(0), np.zeros(shape, np.float32))["params"])
+        with ocp.StandardCheckpointer() as ckpt:
+            params = ckpt.restore(d / "params", abstract)
+        return Gate(meta["model"], meta["num_classes"], scaler, model, params=params, history=hist,
+                    info=meta["info"], model_kwargs=meta["model_kwargs"], train_time_s=meta["train_time_s"])
+    estimator = pickle.loads((d / "estimator.pkl").read_bytes())
+    return Gate(meta["model"], meta["num_classes"], scaler, estimator, history=hist, info=meta["info"],
+                train_time_s=meta["train_time_s"])
+
+
+def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: str | Path | None = None,
+        **overrides) -> Gate:
+    """Train a gate. Overrides: ``TrainConfig`` fields (neural models), layer sizes
+    (``hidden``, ``dense``, ``dropout``), or ``grid``, ``svm_max_samples`` (baselines)."""
+    if model not in MODELS:
+        raise GateError(f"unknown model {model!r}; valid models: {list(MODELS)}")
+    X_train, y_train = _check_inputs(X_train, y_train, name="X_train")
+    classes = np.unique(y_train)
+    K = int(classes.max()) + 1
+    missing = sorted(set(range(K)) - set(classes.tolist()))
+    if missing:
+        raise GateError(f"classes {missing} are missing from the training labels (classes must be 0..K-1)")
+    X_val, y_val = _check_inputs(X_val, y_val, num_features=X_train.shape[2], num_classes=K, name="X_val")
+    scaler = Scaler.fit(X_train)
+    Ztr, Zva = scaler(X_train), scaler(X_val)
+    t0 = time.perf_counter()
+    if model in ("svm", "rf"):
+        kw = {k: overrides.pop(k) for k in ("grid", "svm_max_samples", "seed", "n_jobs") if k in overrides}
+        if overrides:
+            raise GateError(f"unknown options for {model}: {sorted(overrides)}")
+        f = X_train.shape[2]
+        est, info = fit_baseline(model, Ztr.reshape(-1, f), np.repeat(y_train, X_train.shape[1]),
+                                 Zva.reshape(-1, f), np.repeat(y_val, X_val.shape[1]), **kw)
+        return Gate(model, K, scaler, est, info=info, train_time_s=time.perf_counter() - t0)
+    train_keys = {f.name for f in fields(TrainConfig)}
+    tcfg = TrainConfig(**{k: overrides.pop(k) for k in list(overrides) if k in train_keys})
+    arch = {k: overrides.pop(k) for k in ("hidden", "dense", "dropout") if k in overrides}
+    if overrides:
+        raise GateError(f"unknown options {sorted(overrides)}; training options: {sorted(train_keys)}")
+    net = build_model(model, K, **arch)
+    if model not in TEMPORAL:  # per-sample model: every sample of every window
+        f = X_train.shape[2]
+        Ztr, ytr = Ztr.reshape(-1, f), np.repeat(y_train, X_train.shape[1])
+        Zva, yva = Zva.reshape(-1, f), np.repeat(y_val, X_val.shape[1])
+    else:
+        ytr, yva = y_train, y_val
+    params, hist = train_network(net, Ztr, ytr, Zva, yva, tcfg, workdir=workdir, desc=f"training {model}")
+    return Gate(model, K, scaler, net, params=params, history=hist, info={"train": asdict(tcfg)},
+                model_kwargs=arch, train_time_s=time.perf_counter() - t0)

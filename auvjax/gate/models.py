@@ -1,0 +1,77 @@
+"""Flax models of the context gate (the paper's architectures).
+
+| model      | layers                                                        | params (9 f, 3 classes) |
+|------------|---------------------------------------------------------------|-------------------------|
+| lstm       | LSTM(128) → LSTM(256) → Dense(512)+drop 0.5 → Dense(128)+drop 0.5 → softmax | 662,531 |
+| light_lstm | LSTM(16) → LSTM(32) → Dense(256)+drop 0.5 → softmax           | 17,155                  |
+| mlp        | Dense 256 → 512 → 128 (ReLU, drop 0.5) → softmax (per sample) | 201,098 (10 classes)    |
+
+LSTM cells have one bias per gate (Keras-style counts, as the paper's), and the
+recurrent stack's last hidden state feeds the dense head. Models return logits;
+softmax is applied in the loss and in ``predict_proba``. Everything runs in float32.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+
+
+class LSTMClassifier(nn.Module):
+    """Stacked LSTMs, then a dense head with dropout. Input (batch, time, features)."""
+
+    num_classes: int
+    hidden: Sequence[int] = (128, 256)
+    dense: Sequence[int] = (512, 128)
+    dropout: float = 0.5
+
+    @nn.compact
+    def __call__(self, x: jax.Array, *, train: bool = False) -> jax.Array:
+        h = x.astype(jnp.float32)
+        for i, size in enumerate(self.hidden):
+            rnn = nn.RNN(nn.OptimizedLSTMCell(size, param_dtype=jnp.float32), name=f"lstm_{i}")
+            h = rnn(h)
+        h = h[:, -1]  # last hidden state of the top LSTM
+        for i, size in enumerate(self.dense):
+            h = nn.relu(nn.Dense(size, name=f"dense_{i}")(h))
+            h = nn.Dropout(self.dropout, deterministic=not train)(h)
+        return nn.Dense(self.num_classes, name="logits")(h)
+
+
+class MLPClassifier(nn.Module):
+    """Per-sample MLP. Input (batch, features)."""
+
+    num_classes: int
+    dense: Sequence[int] = (256, 512, 128)
+    dropout: float = 0.5
+
+    @nn.compact
+    def __call__(self, x: jax.Array, *, train: bool = False) -> jax.Array:
+        h = x.astype(jnp.float32)
+        for i, size in enumerate(self.dense):
+            h = nn.relu(nn.Dense(size, name=f"dense_{i}")(h))
+            h = nn.Dropout(self.dropout, deterministic=not train)(h)
+        return nn.Dense(self.num_classes, name="logits")(h)
+
+
+ARCHITECTURES = {
+    "lstm": dict(cls=LSTMClassifier, hidden=(128, 256), dense=(512, 128)),
+    "light_lstm": dict(cls=LSTMClassifier, hidden=(16, 32), dense=(256,)),
+    "mlp": dict(cls=MLPClassifier, dense=(256, 512, 128)),
+}
+TEMPORAL = {"lstm", "light_lstm"}
+
+
+def build_model(name: str, num_classes: int, **overrides) -> nn.Module:
+    """A fresh model by name (see ``ARCHITECTURES``); overrides change layer sizes or dropout."""
+    spec = dict(ARCHITECTURES[name])
+    cls = spec.pop("cls")
+    spec.update(overrides)
+    return cls(num_classes=num_classes, **spec)
+
+
+def count_params(params) -> int:
+    return int(sum(x.size for x in jax.tree.leaves(params)))

@@ -1,0 +1,206 @@
+"""The optax training loop of the neural gates, with orbax checkpoints.
+
+* Adam with ``learning_rate`` and ``batch_size``.
+* Reduce-on-plateau of the **validation** loss: ``optax.contrib.reduce_on_plateau``
+  is stepped once per epoch with the validation loss; its scale multiplies the
+  learning rate (×0.9 after 10 epochs without improvement by default).
+* Early stopping after ``patience`` epochs whose validation loss did not improve by
+  at least ``min_delta`` (1e-4); the best weights are kept.
+* Per-epoch history (train/val loss and accuracy, learning rate, epoch seconds).
+* An orbax checkpoint every epoch in ``workdir``; a new call with the same
+  ``workdir`` resumes from the last one. Shuffling and dropout keys derive from
+  (seed, epoch), so a resumed run reproduces an uninterrupted one exactly on CPU.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import orbax.checkpoint as ocp
+from tqdm.auto import tqdm
+
+from auvjax.errors import ConfigError
+
+
+@dataclass
+class TrainConfig:
+    """Training settings (the ``train`` config group)."""
+
+    max_epochs: int = 200
+    batch_size: int = 64
+    learning_rate: float = 1e-3
+    patience: int = 20  # early stopping, epochs
+    min_delta: float = 1e-4  # smallest validation-loss improvement that counts
+    lr_patience: int = 10  # reduce-on-plateau, epochs
+    lr_factor: float = 0.9
+    seed: int = 0
+    resume: bool = True  # continue from a checkpoint in workdir if there is one
+    progress: bool = True
+    eval_batch_size: int = 1024
+
+    def validate(self) -> TrainConfig:
+        for key in ("max_epochs", "batch_size", "patience", "lr_patience", "eval_batch_size"):
+            if getattr(self, key) < 1:
+                raise ConfigError(f"train.{key} must be >= 1, got {getattr(self, key)}")
+        if not self.learning_rate > 0:
+            raise ConfigError(f"train.learning_rate must be positive, got {self.learning_rate}")
+        if not 0 < self.lr_factor <= 1:
+            raise ConfigError(f"train.lr_factor must be in (0, 1], got {self.lr_factor}")
+        return self
+
+
+@dataclass
+class History:
+    epoch: list[int] = field(default_factory=list)
+    train_loss: list[float] = field(default_factory=list)
+    train_acc: list[float] = field(default_factory=list)
+    val_loss: list[float] = field(default_factory=list)
+    val_acc: list[float] = field(default_factory=list)
+    lr: list[float] = field(default_factory=list)
+    epoch_s: list[float] = field(default_factory=list)
+    best_epoch: int = 0
+    stopped: str = ""
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def _cross_entropy(logits, y):
+    return optax.softmax_cross_entropy_with_integer_labels(logits, y).mean()
+
+
+def make_predict(model: nn.Module, batch_size: int = 1024):
+    """A function (params, X) -> logits, evaluated in fixed-size jitted batches."""
+    apply = jax.jit(lambda p, x: model.apply({"params": p}, x, train=False))
+
+    def predict(params, X: np.ndarray) -> np.ndarray:
+        out = []
+        for s in range(0, len(X), batch_size):
+            xb = X[s:s + batch_size]
+            n = len(xb)
+            if n < batch_size and len(X) > batch_size:  # pad: one compiled shape
+                xb = np.concatenate([xb, np.repeat(xb[-1:], batch_size - n, 0)])
+            out.append(np.asarray(apply(params, jnp.asarray(xb, jnp.float32)))[:n])
+        return np.concatenate(out) if out else np.empty((0, model.num_classes))
+
+    return predict
+
+
+def _metrics(predict, params, X, y) -> tuple[float, float]:
+    logits = predict(params, X)
+    loss = float(_cross_entropy(jnp.asarray(logits), jnp.asarray(y)))
+    return loss, float((logits.argmax(-1) == y).mean())
+
+
+def _write_json(path: Path, obj) -> None:
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(obj, indent=1))
+    os.replace(tmp, path)
+
+
+def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_val: np.ndarray,
+                  y_val: np.ndarray, cfg: TrainConfig, workdir: str | Path | None = None,
+                  desc: str = "training") -> tuple[Any, History]:
+    """Train ``model`` on standardised inputs; returns the best parameters and the history."""
+    cfg.validate()
+    X_train = np.asarray(X_train, np.float32)
+    X_val = np.asarray(X_val, np.float32)
+    key = jax.random.key(cfg.seed)
+    init_key, key = jax.random.split(key)
+    params = model.init(init_key, jnp.asarray(X_train[:1]))["params"]
+    tx = optax.inject_hyperparams(optax.adam)(learning_rate=cfg.learning_rate)
+    plateau = optax.contrib.reduce_on_plateau(factor=cfg.lr_factor, patience=cfg.lr_patience,
+                                              rtol=0.0, atol=cfg.min_delta, accumulation_size=1)
+    state = {"params": params, "opt_state": tx.init(params), "plateau": plateau.init(params),
+             "best_params": params, "epoch": jnp.asarray(0), "best_val": jnp.asarray(np.inf),
+             "since_best": jnp.asarray(0)}
+    hist = History()
+
+    mgr = None
+    if workdir is not None:
+        workdir = Path(workdir).absolute()
+        workdir.mkdir(parents=True, exist_ok=True)
+        mgr = ocp.CheckpointManager(workdir / "checkpoints",
+                                    options=ocp.CheckpointManagerOptions(max_to_keep=2, create=True))
+        last = mgr.latest_step()
+        if last is not None and cfg.resume:
+            state = mgr.restore(last, args=ocp.args.StandardRestore(state))
+            hist_path = workdir / "history.json"
+            if hist_path.exists():
+                hist = History(**json.loads(hist_path.read_text()))
+                n = int(state["epoch"])
+                for k in ("epoch", "train_loss", "train_acc", "val_loss", "val_acc", "lr", "epoch_s"):
+                    setattr(hist, k, getattr(hist, k)[:n])  # history matches the checkpoint
+
+    @jax.jit
+    def train_step(params, opt_state, xb, yb, rng):
+        def loss_fn(p):
+            logits = model.apply({"params": p}, xb, train=True, rngs={"dropout": rng})
+            return _cross_entropy(logits, yb), logits
+
+        (loss, logits), grads = jax.value_and_grad(loss_fn, has_aux=True)(params)
+        updates, opt_state = tx.update(grads, opt_state, params)
+        return optax.apply_updates(params, updates), opt_state, loss, (logits.argmax(-1) == yb).mean()
+
+    predict = make_predict(model, cfg.eval_batch_size)
+    n = len(X_train)
+    bs = min(cfg.batch_size, n)
+    steps = max(1, n // bs)  # full batches only: one compiled shape
+    start = int(state["epoch"])
+    bar = tqdm(range(start, cfg.max_epochs), desc=desc, disable=not cfg.progress, leave=False,
+               initial=start, total=cfg.max_epochs)
+    params, opt_state = state["params"], state["opt_state"]
+    for epoch in bar:
+        if int(state["since_best"]) >= cfg.patience:
+            hist.stopped = f"early stopping: no val improvement for {cfg.patience} epochs"
+            break
+        t0 = time.perf_counter()
+        order = np.random.default_rng([cfg.seed, epoch]).permutation(n)
+        ekey = jax.random.fold_in(key, epoch)
+        losses, accs = [], []
+        for s in range(steps):
+            idx = order[s * bs:(s + 1) * bs]
+            params, opt_state, loss, acc = train_step(params, opt_state, jnp.asarray(X_train[idx]),
+                                                      jnp.asarray(y_train[idx]), jax.random.fold_in(ekey, s))
+            losses.append(loss), accs.append(acc)
+        train_loss, train_acc = float(np.mean(losses)), float(np.mean(accs))
+        val_loss, val_acc = _metrics(predict, params, X_val, y_val)
+        # reduce-on-plateau of the validation loss: one optax plateau step per epoch
+        _, pstate = plateau.update(updates=params, state=state["plateau"], value=val_loss)
+        lr = float(opt_state.hyperparams["learning_rate"])
+        opt_state.hyperparams["learning_rate"] = jnp.asarray(cfg.learning_rate * pstate.scale)
+        improved = val_loss < float(state["best_val"]) - cfg.min_delta
+        state = {"params": params, "opt_state": opt_state, "plateau": pstate,
+                 "best_params": params if improved else state["best_params"],
+                 "epoch": jnp.asarray(epoch + 1),
+                 "best_val": jnp.asarray(val_loss) if improved else state["best_val"],
+                 "since_best": jnp.asarray(0 if improved else int(state["since_best"]) + 1)}
+        if improved:
+            hist.best_epoch = epoch + 1
+        for k, v in (("epoch", epoch + 1), ("train_loss", train_loss), ("train_acc", train_acc),
+                     ("val_loss", val_loss), ("val_acc", val_acc), ("lr", lr),
+                     ("epoch_s", time.perf_counter() - t0)):
+            getattr(hist, k).append(v)
+        bar.set_postfix(loss=f"{train_loss:.3f}", val_acc=f"{val_acc:.3f}", lr=f"{lr:.2e}")
+        if mgr is not None:
+            mgr.save(epoch + 1, args=ocp.args.StandardSave(state))
+            mgr.wait_until_finished()
+            _write_json(workdir / "history.json", hist.as_dict())
+    else:
+        if not hist.stopped:
+            hist.stopped = f"max_epochs ({cfg.max_epochs})"
+    bar.close()
+    if mgr is not None:
+        _write_json(workdir / "history.json", hist.as_dict())
+        mgr.close()
+    return state["best_params"], hist

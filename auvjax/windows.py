@@ -1,0 +1,102 @@
+"""Splits, windows, sensor noise and scaling for the context gates.
+
+Protocol (the paper's, made explicit):
+
+* **Class subsets**: the first K contexts (D3 = classes 0-2, D6 = 0-5, D10 = 0-9, ...).
+* **Split** 60/20/20, consecutive per class: each context's time series is cut into
+  contiguous train, validation and test blocks; no shuffling before the split and no
+  window straddles two blocks.
+* **Windows** of ``series_length`` samples with ``stride`` (default: the length, so
+  N = n × l) for the temporal models; the non-temporal models get the same samples
+  flattened to (N, f).
+* **Noise**: optional Gaussian sensor noise, per-feature standard deviation in
+  physical units, applied to all splits with its own seed.
+* **Scaling**: standardisation fitted on the training windows only (:class:`Scaler`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from auvjax.dataset import Dataset
+from auvjax.errors import ConfigError
+
+SPLITS = ("train", "val", "test")
+
+
+@dataclass(frozen=True)
+class Split:
+    """Windows of one split: X (n, l, f) in physical units and integer labels y (n,)."""
+
+    X: np.ndarray
+    y: np.ndarray
+
+
+@dataclass(frozen=True)
+class Scaler:
+    """Per-feature standardisation (x - mean) / std."""
+
+    mean: np.ndarray
+    std: np.ndarray
+
+    @classmethod
+    def fit(cls, X: np.ndarray) -> Scaler:
+        flat = X.reshape(-1, X.shape[-1])
+        std = flat.std(axis=0)
+        return cls(flat.mean(axis=0), np.where(std > 0, std, 1.0))
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        return (X - self.mean) / self.std
+
+
+def add_noise(x: np.ndarray, std: float | Sequence[float], seed: int) -> np.ndarray:
+    """x + N(0, std²) per feature (std in the features' physical units)."""
+    std = np.broadcast_to(np.asarray(std, float), (x.shape[-1],))
+    if np.any(std < 0):
+        raise ConfigError(f"noise std must be >= 0, got {std}")
+    if not np.any(std > 0):
+        return x
+    return x + np.random.default_rng(seed).normal(size=x.shape) * std
+
+
+def _windows(series: np.ndarray, length: int, stride: int) -> np.ndarray:
+    T = series.shape[0]
+    starts = np.arange(0, T - length + 1, stride)
+    return np.stack([series[s:s + length] for s in starts]) if len(starts) else np.empty((0, length, series.shape[1]))
+
+
+def make_splits(
+    ds: Dataset,
+    num_classes: int | None = None,
+    features: Sequence[str] = ("udot", "vdot", "rdot", "u", "v", "r", "th1", "th2", "th3"),
+    series_length: int = 100,
+    stride: int | None = None,
+    fractions: tuple[float, float, float] = (0.6, 0.2, 0.2),
+    noise_std: float | Sequence[float] = 0.0,
+    noise_seed: int = 1,
+) -> dict[str, Split]:
+    """Train/val/test windows of the first ``num_classes`` contexts of ``ds``."""
+    K = ds.num_contexts if num_classes is None else int(num_classes)
+    if not 1 <= K <= ds.num_contexts:
+        raise ConfigError(f"num_classes = {K}, but the dataset has {ds.num_contexts} contexts")
+    stride = series_length if stride is None else int(stride)
+    if series_length < 1 or stride < 1:
+        raise ConfigError("series_length and stride must be >= 1")
+    T = ds.states.shape[1]
+    bounds = np.floor(np.cumsum((0.0,) + tuple(fractions)) * T).astype(int)
+    shortest = int(np.diff(bounds).min())
+    if series_length > shortest:
+        raise ConfigError(f"series_length = {series_length} is longer than the shortest split "
+                          f"({shortest} samples of {T}): use a shorter window or a longer dataset")
+    X = ds.features(list(features))[:K]
+    X = add_noise(X, noise_std, noise_seed)
+    labels = ds.labels[:K]
+    out = {}
+    for i, name in enumerate(SPLITS):
+        parts = [_windows(X[c, bounds[i]:bounds[i + 1]], series_length, stride) for c in range(K)]
+        out[name] = Split(np.concatenate(parts), np.concatenate(
+            [np.full(len(p), labels[c], dtype=np.int64) for c, p in enumerate(parts)]))
+    return out

@@ -1,0 +1,12 @@
+# Gate training (schema: auvjax.gate.train.TrainConfig).
+max_epochs: 200
+batch_size: 64
+learning_rate: 1.0e-3
+patience: 20          # early stopping: epochs without a val-loss improvement of min_delta
+min_delta: 1.0e-4
+lr_patience: 10       # reduce on plateau of the val loss ...
+lr_factor: 0.9        # ... by this factor
+seed: 0
+resume: true          # continue from the orbax checkpoint in the output dir, if any
+progress: true
+eval_batch_size: 1024

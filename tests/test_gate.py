@@ -1,0 +1,174 @@
+"""Context gates: windows protocol, models, training loop, baselines and the fit/load API."""
+
+import json
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from auvjax.config import DataConfig
+from auvjax.errors import ConfigError, GateError
+from auvjax.gate import fit, load
+from auvjax.gate.models import build_model, count_params
+from auvjax.generate import build_dataset
+from auvjax.windows import add_noise, make_splits
+
+from .conftest import ROOT
+
+
+@pytest.mark.parametrize("name,classes,shape,expected", [
+    ("lstm", 3, (1, 10, 9), 662_531), ("light_lstm", 3, (1, 10, 9), 17_155), ("mlp", 10, (1, 9), 201_098)])
+def test_parameter_counts_match_the_paper(name, classes, shape, expected):
+    import jax
+
+    model = build_model(name, classes)
+    params = model.init(jax.random.key(0), np.zeros(shape, np.float32))["params"]
+    assert count_params(params) == expected
+
+
+@pytest.fixture(scope="module")
+def small_ds(vehicle):
+    return build_dataset(DataConfig(num_contexts=3, duration_s=1500.0), vehicle, progress=False)
+
+
+def test_splits_are_consecutive_per_class_and_never_straddle(small_ds):
+    s = make_splits(small_ds, 3, series_length=50)
+    assert s["train"].X.shape == (3 * 18, 50, 9)  # 900 train samples per class / 50
+    assert s["val"].X.shape == (3 * 6, 50, 9) and s["test"].X.shape == (3 * 6, 50, 9)
+    # the first train window of class 1 starts at t = 0 and the first val window at 60%
+    u = small_ds.column("u")
+    np.testing.assert_array_equal(s["train"].X[18, :, 3], u[1, :50])
+    np.testing.assert_array_equal(s["val"].X[6, :, 3], u[1, 900:950])
+    np.testing.assert_array_equal(s["test"].y, np.repeat([0, 1, 2], 6))
+    strided = make_splits(small_ds, 3, series_length=50, stride=25)
+    assert strided["train"].X.shape[0] == 3 * 35
+    with pytest.raises(ConfigError, match="longer than the shortest split"):
+        make_splits(small_ds, 3, series_length=400)
+
+
+def test_noise_is_per_feature_in_physical_units_and_seeded(small_ds):
+    x = np.zeros((2, 1000, 3))
+    n = add_noise(x, [0.1, 0.0, 2.0], seed=5)
+    np.testing.assert_allclose(n.std(axis=(0, 1)), [0.1, 0.0, 2.0], rtol=0.1)
+    np.testing.assert_array_equal(n, add_noise(x, [0.1, 0.0, 2.0], seed=5))
+    a = make_splits(small_ds, 3, series_length=50, noise_std=0.01, noise_seed=3)
+    b = make_splits(small_ds, 3, series_length=50)
+    assert not np.array_equal(a["test"].X, b["test"].X)
+
+
+def toy(n_per_class=40, length=20, classes=3, seed=0):
+    """Windows whose class sets the frequency of a sinusoid (feature 0) and a noisy level (feature 1)."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(length)
+    X, y = [], []
+    for c in range(classes):
+        for _ in range(n_per_class):
+            phase = rng.uniform(0, 2 * np.pi)
+            w = np.stack([np.sin(0.3 * (c + 1) * t + phase), c + rng.normal(size=length) * 0.3], -1)
+            X.append(w), y.append(c)
+    return np.asarray(X), np.asarray(y)
+
+
+@pytest.mark.parametrize("model", ["light_lstm", "mlp", "rf", "svm"])
+def test_fit_predict_evaluate_save_load(model, tmp_path):
+    X, y = toy()
+    Xv, yv = toy(seed=1)
+    kw = dict(max_epochs=30, batch_size=16, learning_rate=3e-3, progress=False) if model in ("light_lstm", "mlp") else {}
+    if model == "svm":
+        kw = dict(grid={"C": [10.0], "gamma": ["scale"]})
+    gate = fit(X, y, Xv, yv, model=model, **kw)
+    res = gate.evaluate(Xv, yv)
+    assert res["accuracy"] > 0.8, res
+    assert np.asarray(res["confusion_matrix"]).shape == (3, 3) and len(res["per_class_recall"]) == 3
+    p = gate.predict_proba(Xv)
+    assert p.shape == ((len(Xv), 3) if model == "light_lstm" else (len(Xv) * 20, 3))
+    np.testing.assert_allclose(p.sum(-1), 1.0, rtol=1e-5)
+    if model in ("light_lstm", "mlp"):
+        assert gate.num_params > 0 and len(gate.history.val_acc) >= 1
+    again = load(gate.save(tmp_path / model))
+    np.testing.assert_array_equal(again.predict(Xv), gate.predict(Xv))
+
+
+def test_bad_inputs_give_clear_errors():
+    X, y = toy(n_per_class=5)
+    with pytest.raises(GateError, match="shape \\(windows, length, features\\)"):
+        fit(X[:, :, 0], y, X, y)
+    with pytest.raises(GateError, match="labels must have shape"):
+        fit(X, y[:-1], X, y)
+    bad = X.copy()
+    bad[3, 4, 1] = np.nan
+    with pytest.raises(GateError, match="NaN or inf \\(window 3, step 4, feature 1\\)"):
+        fit(bad, y, X, y)
+    with pytest.raises(GateError, match="classes \\[1\\] are missing"):
+        fit(X[y != 1], y[y != 1], X, y)
+    with pytest.raises(GateError, match="labels out of range"):
+        fit(X, y, X, y + 1)
+    with pytest.raises(GateError, match="unknown model"):
+        fit(X, y, X, y, model="transformer")
+    with pytest.raises(GateError, match="unknown options"):
+        fit(X, y, X, y, model="light_lstm", max_epoch=3)
+    gate = fit(X, y, X, y, model="rf", grid={"n_estimators": [5], "max_depth": [3]})
+    with pytest.raises(GateError, match="features"):
+        gate.predict(X[:, :, :1])
+
+
+def test_training_is_deterministic_and_keeps_best_weights():
+    X, y = toy(n_per_class=20)
+    Xv, yv = toy(n_per_class=10, seed=1)
+    kw = dict(model="light_lstm", max_epochs=8, batch_size=16, progress=False, seed=3)
+    a, b = fit(X, y, Xv, yv, **kw), fit(X, y, Xv, yv, **kw)
+    assert a.history.val_loss == b.history.val_loss
+    np.testing.assert_array_equal(a.predict_proba(Xv), b.predict_proba(Xv))
+    best = int(np.argmin(a.history.val_loss))
+    assert a.history.best_epoch == best + 1
+    h = a.history
+    assert set(h.as_dict()) >= {"train_loss", "train_acc", "val_loss", "val_acc", "lr", "epoch_s"}
+
+
+def test_lr_is_reduced_on_plateau_and_training_stops_early():
+    X, y = toy(n_per_class=10)
+    rng = np.random.default_rng(0)
+    y_random = rng.integers(0, 3, len(y))  # nothing to learn: validation stalls
+    gate = fit(X, y_random, X, rng.integers(0, 3, len(y)), model="mlp", max_epochs=200, batch_size=32,
+               patience=6, lr_patience=2, lr_factor=0.5, progress=False)
+    h = gate.history
+    assert len(h.epoch) < 200 and "early stopping" in h.stopped
+    assert min(h.lr) < h.lr[0]  # reduced at least once
+
+
+def test_resume_after_kill_matches_uninterrupted_run(tmp_path):
+    """A training process killed with SIGKILL mid-run resumes from its orbax checkpoint."""
+    script = textwrap.dedent(f"""
+        import sys, numpy as np
+        sys.path.insert(0, {str(ROOT)!r})
+        from tests.test_gate import toy
+        from auvjax.gate import fit
+        X, y = toy(n_per_class=30); Xv, yv = toy(n_per_class=10, seed=1)
+        gate = fit(X, y, Xv, yv, model="light_lstm", max_epochs=12, batch_size=8, progress=False,
+                   patience=100, workdir=sys.argv[1], seed=7)
+        np.save(sys.argv[2], gate.predict_proba(Xv))
+        """)
+    path = tmp_path / "train.py"
+    path.write_text(script)
+    killed_dir, clean_dir = tmp_path / "killed", tmp_path / "clean"
+    proc = subprocess.Popen([sys.executable, str(path), str(killed_dir), str(tmp_path / "k.npy")], cwd=ROOT)
+    import time
+
+    deadline = time.time() + 240
+    while time.time() < deadline:  # kill once a few epochs are checkpointed
+        hist = killed_dir / "history.json"
+        if hist.exists() and len(json.loads(hist.read_text())["epoch"]) >= 3:
+            break
+        time.sleep(0.2)
+    proc.kill()
+    proc.wait()
+    assert not (tmp_path / "k.npy").exists()
+    done_before = len(json.loads((killed_dir / "history.json").read_text())["epoch"])
+    assert 3 <= done_before < 12
+    subprocess.run([sys.executable, str(path), str(killed_dir), str(tmp_path / "k.npy")], cwd=ROOT, check=True)
+    subprocess.run([sys.executable, str(path), str(clean_dir), str(tmp_path / "c.npy")], cwd=ROOT, check=True)
+    np.testing.assert_array_equal(np.load(tmp_path / "k.npy"), np.load(tmp_path / "c.npy"))
+    assert json.loads((killed_dir / "history.json").read_text())["val_loss"] == \
+        json.loads((clean_dir / "history.json").read_text())["val_loss"]
