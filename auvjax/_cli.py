@@ -12,6 +12,7 @@ from auvjax.errors import AuvjaxError
 log = logging.getLogger("auvjax")
 # JAX logs its backend probing (TPU, CUDA) at INFO; under Hydra that reads as an error
 logging.getLogger("jax._src.xla_bridge").setLevel(logging.WARNING)
+logging.getLogger("absl").setLevel(logging.WARNING)  # orbax logs every save at INFO
 
 
 def clean_errors(fn):

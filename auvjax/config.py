@@ -46,6 +46,9 @@ class DataConfig:
     stride: int | None = None  # None: stride = series_length
     noise_std: Any = 0.0  # one std for every feature, or one per feature (physical units)
     noise_seed: int = 1
+    # per-feature std of the "noise" condition (noise=both), physical units of `features`
+    noise_condition_std: list[float] = field(
+        default_factory=lambda: [0.01, 0.01, 0.02, 0.01, 0.01, 0.02, 0.2, 0.2, 0.2])
     features: list[str] = field(default_factory=lambda: list(DEFAULT_FEATURES))
 
     def validate(self) -> DataConfig:

@@ -3,9 +3,13 @@
 defaults:
   - data: default
   - sysid: default
+  - train: default
+  - model: [lstm, light_lstm, mlp, svm, rf]
   - vehicle: dagon
   - hydra: default
   - _self_
   - experiment: null
 
 experiment_name: custom
+num_classes: null   # classes used by the gates (D3, D6, ...); null: all contexts
+noise: null         # both: run the clean and the noisy condition (data.noise_condition_std)

@@ -20,4 +20,5 @@ series_length: 100      # window length l (samples)
 stride: null            # null: stride = series_length (N = n x l, as in the paper)
 noise_std: 0.0          # Gaussian sensor noise std (one value or one per feature)
 noise_seed: 1
+noise_condition_std: [0.01, 0.01, 0.02, 0.01, 0.01, 0.02, 0.2, 0.2, 0.2]   # noise=both: udot vdot rdot u v r th1-3
 features: [udot, vdot, rdot, u, v, r, th1, th2, th3]

@@ -1,5 +1,8 @@
 # @package _global_
-# hundred_classes: 100 contexts x 40000 s at 1 Hz, windows of 100 samples.
+# hundred_classes: D100, 100 contexts x 40,000 s, windows of 100 samples; the two LSTMs
+# (the paper's Table IV).
+defaults:
+  - override /model: [lstm, light_lstm]
 experiment_name: hundred_classes
 data:
   num_contexts: 100

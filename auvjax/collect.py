@@ -1,0 +1,142 @@
+"""Collect a sweep: ``python -m auvjax.collect SWEEP_DIR [--out DIR]``.
+
+Reads every ``results.json`` below SWEEP_DIR (the jobs of a Hydra multirun such as
+``python -m auvjax.run -m experiment=ten_classes data.series_length=10,20,40 model=lstm,light_lstm``)
+and writes, as Markdown, CSV and PNG:
+
+* ``fig4_val_acc_vs_series_length.png`` — validation accuracy against series length,
+  one line per class count, one panel per model (the paper's Fig. 4);
+* ``table2`` — the best validation accuracy of each (classes, model) with its training
+  accuracy and series length (Table II);
+* ``table3`` — test accuracy without and with noise, at each condition's best
+  validation series length (Table III);
+* ``table4`` — 100 classes: test accuracy and training time (Table IV).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+# the paper's D10 numbers quoted in issue 4 (test accuracy without / with noise)
+PAPER_D10_TEST = {("lstm", False): 0.949, ("light_lstm", False): 0.958,
+                  ("lstm", True): 0.939, ("light_lstm", True): 0.936}
+
+
+def load_rows(sweep: Path) -> list[dict[str, Any]]:
+    rows = []
+    for path in sorted(sweep.rglob("results.json")):
+        res = json.loads(path.read_text())
+        if "conditions" in res:  # noise=both: the per-condition files are read on their own
+            continue
+        noise = res.get("noise_std")
+        noisy = bool(any(float(x) > 0 for x in noise)) if isinstance(noise, list) else float(noise or 0) > 0
+        for model, r in res.get("models", {}).items():
+            rows.append({"job": str(path.parent.relative_to(sweep)), "experiment": res["experiment"],
+                         "num_classes": res["num_classes"], "series_length": res["series_length"],
+                         "noisy": noisy, "model": model, **{k: r.get(k) for k in
+                         ("train_acc", "val_acc", "test_acc", "epochs", "train_time_s", "num_params")}})
+    return rows
+
+
+def _write(out: Path, name: str, header: list[str], table: list[list[Any]], title: str) -> None:
+    with (out / f"{name}.csv").open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        w.writerows(table)
+    fmt = lambda v: f"{v:.3f}" if isinstance(v, float) else ("-" if v is None else str(v))  # noqa: E731
+    md = [f"## {title}", "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    md += ["| " + " | ".join(fmt(v) for v in row) + " |" for row in table]
+    (out / f"{name}.md").write_text("\n".join(md) + "\n")
+
+
+def best_by(rows, keys):
+    best: dict[tuple, dict] = {}
+    for r in rows:
+        k = tuple(r[x] for x in keys)
+        if r["val_acc"] is not None and (k not in best or r["val_acc"] > best[k]["val_acc"]):
+            best[k] = r
+    return best
+
+
+def collect(sweep: Path, out: Path) -> dict[str, Path]:
+    rows = load_rows(sweep)
+    if not rows:
+        raise SystemExit(f"auvjax.collect: no results.json below {sweep}")
+    out.mkdir(parents=True, exist_ok=True)
+    written = {}
+
+    clean = [r for r in rows if not r["noisy"]]
+    t2 = best_by(clean or rows, ("num_classes", "model"))
+    _write(out, "table2", ["classes", "model", "series length", "best val acc", "train acc"],
+           [[k[0], k[1], r["series_length"], r["val_acc"], r["train_acc"]] for k, r in sorted(t2.items())],
+           "Table II: best validation accuracy (and its training accuracy)")
+    written["table2"] = out / "table2.md"
+
+    best_cond = best_by(rows, ("num_classes", "model", "noisy"))
+    t3 = []
+    for k in sorted({(c, m) for c, m, _ in best_cond}):
+        a, b = best_cond.get(k + (False,)), best_cond.get(k + (True,))
+        paper = (PAPER_D10_TEST.get((k[1], False)), PAPER_D10_TEST.get((k[1], True))) if k[0] == 10 else (None, None)
+        t3.append([k[0], k[1], a and a["test_acc"], b and b["test_acc"], paper[0], paper[1]])
+    _write(out, "table3", ["classes", "model", "test acc (no noise)", "test acc (noise)",
+                           "paper (no noise)", "paper (noise)"], t3,
+           "Table III: test accuracy without and with noise (best validation series length)")
+    written["table3"] = out / "table3.md"
+
+    t4 = [[r["model"], r["series_length"], r["noisy"], r["test_acc"], r["train_time_s"], r["epochs"]]
+          for r in best_cond.values() if r["num_classes"] == 100]
+    _write(out, "table4", ["model", "series length", "noise", "test acc", "train time (s)", "epochs"], t4,
+           "Table IV: 100 classes, test accuracy and training time")
+    written["table4"] = out / "table4.md"
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    models = sorted({r["model"] for r in rows})
+    fig, axes = plt.subplots(1, len(models), figsize=(4.2 * len(models), 3.4), squeeze=False, sharey=True)
+    for ax, model in zip(axes[0], models):
+        lines = defaultdict(list)
+        for r in clean or rows:
+            if r["model"] == model:
+                lines[r["num_classes"]].append((r["series_length"], r["val_acc"]))
+        for k in sorted(lines):
+            pts = sorted(lines[k])
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", label=f"{k} classes")
+        ax.set_title(model), ax.set_xlabel("series length"), ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    axes[0, 0].set_ylabel("validation accuracy")
+    fig.tight_layout()
+    fig.savefig(out / "fig4_val_acc_vs_series_length.png", dpi=110)
+    plt.close(fig)
+    written["fig4"] = out / "fig4_val_acc_vs_series_length.png"
+    with (out / "all_runs.csv").open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    return written
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(prog="python -m auvjax.collect", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("sweep_dir", type=Path)
+    ap.add_argument("--out", type=Path, default=None, help="default: SWEEP_DIR/collected")
+    args = ap.parse_args(argv)
+    if not args.sweep_dir.is_dir():
+        print(f"auvjax.collect: error: {args.sweep_dir} is not a directory", file=sys.stderr)
+        raise SystemExit(2)
+    written = collect(args.sweep_dir, args.out or args.sweep_dir / "collected")
+    for name, path in written.items():
+        print(f"{name}: {path}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,182 @@
+"""The main job: ``python -m auvjax.run experiment=ten_classes [model=lstm] [noise=both]``.
+
+Generates the experiment's dataset (or reuses the cached copy whose key matches the
+generating config), cuts the windows, trains and evaluates every selected gate, and
+writes to the Hydra output directory:
+
+* ``results.json`` — ``{"experiment", "num_classes", "series_length", "noise_std",
+  "models": {NAME: {"train_acc", "val_acc", "test_acc", "epochs", "train_time_s",
+  "num_params"}}}``, and ``results.md``, the same as a table;
+* ``history_<model>.json`` per neural model, ``gates/<model>/`` (saved gates);
+* figures: ``val_accuracy.png`` (the paper's Fig. 3), ``confusion_<model>.png``,
+  ``train_time.png`` (Fig. 5).
+
+With ``noise=both`` the clean and the noisy conditions run one after the other in the
+subfolders ``clean/`` and ``noise/``. Experiments: smoke, three_classes, six_classes,
+ten_classes, hundred_classes. ``python -m auvjax.run --help`` shows the config.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import hydra
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+
+from auvjax._cli import check_writable, clean_errors, log, output_dir
+from auvjax.config import DataConfig, load_data_config, structured
+from auvjax.errors import ConfigError
+from auvjax.gate import MODELS, fit
+from auvjax.gate.models import TEMPORAL
+from auvjax.gate.train import TrainConfig
+from auvjax.generate import cached_dataset, resolved_yaml
+from auvjax.vehicle import load_vehicle
+from auvjax.windows import make_splits
+
+NOISE_CONDITIONS = ("clean", "noise")
+
+
+def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
+    """Everything the job does, for one noise condition, writing into ``workdir``."""
+    data: DataConfig = load_data_config(cfg.data)
+    train_cfg: TrainConfig = structured(TrainConfig, cfg.train, "train")
+    models = list(cfg.model.keys())
+    unknown = [m for m in models if m not in MODELS]
+    if unknown:
+        raise ConfigError(f"unknown model(s) {unknown}; valid models: {list(MODELS)}")
+    num_classes = int(cfg.get("num_classes") or data.num_contexts)
+    check_writable(workdir)
+    vehicle = load_vehicle(OmegaConf.to_container(cfg.vehicle, resolve=True))
+    ds, path, reused = cached_dataset(data, vehicle, config_yaml=resolved_yaml(cfg))
+    log.info("%s dataset %s: %s", "reusing cached" if reused else "generated", path, ds.states.shape)
+    splits = make_splits(ds, num_classes, data.features, data.series_length, data.stride,
+                         noise_std=data.noise_std, noise_seed=data.noise_seed)
+    log.info("windows of %d samples: train %d, val %d, test %d", data.series_length,
+             *(len(splits[s].y) for s in ("train", "val", "test")))
+    results: dict[str, Any] = {"experiment": cfg.experiment_name, "num_classes": num_classes,
+                               "series_length": data.series_length, "noise_std": data.noise_std,
+                               "dataset": str(path), "models": {}}
+    gates = {}
+    for name in models:
+        opts = OmegaConf.to_container(cfg.model[name], resolve=True) or {}
+        if name not in ("svm", "rf"):
+            opts = {**dataclasses.asdict(train_cfg), **opts}
+        log.info("training %s", name)
+        tr, va, te = splits["train"], splits["val"], splits["test"]
+        gate = fit(tr.X, tr.y, va.X, va.y, model=name,
+                   workdir=workdir / "checkpoints" / name if name not in ("svm", "rf") else None, **opts)
+        gates[name] = gate
+        row = {
+            "train_acc": gate.evaluate(tr.X, tr.y)["accuracy"],
+            "val_acc": gate.evaluate(va.X, va.y)["accuracy"],
+            "test_acc": (test := gate.evaluate(te.X, te.y))["accuracy"],
+            "epochs": len(gate.history.epoch) if gate.history else None,
+            "train_time_s": gate.train_time_s,
+            "num_params": gate.num_params,
+            "per_sample": name not in TEMPORAL,
+            "test_confusion_matrix": test["confusion_matrix"],
+            "test_per_class_recall": test["per_class_recall"],
+        }
+        if gate.info.get("best") is not None:
+            row["selected"] = gate.info["best"]
+        if "train_samples_used" in gate.info:
+            row["train_samples_used"] = gate.info["train_samples_used"]
+        results["models"][name] = row
+        if gate.history:
+            (workdir / f"history_{name}.json").write_text(json.dumps(gate.history.as_dict(), indent=1))
+        gate.save(workdir / "gates" / name)
+        log.info("%s: train %.3f val %.3f test %.3f (%.1f s)", name, row["train_acc"], row["val_acc"],
+                 row["test_acc"], row["train_time_s"])
+        _write_results(workdir, results)  # after every model: nothing lost if the job is killed
+    plot_results(workdir, results, gates)
+    return results
+
+
+def _write_results(workdir: Path, results: dict[str, Any]) -> None:
+    (workdir / "results.json").write_text(json.dumps(results, indent=1))
+    lines = [f"# {results['experiment']}: {results['num_classes']} classes, series length "
+             f"{results['series_length']}, noise std {results['noise_std']}", "",
+             "| model | train acc | val acc | test acc | epochs | train time (s) | parameters |",
+             "|---|---|---|---|---|---|---|"]
+    for name, r in results["models"].items():
+        lines.append(f"| {name} | {r['train_acc']:.3f} | {r['val_acc']:.3f} | {r['test_acc']:.3f} | "
+                     f"{r['epochs'] if r['epochs'] is not None else '-'} | {r['train_time_s']:.1f} | "
+                     f"{r['num_params'] if r['num_params'] is not None else '-'} |")
+    (workdir / "results.md").write_text("\n".join(lines) + "\n")
+
+
+def plot_results(workdir: Path, results: dict[str, Any], gates: dict[str, Any]) -> None:
+    import matplotlib
+    import matplotlib.ticker
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    title = f"{results['experiment']} ({results['num_classes']} classes, l = {results['series_length']})"
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for name, gate in gates.items():
+        if gate.history and gate.history.val_acc:
+            ax.plot(gate.history.epoch, gate.history.val_acc, label=name)
+    ax.set_xlabel("epoch"), ax.set_ylabel("validation accuracy"), ax.set_title(title, fontsize=10)
+    ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
+    ax.grid(alpha=0.3)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend()
+    fig.tight_layout(), fig.savefig(workdir / "val_accuracy.png", dpi=110), plt.close(fig)
+
+    for name, r in results["models"].items():
+        cm = np.asarray(r["test_confusion_matrix"], float)
+        cm = cm / np.maximum(cm.sum(1, keepdims=True), 1)
+        K = cm.shape[0]
+        fig, ax = plt.subplots(figsize=(min(10, 2 + 0.45 * K), min(9, 1.6 + 0.4 * K)))
+        im = ax.imshow(cm, vmin=0, vmax=1, cmap="Blues")
+        if K <= 12:
+            for i in range(K):
+                for j in range(K):
+                    ax.text(j, i, f"{cm[i, j]:.2f}", ha="center", va="center", fontsize=7,
+                            color="white" if cm[i, j] > 0.5 else "black")
+        ticks = np.arange(K) if K <= 20 else np.arange(0, K, max(1, K // 10))
+        ax.set_xticks(ticks), ax.set_yticks(ticks)
+        ax.set_xlabel("predicted class"), ax.set_ylabel("true class")
+        ax.set_title(f"{name}: test accuracy {r['test_acc']:.3f}", fontsize=10)
+        fig.colorbar(im, ax=ax, fraction=0.046), fig.tight_layout()
+        fig.savefig(workdir / f"confusion_{name}.png", dpi=110), plt.close(fig)
+
+    names = list(results["models"])
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    ax.bar(names, [results["models"][n]["train_time_s"] for n in names], color="C0")
+    ax.set_ylabel("training time (s)"), ax.set_yscale("log"), ax.set_title(title, fontsize=10)
+    fig.tight_layout(), fig.savefig(workdir / "train_time.png", dpi=110), plt.close(fig)
+
+
+@hydra.main(version_base="1.3", config_path="../conf", config_name="config")
+@clean_errors
+def main(cfg: DictConfig) -> float | None:
+    out = output_dir()
+    t0 = time.perf_counter()
+    noise = cfg.get("noise")
+    if noise not in (None, "both"):
+        raise ConfigError(f"noise must be null or 'both', got {noise!r}")
+    if noise == "both":
+        summary = {}
+        for cond in NOISE_CONDITIONS:
+            c = cfg.copy()
+            OmegaConf.set_struct(c, False)
+            c.data.noise_std = 0.0 if cond == "clean" else list(load_data_config(cfg.data).noise_condition_std)
+            summary[cond] = train_and_evaluate(c, out / cond)
+        (out / "results.json").write_text(json.dumps({"conditions": summary}, indent=1))
+        result = summary["clean"]
+    else:
+        result = train_and_evaluate(cfg, out)
+    log.info("done in %.0f s; results, histories and figures in %s", time.perf_counter() - t0, out)
+    # the sweepers' objective: the best validation accuracy of this job
+    return max((r["val_acc"] for r in result["models"].values()), default=None)
+
+
+if __name__ == "__main__":
+    main()

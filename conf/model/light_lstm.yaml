@@ -1,0 +1,3 @@
+# @package model.light_lstm
+# light_lstm gate options (passed to auvjax.gate.fit)
+{}

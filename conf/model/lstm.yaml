@@ -1,0 +1,3 @@
+# @package model.lstm
+# lstm gate options (passed to auvjax.gate.fit)
+{}

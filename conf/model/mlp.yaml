@@ -1,0 +1,3 @@
+# @package model.mlp
+# mlp gate options (passed to auvjax.gate.fit)
+{}

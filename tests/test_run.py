@@ -1,0 +1,82 @@
+"""The main job (python -m auvjax.run), sweeps and auvjax.collect."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from .conftest import ROOT
+
+KEYS = {"train_acc", "val_acc", "test_acc", "epochs", "train_time_s", "num_params"}
+
+
+def run(args, timeout=600):
+    return subprocess.run([sys.executable, "-m", *args], cwd=ROOT, capture_output=True, text=True,
+                          timeout=timeout)
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    return tmp_path_factory.mktemp("cache")
+
+
+def test_smoke_runs_the_whole_pipeline(tmp_path, cache):
+    out = tmp_path / "smoke"
+    r = run(["auvjax.run", "experiment=smoke", f"hydra.run.dir={out}", f"data.cache_dir={cache}"])
+    assert r.returncode == 0, r.stderr[-3000:]
+    res = json.loads((out / "results.json").read_text())
+    assert res["experiment"] == "smoke" and res["num_classes"] == 3 and res["series_length"] == 20
+    assert set(res["models"]) == {"lstm", "light_lstm", "mlp", "svm", "rf"}
+    for name, m in res["models"].items():
+        assert KEYS <= set(m), name
+        assert 0.0 <= m["test_acc"] <= 1.0
+    assert res["models"]["lstm"]["num_params"] == 662_531
+    for fig in ("val_accuracy.png", "train_time.png", "confusion_lstm.png", "confusion_rf.png"):
+        assert (out / fig).stat().st_size > 5_000, fig
+    assert "| lstm |" in (out / "results.md").read_text()
+    assert (out / "history_light_lstm.json").exists()
+    # the second run reuses the cached dataset (same generating config)
+    again = run(["auvjax.run", "experiment=smoke", "model=rf", f"hydra.run.dir={tmp_path / 'again'}",
+                 f"data.cache_dir={cache}"])
+    assert again.returncode == 0 and "reusing cached dataset" in again.stderr + again.stdout
+
+
+def test_multirun_sweep_and_collect(tmp_path, cache):
+    sweep = tmp_path / "sweep"
+    r = run(["auvjax.run", "-m", "experiment=smoke", "data.series_length=10,20", "model=light_lstm",
+             f"hydra.sweep.dir={sweep}", f"data.cache_dir={cache}"])
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert len(list(sweep.rglob("results.json"))) == 2
+    c = subprocess.run([sys.executable, "-m", "auvjax.collect", str(sweep)], cwd=ROOT, capture_output=True,
+                       text=True, timeout=300)
+    assert c.returncode == 0, c.stderr
+    out = sweep / "collected"
+    assert (out / "fig4_val_acc_vs_series_length.png").stat().st_size > 5_000
+    for t in ("table2", "table3", "table4"):
+        assert (out / f"{t}.md").exists() and (out / f"{t}.csv").exists()
+    assert "light_lstm" in (out / "table2.md").read_text()
+    rows = (out / "all_runs.csv").read_text().splitlines()
+    assert len(rows) == 3  # header + two jobs
+
+
+@pytest.mark.parametrize("override,message", [
+    ("model=transformer", "transformer"),
+    ("data.series_length=5000", "longer than the shortest split"),
+    ("data.noise_std=-1", "noise_std must be >= 0"),
+    ("data.duration_s=-10", "duration_s must be positive"),
+    ("train.batch_size=0", "batch_size must be >= 1"),
+])
+def test_bad_config_is_rejected_with_a_clear_message(tmp_path, override, message):
+    r = run(["auvjax.run", "experiment=smoke", override, f"hydra.run.dir={tmp_path}",
+             f"data.cache_dir={tmp_path / 'c'}"])
+    assert r.returncode != 0
+    assert message in r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_help_lists_the_experiments():
+    r = run(["auvjax.run", "--help"])
+    assert r.returncode == 0
+    for name in ("smoke", "ten_classes", "hundred_classes"):
+        assert name in r.stdout
