@@ -74,6 +74,12 @@ class DataConfig:
             raise ConfigError(f"data.substeps must be >= 1, got {self.substeps}")
         if self.series_length < 1:
             raise ConfigError(f"data.series_length must be >= 1, got {self.series_length}")
+        samples = int(round(self.duration_s * self.sample_rate_hz))
+        shortest_split = int(0.2 * samples)  # the 60/20/20 split's val and test blocks
+        if self.series_length > shortest_split:
+            raise ConfigError(
+                f"data.series_length = {self.series_length} is longer than the shortest split "
+                f"({shortest_split} samples: 20% of {samples}); use a shorter window or a longer dataset")
         if self.stride is not None and self.stride < 1:
             raise ConfigError(f"data.stride must be >= 1, got {self.stride}")
         noise = self.noise_std if isinstance(self.noise_std, list | tuple) else [self.noise_std]

@@ -45,7 +45,9 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
     """Everything the job does, for one noise condition, writing into ``workdir``."""
     data: DataConfig = load_data_config(cfg.data)
     train_cfg: TrainConfig = structured(TrainConfig, cfg.train, "train")
-    models = list(cfg.model.keys())
+    # a model runs when its config group option was selected (it carries its name); options
+    # that an experiment sets for a model that is not selected do not enable it
+    models = [k for k, v in cfg.model.items() if v is not None and v.get("name") == k]
     unknown = [m for m in models if m not in MODELS]
     if unknown:
         raise ConfigError(f"unknown model(s) {unknown}; valid models: {list(MODELS)}")
@@ -64,6 +66,7 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
     gates = {}
     for name in models:
         opts = OmegaConf.to_container(cfg.model[name], resolve=True) or {}
+        opts.pop("name", None)
         if name not in ("svm", "rf"):
             opts = {**dataclasses.asdict(train_cfg), **opts}
         log.info("training %s", name)

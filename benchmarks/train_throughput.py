@@ -27,8 +27,8 @@ from auvjax.gate.models import build_model, count_params
 SIZES = {"lstm": ((128, 256), (512, 128)), "light_lstm": ((16, 32), (256,))}
 
 
-def jax_rate(name, X, y, steps):
-    model = build_model(name, 10)
+def jax_rate(name, X, y, steps, unroll=1):
+    model = build_model(name, 10, unroll=unroll)
     params = model.init(jax.random.key(0), X[:1])["params"]
     tx = optax.adam(1e-3)
     opt_state = tx.init(params)

@@ -27,12 +27,14 @@ class LSTMClassifier(nn.Module):
     hidden: Sequence[int] = (128, 256)
     dense: Sequence[int] = (512, 128)
     dropout: float = 0.5
+    unroll: int = 1  # time steps per iteration of the recurrent scan
 
     @nn.compact
     def __call__(self, x: jax.Array, *, train: bool = False) -> jax.Array:
         h = x.astype(jnp.float32)
         for i, size in enumerate(self.hidden):
-            rnn = nn.RNN(nn.OptimizedLSTMCell(size, param_dtype=jnp.float32), name=f"lstm_{i}")
+            rnn = nn.RNN(nn.OptimizedLSTMCell(size, param_dtype=jnp.float32), unroll=self.unroll,
+                         name=f"lstm_{i}")
             h = rnn(h)
         h = h[:, -1]  # last hidden state of the top LSTM
         for i, size in enumerate(self.dense):

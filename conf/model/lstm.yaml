@@ -1,3 +1,3 @@
 # @package model.lstm
-# lstm gate options (passed to auvjax.gate.fit)
-{}
+# lstm gate options (passed to auvjax.gate.fit); 'name' marks the model as selected
+name: lstm

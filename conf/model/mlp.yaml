@@ -1,3 +1,3 @@
 # @package model.mlp
-# mlp gate options (passed to auvjax.gate.fit)
-{}
+# mlp gate options (passed to auvjax.gate.fit); 'name' marks the model as selected
+name: mlp

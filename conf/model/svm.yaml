@@ -1,5 +1,6 @@
 # @package model.svm
 # SVC(kernel="rbf", decision_function_shape="ovo"): grid over C and gamma, chosen on validation.
+name: svm
 grid:
   C: [1.0, 10.0, 100.0]
   gamma: [scale, 0.1, 1.0]
