@@ -7,7 +7,7 @@ import pytest
 from auvjax.errors import LogError
 from auvjax.logs import load_log
 
-HEADER = "run,u,v,r,th1,th2,th3,udot,vdot,rdot"
+HEADER = ",".join(["run", "u", "v", "r", "th1", "th2", "th3", "udot", "vdot", "rdot"])
 
 
 def write_csv(path, rows, header=HEADER):

@@ -154,7 +154,7 @@ def test_identify_cli_writes_its_outputs(truth, tmp_path):
     log = synthetic_log(truth, runs=3, seconds=200.0, noise=0.01)
     csv = tmp_path / "log.csv"
     with csv.open("w") as fh:
-        fh.write("run,u,v,r,th1,th2,th3,udot,vdot,rdot\n")
+        fh.write(",".join(["run", "u", "v", "r", "th1", "th2", "th3", "udot", "vdot", "rdot"]) + "\n")
         for r in log.runs:
             for k in range(len(r)):
                 fh.write(",".join(str(x) for x in [r.run_id, *r.nu[k], *r.cmd[k], *r.nu_dot[k]]) + "\n")
