@@ -235,6 +235,23 @@ def _check_chunk(states: np.ndarray, t: np.ndarray, descriptions: Sequence[str] 
         )
 
 
+def context_sharding(num_contexts: int):
+    """A NamedSharding of the leading (context) axis over all devices, or None for one device.
+
+    With several devices (GPUs, or CPU cores exposed by
+    ``XLA_FLAGS=--xla_force_host_platform_device_count=N``) the vmapped integration is
+    partitioned along contexts; each device integrates its share. Used when the number
+    of contexts divides evenly; the result equals the single-device one up to float
+    reduction order.
+    """
+    devices = jax.devices()
+    if len(devices) < 2 or num_contexts % len(devices):
+        return None
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    return NamedSharding(Mesh(np.asarray(devices), ("contexts",)), PartitionSpec("contexts"))
+
+
 def simulate(
     params: PlanarVehicle,
     excitation: SineExcitation,
@@ -300,6 +317,13 @@ def simulate(
         phase_all = np.asarray(excitation.phase0)
     else:
         chunk = max(1, min(int(chunk_samples), T))
+    sharding = context_sharding(C)
+    if sharding is not None and not adaptive:  # contexts spread over all devices (cores, GPUs)
+        params, y = jax.device_put((params, y), sharding)
+        omega_all, phase_all = jax.device_put((jnp.asarray(omega_all), jnp.asarray(phase_all)), sharding)
+        amplitude = jax.device_put(jnp.asarray(excitation.amplitude), sharding)
+    else:
+        amplitude = jnp.asarray(excitation.amplitude)
     pieces = []
     bar = tqdm(total=T, unit="sample", desc=f"simulating {C} contexts", disable=not progress,
                leave=False)
@@ -309,8 +333,7 @@ def simulate(
         if not adaptive:
             segs = np.minimum(np.arange(k0 // L, (k0 + chunk) // L), omega_all.shape[1] - 1)
             ys, y = _fixed_step_chunk(
-                params, jnp.asarray(excitation.amplitude), jnp.asarray(omega_all[:, segs]),
-                jnp.asarray(phase_all[:, segs]), y, samples_per_segment=L, dt=dt,
+                params, amplitude, omega_all[:, segs], phase_all[:, segs], y, samples_per_segment=L, dt=dt,
                 substeps=int(substeps), method=solver, unroll=int(unroll),
             )
         else:

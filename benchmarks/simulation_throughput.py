@@ -19,6 +19,13 @@ float64 diffrax Dopri8 solve at rtol = atol = 1e-12, over the first
 
 from __future__ import annotations
 
+import os
+import sys
+
+if "--devices" in sys.argv:  # must be set before JAX starts: N host devices = N cores
+    _n = sys.argv[sys.argv.index("--devices") + 1]
+    os.environ["XLA_FLAGS"] = os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={_n}"
+
 import argparse
 import json
 import platform
@@ -110,6 +117,8 @@ def main() -> None:
     ap.add_argument("--ref-contexts", type=int, default=10)
     ap.add_argument("--ref-seconds", type=int, default=1000)
     ap.add_argument("--vehicle", default="dagon_provisional")
+    ap.add_argument("--devices", type=int, default=1,
+                    help="host devices (one per core); contexts are sharded over them")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
 

@@ -122,3 +122,31 @@ def test_bad_arguments_are_rejected(setup):
         S.simulate(params, exc, 10.0, 0.0)
     with pytest.raises(ConfigError, match="whole number of samples"):
         S.simulate(params, exc, 10.0, 0.3333)
+
+
+def test_sharding_over_two_devices_matches_one(tmp_path):
+    """Contexts sharded over 2 forced CPU devices give the single-device result."""
+    import subprocess
+    import sys
+
+    from .conftest import ROOT
+
+    script = tmp_path / "shard.py"
+    script.write_text(
+        "import os, sys\n"
+        "os.environ['XLA_FLAGS'] = '--xla_force_host_platform_device_count=' + sys.argv[1]\n"
+        "import numpy as np, jax\n"
+        "import auvjax\n"
+        "from auvjax.vehicle import load_vehicle, to_planar\n"
+        "from auvjax.contexts import context_table, stack_contexts\n"
+        "from auvjax.inputs import draw_excitations\n"
+        "from auvjax.simulate import simulate, context_sharding\n"
+        "assert jax.device_count() == int(sys.argv[1])\n"
+        "assert (context_sharding(4) is None) == (jax.device_count() == 1)\n"
+        "p = stack_contexts(to_planar(load_vehicle('dagon')), context_table(4, 3))\n"
+        "sim = simulate(p, draw_excitations(0, 4, 3, 2000.0, amplitude=12.0), 2000.0, 1.0)\n"
+        "np.save(sys.argv[2], sim.nu)\n")
+    for n in (1, 2):
+        subprocess.run([sys.executable, str(script), str(n), str(tmp_path / f"nu{n}.npy")], cwd=ROOT,
+                       check=True, timeout=300)
+    np.testing.assert_allclose(np.load(tmp_path / "nu2.npy"), np.load(tmp_path / "nu1.npy"), rtol=1e-9, atol=1e-12)
