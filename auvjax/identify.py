@@ -35,7 +35,7 @@ def resolve_path(path: str) -> Path:
 def write_outputs(result: Identification, out: Path, substeps: int = 1) -> None:
     """vehicle.yaml, report.json, history.json, eval_predictions.csv and fit.png in ``out``."""
     notes = ("Identified by auvjax.identify from logs; planar terms fitted, heave/roll/pitch "
-             f"from the prior. Eval NRMSE (30 s free simulation): "
+             "from the prior. Eval NRMSE (30 s free simulation): "
              + ", ".join(f"{d} {result.report['eval']['nrmse_sim_30s'][d]:.3f}" for d in DOF))
     save_vehicle(result.vehicle, out / "vehicle.yaml", notes=notes)
     (out / "report.json").write_text(json.dumps(result.report, indent=1))

@@ -26,7 +26,7 @@ import optax
 from jax.flatten_util import ravel_pytree
 
 import auvjax  # noqa: F401
-from auvjax.dynamics import planar_feature_weights, planar_features
+from auvjax.dynamics import planar_feature_weights
 from auvjax.identify import resolve_path
 from auvjax.logs import load_log
 from auvjax.simulate import tableau
