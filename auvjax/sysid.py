@@ -354,10 +354,12 @@ def simulate_windows(W_feat, nu0, cmd, dt: float, substeps: int = 1, forward_mod
     return jax.vmap(one)(nu0, cmd)
 
 
-def _weights_fn(param: Parametrisation | None) -> Callable:
-    if param is None:  # θ is the regression matrix itself
-        return lambda th: th
+def _weights_fn(param: Parametrisation) -> Callable:
+    """θ -> regressor weights W of the parametrised vehicle."""
     return lambda th: planar_feature_weights(param.vehicle(th))
+
+
+_simulate_windows_jit = jax.jit(simulate_windows, static_argnames=("dt", "substeps", "forward_mode"))
 
 
 def sim_loss(th, weights_fn, win: Windows, scale, substeps: int):
@@ -516,8 +518,8 @@ def free_simulation(W_feat, log: Log, window_s: float = 30.0, restart_s: float =
     velocity over the split), the windows and the simulated velocities.
     """
     win = make_windows(log, window_s, restart_s)
-    sim = np.asarray(jax.jit(simulate_windows, static_argnames=("dt", "substeps"))(
-        jnp.asarray(W_feat), jnp.asarray(win.nu[:, 0]), jnp.asarray(win.cmd), dt=win.dt, substeps=substeps))
+    sim = np.asarray(_simulate_windows_jit(jnp.asarray(W_feat), jnp.asarray(win.nu[:, 0]), jnp.asarray(win.cmd),
+                                           dt=win.dt, substeps=substeps))
     std = log.concat("nu").std(axis=0)
     err = sim[:, 1:] - win.nu[:, 1:]
     nrmse = {d: float(np.sqrt(np.mean(err[..., i] ** 2)) / std[i]) for i, d in enumerate(DOF)}
