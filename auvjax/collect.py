@@ -10,7 +10,10 @@ and writes, as Markdown, CSV and PNG:
   accuracy and series length (Table II);
 * ``table3`` — test accuracy without and with noise, at each condition's best
   validation series length (Table III);
-* ``table4`` — 100 classes: test accuracy and training time (Table IV).
+* ``table4`` — 100 classes: test accuracy and training time (Table IV);
+* ``comparison`` — every method, per-sample and window-level, against D3/D6/D10/D100
+  without and with noise (test accuracy at the best validation series length), with
+  fit time, prediction time per window and parameter count of its largest clean run.
 """
 
 from __future__ import annotations
@@ -40,7 +43,9 @@ def load_rows(sweep: Path) -> list[dict[str, Any]]:
             rows.append({"job": str(path.parent.relative_to(sweep)), "experiment": res["experiment"],
                          "num_classes": res["num_classes"], "series_length": res["series_length"],
                          "noisy": noisy, "model": model, **{k: r.get(k) for k in
-                         ("train_acc", "val_acc", "test_acc", "epochs", "train_time_s", "num_params")}})
+                         ("train_acc", "val_acc", "test_acc", "epochs", "train_time_s",
+                          "predict_time_per_window_s", "num_params")},
+                         "level": "sample" if r.get("per_sample", model in ("mlp", "svm", "rf")) else "window"})
     return rows
 
 
@@ -95,6 +100,8 @@ def collect(sweep: Path, out: Path) -> dict[str, Path]:
            "Table IV: 100 classes, test accuracy and training time")
     written["table4"] = out / "table4.md"
 
+    written["comparison"] = comparison_table(rows, out)
+
     import matplotlib
 
     matplotlib.use("Agg")
@@ -122,6 +129,32 @@ def collect(sweep: Path, out: Path) -> dict[str, Path]:
         w.writeheader()
         w.writerows(rows)
     return written
+
+
+METHOD_ORDER = ("lstm", "light_lstm", "minirocket", "mlp", "mlp_window", "svm", "svm_window", "rf",
+                "rf_window")
+
+
+def comparison_table(rows: list[dict[str, Any]], out: Path) -> Path:
+    """Issue 8's table: methods × (classes, noise), test accuracy at the best val length."""
+    best = best_by(rows, ("model", "num_classes", "noisy"))
+    classes = sorted({3, 6, 10, 100} | {r["num_classes"] for r in rows})
+    cols = [(k, n) for k in classes for n in (False, True)]
+    order = {m: i for i, m in enumerate(METHOD_ORDER)}
+    table = []
+    for model in sorted({r["model"] for r in rows}, key=lambda m: (order.get(m, len(order)), m)):
+        mine = [r for r in best.values() if r["model"] == model]
+        ref = max(mine, key=lambda r: (not r["noisy"], r["num_classes"]))
+        pt = ref.get("predict_time_per_window_s")
+        table.append([model, ref["level"]] + [best[(model,) + c]["test_acc"] if (model,) + c in best else None
+                                              for c in cols]
+                     + [ref["train_time_s"], None if pt is None else 1e3 * pt, ref["num_params"],
+                        f"D{ref['num_classes']}{' noise' if ref['noisy'] else ''}"])
+    header = (["method", "level"] + [f"D{k}{' noise' if n else ''}" for k, n in cols]
+              + ["fit time (s)", "predict (ms/window)", "parameters", "timed on"])
+    _write(out, "comparison", header, table,
+           "Per-sample and window-level methods: test accuracy (best validation series length)")
+    return out / "comparison.md"
 
 
 def main(argv: list[str] | None = None) -> None:

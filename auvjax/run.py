@@ -6,7 +6,7 @@ writes to the Hydra output directory:
 
 * ``results.json`` — ``{"experiment", "num_classes", "series_length", "noise_std",
   "models": {NAME: {"train_acc", "val_acc", "test_acc", "epochs", "train_time_s",
-  "num_params"}}}``, and ``results.md``, the same as a table;
+  "predict_time_per_window_s", "num_params", "per_sample", ...}}}``, and ``results.md``, the same as a table;
 * ``history_<model>.json`` per neural model, ``gates/<model>/`` (saved gates);
 * figures: ``val_accuracy.png`` (the paper's Fig. 3), ``confusion_<model>.png``,
   ``train_time.png`` (Fig. 5).
@@ -31,8 +31,7 @@ from omegaconf import DictConfig, OmegaConf
 from auvjax._cli import check_writable, clean_errors, log, output_dir
 from auvjax.config import DataConfig, load_data_config, structured
 from auvjax.errors import ConfigError
-from auvjax.gate import MODELS, fit
-from auvjax.gate.models import TEMPORAL
+from auvjax.gate import MODELS, NEURAL, fit
 from auvjax.gate.train import TrainConfig
 from auvjax.generate import cached_dataset, resolved_yaml
 from auvjax.vehicle import load_vehicle
@@ -67,21 +66,26 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
     for name in models:
         opts = OmegaConf.to_container(cfg.model[name], resolve=True) or {}
         opts.pop("name", None)
-        if name not in ("svm", "rf"):
+        if name in NEURAL:
             opts = {**dataclasses.asdict(train_cfg), **opts}
         log.info("training %s", name)
         tr, va, te = splits["train"], splits["val"], splits["test"]
         gate = fit(tr.X, tr.y, va.X, va.y, model=name,
-                   workdir=workdir / "checkpoints" / name if name not in ("svm", "rf") else None, **opts)
+                   workdir=workdir / "checkpoints" / name if name in NEURAL else None, **opts)
         gates[name] = gate
+        gate.predict(te.X)  # warm-up: compilation is not prediction time
+        t0 = time.perf_counter()
+        gate.predict(te.X)
+        predict_s = (time.perf_counter() - t0) / len(te.y)
         row = {
             "train_acc": gate.evaluate(tr.X, tr.y)["accuracy"],
             "val_acc": gate.evaluate(va.X, va.y)["accuracy"],
             "test_acc": (test := gate.evaluate(te.X, te.y))["accuracy"],
             "epochs": len(gate.history.epoch) if gate.history else None,
             "train_time_s": gate.train_time_s,
+            "predict_time_per_window_s": predict_s,
             "num_params": gate.num_params,
-            "per_sample": name not in TEMPORAL,
+            "per_sample": not gate.temporal,
             "test_confusion_matrix": test["confusion_matrix"],
             "test_per_class_recall": test["per_class_recall"],
         }
@@ -104,11 +108,14 @@ def _write_results(workdir: Path, results: dict[str, Any]) -> None:
     (workdir / "results.json").write_text(json.dumps(results, indent=1))
     lines = [f"# {results['experiment']}: {results['num_classes']} classes, series length "
              f"{results['series_length']}, noise std {results['noise_std']}", "",
-             "| model | train acc | val acc | test acc | epochs | train time (s) | parameters |",
-             "|---|---|---|---|---|---|---|"]
+             "| model | level | train acc | val acc | test acc | epochs | train time (s) | "
+             "predict (ms/window) | parameters |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for name, r in results["models"].items():
-        lines.append(f"| {name} | {r['train_acc']:.3f} | {r['val_acc']:.3f} | {r['test_acc']:.3f} | "
+        lines.append(f"| {name} | {'sample' if r['per_sample'] else 'window'} | {r['train_acc']:.3f} | "
+                     f"{r['val_acc']:.3f} | {r['test_acc']:.3f} | "
                      f"{r['epochs'] if r['epochs'] is not None else '-'} | {r['train_time_s']:.1f} | "
+                     f"{1e3 * r['predict_time_per_window_s']:.3f} | "
                      f"{r['num_params'] if r['num_params'] is not None else '-'} |")
     (workdir / "results.md").write_text("\n".join(lines) + "\n")
 

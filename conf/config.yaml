@@ -4,7 +4,7 @@ defaults:
   - data: default
   - sysid: default
   - train: default
-  - model: [lstm, light_lstm, mlp, svm, rf]
+  - model: [lstm, light_lstm, mlp, svm, rf, mlp_window, svm_window, rf_window, minirocket]
   - vehicle: dagon
   - hydra: default
   - _self_

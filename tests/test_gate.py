@@ -71,24 +71,49 @@ def toy(n_per_class=40, length=20, classes=3, seed=0):
     return np.asarray(X), np.asarray(y)
 
 
-@pytest.mark.parametrize("model", ["light_lstm", "mlp", "rf", "svm"])
+@pytest.mark.parametrize("model", ["light_lstm", "mlp", "rf", "svm", "mlp_window", "rf_window", "svm_window",
+                                   "minirocket"])
 def test_fit_predict_evaluate_save_load(model, tmp_path):
     X, y = toy()
     Xv, yv = toy(seed=1)
-    kw = dict(max_epochs=30, batch_size=16, learning_rate=3e-3, progress=False) if model in ("light_lstm", "mlp") else {}
-    if model == "svm":
+    neural = model in ("light_lstm", "mlp", "mlp_window")
+    kw = dict(max_epochs=30, batch_size=16, learning_rate=3e-3, progress=False) if neural else {}
+    if model.startswith("svm"):
         kw = dict(grid={"C": [10.0], "gamma": ["scale"]})
+    if model == "minirocket":
+        pytest.importorskip("aeon")
+        kw = dict(n_kernels=500)
     gate = fit(X, y, Xv, yv, model=model, **kw)
     res = gate.evaluate(Xv, yv)
     assert res["accuracy"] > 0.8, res
     assert np.asarray(res["confusion_matrix"]).shape == (3, 3) and len(res["per_class_recall"]) == 3
+    window_level = model not in ("mlp", "rf", "svm")
+    assert gate.temporal == window_level and res["samples"] == (len(yv) if window_level else len(yv) * 20)
     p = gate.predict_proba(Xv)
-    assert p.shape == ((len(Xv), 3) if model == "light_lstm" else (len(Xv) * 20, 3))
+    assert p.shape == ((len(Xv), 3) if window_level else (len(Xv) * 20, 3))
     np.testing.assert_allclose(p.sum(-1), 1.0, rtol=1e-5)
-    if model in ("light_lstm", "mlp"):
+    if neural:
         assert gate.num_params > 0 and len(gate.history.val_acc) >= 1
     again = load(gate.save(tmp_path / model))
     np.testing.assert_array_equal(again.predict(Xv), gate.predict(Xv))
+
+
+def test_pooled_gate_is_the_mean_log_probability_of_its_samples():
+    from auvjax.gate import pool_log_proba
+
+    X, y = toy()
+    Xv, yv = toy(seed=1)
+    per_sample = fit(X, y, Xv, yv, model="rf", grid={"n_estimators": [30], "max_depth": [6]})
+    pooled = fit(X, y, Xv, yv, model="rf_window", grid={"n_estimators": [30], "max_depth": [6]})
+    p = per_sample.predict_proba(Xv).reshape(len(Xv), 20, 3)  # same forest: same seed and data
+    expect = np.log(np.clip(p, 1e-6, 1)).mean(1).argmax(1)
+    np.testing.assert_array_equal(pooled.predict(Xv), expect)
+    # pooling can only help on these windows: each sample is a noisy vote for its class
+    assert pooled.evaluate(Xv, yv)["accuracy"] >= per_sample.evaluate(Xv, yv)["accuracy"]
+    # a single confident zero does not veto a class the other samples agree on
+    q = np.full((1, 20, 2), [0.1, 0.9])
+    q[0, 0] = [1.0, 0.0]
+    assert pool_log_proba(q).argmax(1)[0] == 1
 
 
 def test_bad_inputs_give_clear_errors():

@@ -8,7 +8,8 @@ import pytest
 
 from .conftest import ROOT
 
-KEYS = {"train_acc", "val_acc", "test_acc", "epochs", "train_time_s", "num_params"}
+KEYS = {"train_acc", "val_acc", "test_acc", "epochs", "train_time_s", "num_params", "predict_time_per_window_s",
+        "per_sample"}
 
 
 def run(args, timeout=600):
@@ -27,7 +28,8 @@ def test_smoke_runs_the_whole_pipeline(tmp_path, cache):
     assert r.returncode == 0, r.stderr[-3000:]
     res = json.loads((out / "results.json").read_text())
     assert res["experiment"] == "smoke" and res["num_classes"] == 3 and res["series_length"] == 20
-    assert set(res["models"]) == {"lstm", "light_lstm", "mlp", "svm", "rf"}
+    assert set(res["models"]) == {"lstm", "light_lstm", "mlp", "svm", "rf", "mlp_window", "svm_window",
+                                  "rf_window", "minirocket"}
     for name, m in res["models"].items():
         assert KEYS <= set(m), name
         assert 0.0 <= m["test_acc"] <= 1.0
@@ -53,7 +55,7 @@ def test_multirun_sweep_and_collect(tmp_path, cache):
     assert c.returncode == 0, c.stderr
     out = sweep / "collected"
     assert (out / "fig4_val_acc_vs_series_length.png").stat().st_size > 5_000
-    for t in ("table2", "table3", "table4"):
+    for t in ("table2", "table3", "table4", "comparison"):
         assert (out / f"{t}.md").exists() and (out / f"{t}.csv").exists()
     assert "light_lstm" in (out / "table2.md").read_text()
     rows = (out / "all_runs.csv").read_text().splitlines()

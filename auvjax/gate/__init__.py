@@ -6,12 +6,20 @@
     gate.save("my_gate"); gate = load("my_gate")
 
 X is a float array (n, l, f) of windows in physical units and y the integer class
-of each window (0..K-1, every class present in train). The temporal models
-(``lstm``, ``light_lstm``) classify whole windows; the per-sample models (``mlp``,
-``svm``, ``rf``, the paper's baselines) classify every sample of the windows, so
-their ``predict`` returns n·l labels and ``evaluate`` scores per sample, as in the
-paper. Inputs are standardised with statistics of the training data, stored with
-the gate.
+of each window (0..K-1, every class present in train). Models:
+
+* ``lstm``, ``light_lstm`` — the paper's recurrent gates, one label per window;
+* ``mlp``, ``svm``, ``rf`` — the paper's per-sample baselines: they classify every
+  sample of the windows, so ``predict`` returns n·l labels and ``evaluate`` scores per
+  sample, as in the paper;
+* ``mlp_window``, ``svm_window``, ``rf_window`` — the same per-sample classifiers
+  pooled over the window: the log-probabilities of its l samples are averaged and the
+  argmax is the window's label (hyperparameters are chosen on window-level validation
+  accuracy);
+* ``minirocket`` — MiniRocket features + ridge classifier (aeon, the ``tsc`` extra),
+  one label per window.
+
+Inputs are standardised with statistics of the training data, stored with the gate.
 """
 
 from __future__ import annotations
@@ -28,13 +36,16 @@ import numpy as np
 import orbax.checkpoint as ocp
 
 from auvjax.errors import GateError
-from auvjax.gate.baselines import fit_baseline
+from auvjax.gate.baselines import fit_baseline, fit_minirocket
 from auvjax.gate.models import TEMPORAL, build_model, count_params
 from auvjax.gate.train import History, TrainConfig, make_predict, train_network
 from auvjax.windows import Scaler
 
-MODELS = ("lstm", "light_lstm", "mlp", "svm", "rf")
-__all__ = ["MODELS", "Gate", "fit", "load", "TrainConfig"]
+SAMPLE_MODELS = ("mlp", "svm", "rf")
+POOLED = {"mlp_window": "mlp", "svm_window": "svm", "rf_window": "rf"}
+MODELS = ("lstm", "light_lstm", *SAMPLE_MODELS, *POOLED, "minirocket")
+NEURAL = ("lstm", "light_lstm", "mlp", "mlp_window")  # trained by the optax loop (checkpointed)
+__all__ = ["MODELS", "NEURAL", "POOLED", "SAMPLE_MODELS", "Gate", "fit", "load", "TrainConfig"]
 
 
 def _check_inputs(X, y=None, *, num_features=None, num_classes=None, name="X"):
@@ -79,8 +90,14 @@ class Gate:
         self._predict = make_predict(estimator) if params is not None else None
 
     @property
+    def base_model(self) -> str:
+        """The per-sample classifier a pooled model is built on (else the model itself)."""
+        return POOLED.get(self.model, self.model)
+
+    @property
     def temporal(self) -> bool:
-        return self.model in TEMPORAL
+        """True when the gate labels whole windows (recurrent, pooled or MiniRocket)."""
+        return self.model not in SAMPLE_MODELS
 
     @property
     def num_params(self) -> int | None:
@@ -92,23 +109,33 @@ class Gate:
         return int(self.scaler.mean.shape[0])
 
     def _inputs(self, X) -> np.ndarray:
+        """Standardised windows (n, l, f), flattened to (n·l, f) for per-sample classifiers."""
         X, _ = _check_inputs(X, num_features=self.num_features)
         X = self.scaler(X)
-        return X if self.temporal else X.reshape(-1, X.shape[-1])
+        return X if self.base_model in TEMPORAL or self.model == "minirocket" else X.reshape(-1, X.shape[-1])
 
-    def predict_proba(self, X) -> np.ndarray:
-        """Class probabilities: (n, K) per window, or (n·l, K) per sample."""
-        Z = self._inputs(X)
+    def _proba(self, Z: np.ndarray) -> np.ndarray:
         if self.params is not None:
             return np.asarray(jax.nn.softmax(self._predict(self.params, Z), axis=-1))
+        if self.model == "minirocket":
+            Z = Z.transpose(0, 2, 1)  # aeon: (n, channels, length)
         if hasattr(self.estimator, "predict_proba"):
             return self.estimator.predict_proba(Z)
         onehot = np.zeros((len(Z), self.num_classes))  # SVC without probability: hard votes
         onehot[np.arange(len(Z)), self.estimator.predict(Z)] = 1.0
         return onehot
 
+    def predict_proba(self, X) -> np.ndarray:
+        """Class probabilities: (n, K) per window, or (n·l, K) for the per-sample models."""
+        p = self._proba(self._inputs(X))
+        if self.model in POOLED:
+            n = np.shape(X)[0]
+            return pool_log_proba(p.reshape(n, -1, p.shape[-1]))
+        return p
+
     def predict(self, X) -> np.ndarray:
-        if self.params is None:
+        """Labels: (n,) per window, or (n·l,) for the per-sample models."""
+        if self.params is None and self.model in SAMPLE_MODELS:  # SVC's own ovo vote
             return self.estimator.predict(self._inputs(X)).astype(np.int64)
         return self.predict_proba(X).argmax(-1)
 
@@ -146,6 +173,16 @@ class Gate:
         return d
 
 
+def pool_log_proba(p: np.ndarray, eps: float = 1e-6) -> np.ndarray:
+    """Window probabilities (n, K) from per-sample ones (n, l, K): the normalised
+    exponential of the mean log-probability (a product of experts over the samples;
+    ``eps`` keeps one confident zero from vetoing a class)."""
+    logp = np.log(np.clip(p, eps, 1.0)).mean(axis=1)
+    logp -= logp.max(axis=1, keepdims=True)
+    q = np.exp(logp)
+    return q / q.sum(axis=1, keepdims=True)
+
+
 def load(directory: str | Path) -> Gate:
     """A gate saved by :meth:`Gate.save`."""
     d = Path(directory).absolute()
@@ -158,8 +195,9 @@ def load(directory: str | Path) -> Gate:
     scaler = Scaler(np.asarray(meta["scaler"]["mean"]), np.asarray(meta["scaler"]["std"]))
     hist = History(**meta["history"]) if meta.get("history") else None
     if (d / "params").exists():
-        model = build_model(meta["model"], meta["num_classes"], **meta["model_kwargs"])
-        shape = (1, 2, scaler.mean.shape[0]) if meta["model"] in TEMPORAL else (1, scaler.mean.shape[0])
+        base = POOLED.get(meta["model"], meta["model"])
+        model = build_model(base, meta["num_classes"], **meta["model_kwargs"])
+        shape = (1, 2, scaler.mean.shape[0]) if base in TEMPORAL else (1, scaler.mean.shape[0])
         abstract = jax.eval_shape(lambda: model.init(jax.random.key(0), np.zeros(shape, np.float32))["params"])
         with ocp.StandardCheckpointer() as ckpt:
             params = ckpt.restore(d / "params", abstract)
@@ -173,7 +211,8 @@ def load(directory: str | Path) -> Gate:
 def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: str | Path | None = None,
         **overrides) -> Gate:
     """Train a gate. Overrides: ``TrainConfig`` fields (neural models), layer sizes
-    (``hidden``, ``dense``, ``dropout``), or ``grid``, ``svm_max_samples`` (baselines)."""
+    (``hidden``, ``dense``, ``dropout``), ``grid``, ``svm_max_samples``, ``seed``,
+    ``n_jobs`` (SVM, RF) or ``n_kernels``, ``seed``, ``n_jobs`` (MiniRocket)."""
     if model not in MODELS:
         raise GateError(f"unknown model {model!r}; valid models: {list(MODELS)}")
     X_train, y_train = _check_inputs(X_train, y_train, name="X_train")
@@ -186,21 +225,28 @@ def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: s
     scaler = Scaler.fit(X_train)
     Ztr, Zva = scaler(X_train), scaler(X_val)
     t0 = time.perf_counter()
-    if model in ("svm", "rf"):
-        kw = {k: overrides.pop(k) for k in ("grid", "svm_max_samples", "seed", "n_jobs") if k in overrides}
+    base = POOLED.get(model, model)
+    if base in ("svm", "rf", "minirocket"):
+        allowed = ("n_kernels", "seed", "n_jobs") if base == "minirocket" else (
+            "grid", "svm_max_samples", "seed", "n_jobs")
+        kw = {k: overrides.pop(k) for k in allowed if k in overrides}
         if overrides:
-            raise GateError(f"unknown options for {model}: {sorted(overrides)}")
-        f = X_train.shape[2]
-        est, info = fit_baseline(model, Ztr.reshape(-1, f), np.repeat(y_train, X_train.shape[1]),
-                                 Zva.reshape(-1, f), np.repeat(y_val, X_val.shape[1]), **kw)
+            raise GateError(f"unknown options for {model}: {sorted(overrides)}; valid: {list(allowed)}")
+        if base == "minirocket":
+            est, info = fit_minirocket(Ztr, y_train, Zva, y_val, **kw)
+        else:
+            f, l = X_train.shape[2], X_train.shape[1]
+            est, info = fit_baseline(base, Ztr.reshape(-1, f), np.repeat(y_train, l), Zva.reshape(-1, f),
+                                     np.repeat(y_val, X_val.shape[1]), pool_length=X_val.shape[1]
+                                     if model in POOLED else None, **kw)
         return Gate(model, K, scaler, est, info=info, train_time_s=time.perf_counter() - t0)
     train_keys = {f.name for f in fields(TrainConfig)}
     tcfg = TrainConfig(**{k: overrides.pop(k) for k in list(overrides) if k in train_keys})
     arch = {k: overrides.pop(k) for k in ("hidden", "dense", "dropout") if k in overrides}
     if overrides:
         raise GateError(f"unknown options {sorted(overrides)}; training options: {sorted(train_keys)}")
-    net = build_model(model, K, **arch)
-    if model not in TEMPORAL:  # per-sample model: every sample of every window
+    net = build_model(base, K, **arch)
+    if base not in TEMPORAL:  # per-sample model: every sample of every window
         f = X_train.shape[2]
         Ztr, ytr = Ztr.reshape(-1, f), np.repeat(y_train, X_train.shape[1])
         Zva, yva = Zva.reshape(-1, f), np.repeat(y_val, X_val.shape[1])

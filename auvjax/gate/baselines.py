@@ -1,4 +1,4 @@
-"""The paper's per-sample baselines (scikit-learn), hyperparameters chosen on validation.
+"""The paper's per-sample baselines (scikit-learn) and MiniRocket (aeon), chosen on validation.
 
 * SVM: ``SVC(kernel="rbf", decision_function_shape="ovo")`` over a grid of C and γ.
   Its O(N²) cost needs a cap: it is fitted on a stratified subsample of at most
@@ -8,7 +8,14 @@
   ``max_depth``.
 
 Every grid point is fitted on train and scored on validation; the best is kept
-(refitting on train+val would leak the validation split into model selection).
+(refitting on train+val would leak the validation split into model selection). For
+the pooled (window-level) variants the score is the accuracy of the pooled window
+labels, and the SVM's probabilities come from sigmoid (Platt) calibration,
+``CalibratedClassifierCV(SVC(...), ensemble=False)``.
+
+* MiniRocket: ``aeon``'s ``MiniRocketClassifier`` (10,000 kernels and a
+  ``RidgeClassifierCV`` by default) on the standardised windows; needs the ``tsc``
+  extra.
 """
 
 from __future__ import annotations
@@ -18,8 +25,11 @@ import time
 from typing import Any
 
 import numpy as np
+from sklearn.calibration import CalibratedClassifierCV
 from sklearn.ensemble import RandomForestClassifier
 from sklearn.svm import SVC
+
+from auvjax.errors import GateError
 
 GRIDS: dict[str, dict[str, list[Any]]] = {
     "svm": {"C": [1.0, 10.0, 100.0], "gamma": ["scale", 0.1, 1.0]},
@@ -39,8 +49,19 @@ def _stratified_subsample(y: np.ndarray, max_samples: int, seed: int) -> np.ndar
 
 def fit_baseline(kind: str, X: np.ndarray, y: np.ndarray, X_val: np.ndarray, y_val: np.ndarray, *,
                  grid: dict[str, list[Any]] | None = None, seed: int = 0, svm_max_samples: int = 5000,
-                 n_jobs: int = -1) -> tuple[Any, dict[str, Any]]:
-    """Grid search on validation; returns (fitted estimator, info with the selection)."""
+                 n_jobs: int = -1, pool_length: int | None = None) -> tuple[Any, dict[str, Any]]:
+    """Grid search on validation; returns (fitted estimator, info with the selection).
+
+    X (N, f), y (N,) are samples; with ``pool_length`` l the validation samples are
+    consecutive windows of l samples, scored by their pooled window label."""
+    from auvjax.gate import pool_log_proba
+
+    def score(est) -> float:
+        if pool_length is None:
+            return float((est.predict(X_val) == y_val).mean())
+        p = est.predict_proba(X_val).reshape(-1, pool_length, len(est.classes_))
+        return float((pool_log_proba(p).argmax(1) == y_val[::pool_length]).mean())
+
     grid = dict(GRIDS[kind] if grid is None else grid)
     info: dict[str, Any] = {"grid": grid, "scores": []}
     if kind == "svm":
@@ -53,12 +74,29 @@ def fit_baseline(kind: str, X: np.ndarray, y: np.ndarray, X_val: np.ndarray, y_v
         hp = dict(zip(grid, values))
         if kind == "svm":
             est = SVC(kernel="rbf", decision_function_shape="ovo", random_state=seed, **hp)
+            if pool_length is not None:
+                est = CalibratedClassifierCV(est, ensemble=False)
         else:
             est = RandomForestClassifier(random_state=seed, n_jobs=n_jobs, **hp)
         est.fit(X, y)
-        score = float((est.predict(X_val) == y_val).mean())
-        info["scores"].append({"params": hp, "val_acc": score})
-        if score > best_score:
-            best, best_score, info["best"] = est, score, hp
+        val_acc = score(est)
+        info["scores"].append({"params": hp, "val_acc": val_acc})
+        if val_acc > best_score:
+            best, best_score, info["best"] = est, val_acc, hp
     info["search_s"] = time.perf_counter() - t0
     return best, info
+
+
+def fit_minirocket(X: np.ndarray, y: np.ndarray, X_val: np.ndarray, y_val: np.ndarray, *,
+                   n_kernels: int = 10_000, seed: int = 0, n_jobs: int = -1) -> tuple[Any, dict[str, Any]]:
+    """MiniRocket on windows X (n, l, f) (standardised); returns (estimator, info)."""
+    try:
+        from aeon.classification.convolution_based import MiniRocketClassifier
+    except ImportError:
+        raise GateError("model 'minirocket' needs aeon: pip install 'auvjax[tsc]'") from None
+    if X.shape[1] < 9:
+        raise GateError(f"minirocket needs windows of at least 9 samples, got {X.shape[1]}")
+    est = MiniRocketClassifier(n_kernels=n_kernels, random_state=seed, n_jobs=n_jobs)
+    est.fit(X.transpose(0, 2, 1), y)
+    val_acc = float((est.predict(X_val.transpose(0, 2, 1)) == y_val).mean())
+    return est, {"n_kernels": n_kernels, "val_acc": val_acc}

@@ -16,3 +16,10 @@ model:
     svm_max_samples: 1000
   rf:
     grid: {n_estimators: [50], max_depth: [12]}
+  svm_window:
+    grid: {C: [10.0], gamma: [scale]}
+    svm_max_samples: 1000
+  rf_window:
+    grid: {n_estimators: [50], max_depth: [12]}
+  minirocket:
+    n_kernels: 2000
