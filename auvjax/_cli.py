@@ -48,3 +48,28 @@ def check_writable(folder: Path) -> None:
             pass
     except OSError as exc:
         raise ConfigError(f"output folder {folder} is not writable: {exc}") from None
+
+
+def precheck_output_dirs(argv: list[str]) -> None:
+    """Hydra creates ``hydra.run.dir`` / ``hydra.sweep.dir`` before the job starts and fails
+    with a traceback when it cannot: check those overrides first and exit with one line."""
+    import os
+
+    for arg in argv:
+        key, _, value = arg.partition("=")
+        if key.lstrip("+") not in ("hydra.run.dir", "hydra.sweep.dir") or not value:
+            continue
+        probe = Path(value).expanduser().absolute()
+        while not probe.exists() and probe != probe.parent:
+            probe = probe.parent
+        problem = (f"{probe} is not a directory" if not probe.is_dir() else
+                   f"{probe} is not writable" if not os.access(probe, os.W_OK | os.X_OK) else None)
+        if problem:
+            print(f"auvjax: error: cannot create the output folder {value}: {problem}", file=sys.stderr)
+            raise SystemExit(2)
+
+
+def entry(main) -> None:
+    """Run a Hydra ``main`` after :func:`precheck_output_dirs`."""
+    precheck_output_dirs(sys.argv[1:])
+    main()

@@ -159,6 +159,10 @@ def write_dataset(path: str | Path, ds: Dataset) -> Path:
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the usual file mode
         os.replace(tmp, path)
+    except OSError as exc:  # disk full, quota, permissions: a clear error, no partial file
+        Path(tmp).unlink(missing_ok=True)
+        raise DatasetError(f"could not write the dataset {path}: {exc.strerror or exc} "
+                           f"(about {np.asarray(ds.states).nbytes / 1e6:.0f} MB)") from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise

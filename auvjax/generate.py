@@ -18,7 +18,7 @@ import numpy as np
 from flax import serialization
 from omegaconf import DictConfig, OmegaConf
 
-from auvjax._cli import check_writable, clean_errors, log, output_dir
+from auvjax._cli import check_writable, clean_errors, entry, log, output_dir
 from auvjax.config import DataConfig, load_data_config
 from auvjax.contexts import context_table, stack_contexts
 from auvjax.dataset import Dataset, read_dataset, write_dataset
@@ -141,4 +141,4 @@ def main(cfg: DictConfig) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    entry(main)

@@ -15,7 +15,7 @@ import hydra
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from auvjax._cli import check_writable, clean_errors, log, output_dir
+from auvjax._cli import check_writable, clean_errors, entry, log, output_dir
 from auvjax.config import structured
 from auvjax.logs import load_log
 from auvjax.sysid import DOF, Identification, SysIdConfig, free_simulation, identify
@@ -110,4 +110,4 @@ def main(cfg: DictConfig) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    entry(main)

@@ -12,14 +12,21 @@ writes to the Hydra output directory:
   ``train_time.png`` (Fig. 5).
 
 With ``noise=both`` the clean and the noisy conditions run one after the other in the
-subfolders ``clean/`` and ``noise/``. Experiments: smoke, three_classes, six_classes,
+subfolders ``clean/`` and ``noise/``.
+
+Rerunning a job into the same folder (``hydra.run.dir=``, or a sweep with the same
+``hydra.sweep.dir=``) skips it when its ``results.json`` says it completed with the
+same config, and says so; a job killed partway reuses the gates it had finished and
+resumes the interrupted one from its checkpoint (``skip_completed=false`` redoes it). Experiments: smoke, three_classes, six_classes,
 ten_classes, hundred_classes. ``python -m auvjax.run --help`` shows the config.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
+import shutil
 import time
 from pathlib import Path
 from typing import Any
@@ -28,10 +35,10 @@ import hydra
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from auvjax._cli import check_writable, clean_errors, log, output_dir
+from auvjax._cli import check_writable, clean_errors, entry, log, output_dir
 from auvjax.config import DataConfig, load_data_config, structured
 from auvjax.errors import ConfigError
-from auvjax.gate import MODELS, NEURAL, fit
+from auvjax.gate import MODELS, NEURAL, fit, load
 from auvjax.gate.train import TrainConfig
 from auvjax.generate import cached_dataset, resolved_yaml
 from auvjax.vehicle import load_vehicle
@@ -52,7 +59,13 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
         raise ConfigError(f"unknown model(s) {unknown}; valid models: {list(MODELS)}")
     num_classes = int(cfg.get("num_classes") or data.num_contexts)
     check_writable(workdir)
+    config_hash = _config_hash(cfg)
+    prev = _previous_results(workdir, config_hash) if cfg.get("skip_completed", True) else None
+    if prev is not None and prev.get("complete"):
+        log.info("skipping %s: it already completed with this config (results.json)", workdir)
+        return prev
     vehicle = load_vehicle(OmegaConf.to_container(cfg.vehicle, resolve=True))
+    check_free_space(workdir, data, vehicle, len(models))
     ds, path, reused = cached_dataset(data, vehicle, config_yaml=resolved_yaml(cfg))
     log.info("%s dataset %s: %s", "reusing cached" if reused else "generated", path, ds.states.shape)
     splits = make_splits(ds, num_classes, data.features, data.series_length, data.stride,
@@ -61,13 +74,20 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
              *(len(splits[s].y) for s in ("train", "val", "test")))
     results: dict[str, Any] = {"experiment": cfg.experiment_name, "num_classes": num_classes,
                                "series_length": data.series_length, "noise_std": data.noise_std,
-                               "dataset": str(path), "models": {}}
+                               "dataset": str(path), "config_hash": config_hash, "complete": False, "models": {}}
     gates = {}
     for name in models:
+        saved = workdir / "gates" / name
+        if prev is not None and name in prev["models"] and (saved / "gate.json").exists():
+            log.info("reusing %s from the interrupted run in %s", name, workdir)
+            gates[name], results["models"][name] = load(saved), prev["models"][name]
+            continue
         opts = OmegaConf.to_container(cfg.model[name], resolve=True) or {}
         opts.pop("name", None)
         if name in NEURAL:
             opts = {**dataclasses.asdict(train_cfg), **opts}
+        if name == "residual":
+            opts["features"] = list(data.features)
         log.info("training %s", name)
         tr, va, te = splits["train"], splits["val"], splits["test"]
         gate = fit(tr.X, tr.y, va.X, va.y, model=name,
@@ -101,7 +121,53 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
                  row["test_acc"], row["train_time_s"])
         _write_results(workdir, results)  # after every model: nothing lost if the job is killed
     plot_results(workdir, results, gates)
+    results["complete"] = True
+    _write_results(workdir, results)
     return results
+
+
+def _config_hash(cfg: DictConfig) -> str:
+    """Hash of the config that determines a job's results (not where files go, nor progress bars)."""
+    c = OmegaConf.to_container(cfg, resolve=True)
+    for group, key in (("data", "cache_dir"), ("data", "path"), ("train", "progress"), ("train", "resume")):
+        (c.get(group) or {}).pop(key, None)
+    c.pop("skip_completed", None)
+    return hashlib.sha256(json.dumps(c, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def _previous_results(workdir: Path, config_hash: str) -> dict[str, Any] | None:
+    path = workdir / "results.json"
+    try:
+        prev = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    if prev.get("config_hash") != config_hash:
+        if path.exists():
+            log.warning("%s holds results of another config: running the job again", workdir)
+        return None
+    return prev
+
+
+def check_free_space(workdir: Path, data: DataConfig, vehicle, num_models: int) -> None:
+    """Refuse to start when the output and cache folders cannot hold what the job writes.
+
+    The estimate: the dataset (contexts × samples × 15 float64 columns, unless it is
+    cached already) and ~50 MB per model (gates, checkpoints, figures)."""
+    from auvjax.generate import cache_key, default_cache_dir
+
+    need = {workdir: 50e6 * max(1, num_models)}
+    target = Path(data.path) if data.path else default_cache_dir(data) / f"dataset-{cache_key(data, vehicle)}.h5"
+    if not target.exists():
+        samples = data.num_contexts * data.duration_s * data.sample_rate_hz
+        need[target.parent] = need.get(target.parent, 0.0) + samples * 15 * 8 * 1.1
+    for folder, nbytes in need.items():
+        probe = folder
+        while not probe.exists() and probe != probe.parent:
+            probe = probe.parent
+        free = shutil.disk_usage(probe).free
+        if free < nbytes:
+            raise ConfigError(f"not enough free disk space in {folder}: the job needs about {nbytes / 1e6:.0f} MB, "
+                              f"{free / 1e6:.0f} MB are free")
 
 
 def _write_results(workdir: Path, results: dict[str, Any]) -> None:
@@ -189,4 +255,4 @@ def main(cfg: DictConfig) -> float | None:
 
 
 if __name__ == "__main__":
-    main()
+    entry(main)

@@ -39,8 +39,8 @@ from tqdm.auto import tqdm
 
 from auvjax.dynamics import (
     planar_accel,
-    planar_features,
     planar_feature_weights,
+    planar_features,
     planar_kinematics,
 )
 from auvjax.errors import ConfigError, SimulationDivergedError

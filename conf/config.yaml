@@ -13,3 +13,4 @@ defaults:
 experiment_name: custom
 num_classes: null   # classes used by the gates (D3, D6, ...); null: all contexts
 noise: null         # both: run the clean and the noisy condition (data.noise_condition_std)
+skip_completed: true   # rerun into the same folder: skip a completed job, reuse the gates of a killed one

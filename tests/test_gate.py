@@ -116,6 +116,20 @@ def test_pooled_gate_is_the_mean_log_probability_of_its_samples():
     assert pool_log_proba(q).argmax(1)[0] == 1
 
 
+def test_pooled_svm_calibrates_one_column_per_class():
+    # more than 3 classes: an "ovo" decision function has K(K-1)/2 columns, which calibration
+    # must not be fed (it was, once, and pooled SVM fell below chance on D10)
+    rng = np.random.default_rng(0)
+    K = 6
+    X = np.concatenate([rng.normal(size=(30, 10, 2)) * 0.8 + [np.cos(c), np.sin(c)] for c in range(K)])
+    y = np.repeat(np.arange(K), 30)
+    grid = {"C": [10.0], "gamma": ["scale"]}
+    per_sample = fit(X, y, X, y, model="svm", grid=grid).evaluate(X, y)["accuracy"]
+    pooled = fit(X, y, X, y, model="svm_window", grid=grid)
+    assert pooled.predict_proba(X).shape == (len(X), K)
+    assert pooled.evaluate(X, y)["accuracy"] > max(0.8, per_sample + 0.2)
+
+
 def test_bad_inputs_give_clear_errors():
     X, y = toy(n_per_class=5)
     with pytest.raises(GateError, match="shape \\(windows, length, features\\)"):

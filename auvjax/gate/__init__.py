@@ -17,9 +17,13 @@ of each window (0..K-1, every class present in train). Models:
   argmax is the window's label (hyperparameters are chosen on window-level validation
   accuracy);
 * ``minirocket`` — MiniRocket features + ridge classifier (aeon, the ``tsc`` extra),
-  one label per window.
+  one label per window;
+* ``residual`` — the physics-residual gate (:mod:`auvjax.gate.residual`): one
+  identified planar model per context, the window goes to the model that explains
+  its accelerations best. It needs the feature names (``features=``).
 
-Inputs are standardised with statistics of the training data, stored with the gate.
+Inputs are standardised with statistics of the training data, stored with the gate
+(the residual gate works in physical units).
 """
 
 from __future__ import annotations
@@ -38,14 +42,15 @@ import orbax.checkpoint as ocp
 from auvjax.errors import GateError
 from auvjax.gate.baselines import fit_baseline, fit_minirocket
 from auvjax.gate.models import TEMPORAL, build_model, count_params
+from auvjax.gate.residual import fit_residual
 from auvjax.gate.train import History, TrainConfig, make_predict, train_network
 from auvjax.windows import Scaler
 
 SAMPLE_MODELS = ("mlp", "svm", "rf")
 POOLED = {"mlp_window": "mlp", "svm_window": "svm", "rf_window": "rf"}
-MODELS = ("lstm", "light_lstm", *SAMPLE_MODELS, *POOLED, "minirocket")
+MODELS = ("lstm", "light_lstm", *SAMPLE_MODELS, *POOLED, "minirocket", "residual")
 NEURAL = ("lstm", "light_lstm", "mlp", "mlp_window")  # trained by the optax loop (checkpointed)
-__all__ = ["MODELS", "NEURAL", "POOLED", "SAMPLE_MODELS", "Gate", "fit", "load", "TrainConfig"]
+__all__ = ["MODELS", "NEURAL", "POOLED", "SAMPLE_MODELS", "Gate", "cached_gate", "fit", "fit_or_load", "load", "TrainConfig"]
 
 
 def _check_inputs(X, y=None, *, num_features=None, num_classes=None, name="X"):
@@ -101,7 +106,10 @@ class Gate:
 
     @property
     def num_params(self) -> int | None:
-        """Trainable parameters of the neural models (None for SVM and RF)."""
+        """Trainable parameters of the neural models, the experts' weights of the residual
+        gate (None for SVM, RF and MiniRocket)."""
+        if self.model == "residual":
+            return int(self.estimator.experts.W.size)
         return count_params(self.params) if self.params is not None else None
 
     @property
@@ -111,6 +119,8 @@ class Gate:
     def _inputs(self, X) -> np.ndarray:
         """Standardised windows (n, l, f), flattened to (n·l, f) for per-sample classifiers."""
         X, _ = _check_inputs(X, num_features=self.num_features)
+        if self.model == "residual":
+            return X
         X = self.scaler(X)
         return X if self.base_model in TEMPORAL or self.model == "minirocket" else X.reshape(-1, X.shape[-1])
 
@@ -119,6 +129,8 @@ class Gate:
             return np.asarray(jax.nn.softmax(self._predict(self.params, Z), axis=-1))
         if self.model == "minirocket":
             Z = Z.transpose(0, 2, 1)  # aeon: (n, channels, length)
+        if self.model == "residual":
+            return self.estimator.predict_proba(Z)
         if hasattr(self.estimator, "predict_proba"):
             return self.estimator.predict_proba(Z)
         onehot = np.zeros((len(Z), self.num_classes))  # SVC without probability: hard votes
@@ -212,7 +224,8 @@ def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: s
         **overrides) -> Gate:
     """Train a gate. Overrides: ``TrainConfig`` fields (neural models), layer sizes
     (``hidden``, ``dense``, ``dropout``), ``grid``, ``svm_max_samples``, ``seed``,
-    ``n_jobs`` (SVM, RF) or ``n_kernels``, ``seed``, ``n_jobs`` (MiniRocket)."""
+    ``n_jobs`` (SVM, RF), ``n_kernels``, ``seed``, ``n_jobs`` (MiniRocket) or
+    ``features``, ``fit_samples``, ``ridge``, ``sigma_floor`` (residual)."""
     if model not in MODELS:
         raise GateError(f"unknown model {model!r}; valid models: {list(MODELS)}")
     X_train, y_train = _check_inputs(X_train, y_train, name="X_train")
@@ -226,13 +239,18 @@ def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: s
     Ztr, Zva = scaler(X_train), scaler(X_val)
     t0 = time.perf_counter()
     base = POOLED.get(model, model)
-    if base in ("svm", "rf", "minirocket"):
-        allowed = ("n_kernels", "seed", "n_jobs") if base == "minirocket" else (
-            "grid", "svm_max_samples", "seed", "n_jobs")
+    if base in ("svm", "rf", "minirocket", "residual"):
+        allowed = {"minirocket": ("n_kernels", "seed", "n_jobs"),
+                   "residual": ("features", "fit_samples", "ridge", "sigma_floor")}.get(
+            base, ("grid", "svm_max_samples", "seed", "n_jobs"))
         kw = {k: overrides.pop(k) for k in allowed if k in overrides}
         if overrides:
             raise GateError(f"unknown options for {model}: {sorted(overrides)}; valid: {list(allowed)}")
-        if base == "minirocket":
+        if base == "residual":
+            if "features" not in kw:
+                raise GateError("the residual gate needs the feature names: fit(..., features=[...])")
+            est, info = fit_residual(X_train, y_train, X_val, y_val, **kw)
+        elif base == "minirocket":
             est, info = fit_minirocket(Ztr, y_train, Zva, y_val, **kw)
         else:
             f, l = X_train.shape[2], X_train.shape[1]
@@ -255,3 +273,36 @@ def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: s
     params, hist = train_network(net, Ztr, ytr, Zva, yva, tcfg, workdir=workdir, desc=f"training {model}")
     return Gate(model, K, scaler, net, params=params, history=hist, info={"train": asdict(tcfg)},
                 model_kwargs=arch, train_time_s=time.perf_counter() - t0)
+
+
+def cached_gate(directory: str | Path, make) -> tuple[Gate, bool]:
+    """The gate saved in ``directory`` if there is one, else ``make(workdir)`` saved there.
+
+    The save is atomic (written next to the target, then renamed), so a killed job never
+    leaves a half-saved gate to be loaded later; ``make`` gets ``directory``.ckpt as its
+    checkpoint folder, so a killed training resumes. Returns (gate, loaded)."""
+    import os
+    import shutil
+    import tempfile
+
+    d = Path(directory).absolute()
+    if (d / "gate.json").exists():
+        return load(d), True
+    d.parent.mkdir(parents=True, exist_ok=True)
+    workdir = d.with_name(d.name + ".ckpt")
+    gate = make(workdir)
+    tmp = Path(tempfile.mkdtemp(dir=d.parent, prefix=f".{d.name}."))
+    gate.save(tmp)
+    try:
+        os.replace(tmp, d)
+    except OSError:  # another job saved it first
+        shutil.rmtree(tmp, ignore_errors=True)
+    shutil.rmtree(workdir, ignore_errors=True)
+    return gate, False
+
+
+def fit_or_load(directory: str | Path, X_train, y_train, X_val, y_val, model: str = "light_lstm",
+                **overrides) -> tuple[Gate, bool]:
+    """:func:`fit` through :func:`cached_gate`. Returns (gate, loaded)."""
+    return cached_gate(directory, lambda workdir: fit(X_train, y_train, X_val, y_val, model=model,
+                                                      workdir=workdir if model in NEURAL else None, **overrides))

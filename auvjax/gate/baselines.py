@@ -73,9 +73,10 @@ def fit_baseline(kind: str, X: np.ndarray, y: np.ndarray, X_val: np.ndarray, y_v
     for values in itertools.product(*grid.values()):
         hp = dict(zip(grid, values))
         if kind == "svm":
-            est = SVC(kernel="rbf", decision_function_shape="ovo", random_state=seed, **hp)
-            if pool_length is not None:
-                est = CalibratedClassifierCV(est, ensemble=False)
+            if pool_length is None:
+                est = SVC(kernel="rbf", decision_function_shape="ovo", random_state=seed, **hp)
+            else:  # calibration needs one decision column per class: "ovr" (the fit is ovo either way)
+                est = CalibratedClassifierCV(SVC(kernel="rbf", random_state=seed, **hp), ensemble=False)
         else:
             est = RandomForestClassifier(random_state=seed, n_jobs=n_jobs, **hp)
         est.fit(X, y)

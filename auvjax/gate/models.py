@@ -21,13 +21,17 @@ import jax.numpy as jnp
 
 
 class LSTMClassifier(nn.Module):
-    """Stacked LSTMs, then a dense head with dropout. Input (batch, time, features)."""
+    """Stacked LSTMs, then a dense head with dropout. Input (batch, time, features).
+
+    The head reads the last hidden state (one label per window), or every hidden state
+    with ``per_step`` (the parameters are the same either way)."""
 
     num_classes: int
     hidden: Sequence[int] = (128, 256)
     dense: Sequence[int] = (512, 128)
     dropout: float = 0.5
     unroll: int = 1  # time steps per iteration of the recurrent scan
+    per_step: bool = False  # head on every step: logits (batch, time, K), for streaming training
 
     @nn.compact
     def __call__(self, x: jax.Array, *, train: bool = False) -> jax.Array:
@@ -36,11 +40,37 @@ class LSTMClassifier(nn.Module):
             rnn = nn.RNN(nn.OptimizedLSTMCell(size, param_dtype=jnp.float32), unroll=self.unroll,
                          name=f"lstm_{i}")
             h = rnn(h)
-        h = h[:, -1]  # last hidden state of the top LSTM
+        if not self.per_step:
+            h = h[:, -1]  # last hidden state of the top LSTM
         for i, size in enumerate(self.dense):
             h = nn.relu(nn.Dense(size, name=f"dense_{i}")(h))
             h = nn.Dropout(self.dropout, deterministic=not train)(h)
         return nn.Dense(self.num_classes, name="logits")(h)
+
+
+class LSTMStep(nn.Module):
+    """One time step of :class:`LSTMClassifier`, with the same parameters.
+
+    ``(carries, x (B, f)) -> (carries, logits (B, K))``; ``carries`` holds one (c, h)
+    pair of (B, size) arrays per LSTM layer, zeros at the start of a stream (as
+    ``nn.RNN`` starts every window). Dropout is off (inference only).
+    """
+
+    num_classes: int
+    hidden: Sequence[int] = (128, 256)
+    dense: Sequence[int] = (512, 128)
+    dropout: float = 0.5
+
+    @nn.compact
+    def __call__(self, carries, x: jax.Array):
+        h = x.astype(jnp.float32)
+        new = []
+        for i, size in enumerate(self.hidden):
+            c, h = nn.OptimizedLSTMCell(size, param_dtype=jnp.float32, name=f"OptimizedLSTMCell_{i}")(carries[i], h)
+            new.append(c)
+        for i, size in enumerate(self.dense):
+            h = nn.relu(nn.Dense(size, name=f"dense_{i}")(h))
+        return tuple(new), nn.Dense(self.num_classes, name="logits")(h)
 
 
 class MLPClassifier(nn.Module):

@@ -47,6 +47,7 @@ class TrainConfig:
     resume: bool = True  # continue from a checkpoint in workdir if there is one
     progress: bool = True
     eval_batch_size: int = 1024
+    devices: int | None = None  # data parallelism over this many devices (None: all local devices)
 
     def validate(self) -> TrainConfig:
         for key in ("max_epochs", "batch_size", "patience", "lr_patience", "eval_batch_size"):
@@ -54,6 +55,9 @@ class TrainConfig:
                 raise ConfigError(f"train.{key} must be >= 1, got {getattr(self, key)}")
         if not self.learning_rate > 0:
             raise ConfigError(f"train.learning_rate must be positive, got {self.learning_rate}")
+        if self.devices is not None and not 1 <= self.devices <= jax.local_device_count():
+            raise ConfigError(f"train.devices must be in 1..{jax.local_device_count()} (the local devices), "
+                              f"got {self.devices}")
         if not 0 < self.lr_factor <= 1:
             raise ConfigError(f"train.lr_factor must be in (0, 1], got {self.lr_factor}")
         return self
@@ -108,10 +112,23 @@ def _write_json(path: Path, obj) -> None:
     os.replace(tmp, path)
 
 
+def data_mesh(devices: int | None):
+    """A 1-D ``data`` mesh over the first ``devices`` local devices (None: all); None for one."""
+    from jax.sharding import Mesh
+
+    devs = jax.local_devices()[: devices or None]
+    return Mesh(np.asarray(devs), ("data",)) if len(devs) > 1 else None
+
+
 def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_val: np.ndarray,
                   y_val: np.ndarray, cfg: TrainConfig, workdir: str | Path | None = None,
                   desc: str = "training") -> tuple[Any, History]:
-    """Train ``model`` on standardised inputs; returns the best parameters and the history."""
+    """Train ``model`` on standardised inputs; returns the best parameters and the history.
+
+    With several devices the training is data-parallel: each batch is split over the
+    ``data`` mesh axis and the parameters and optimiser state are replicated; the same
+    jitted step then computes the gradient all-reduce (GSPMD), so the result equals the
+    one-device run up to the order of float reductions."""
     cfg.validate()
     X_train = np.asarray(X_train, np.float32)
     X_val = np.asarray(X_val, np.float32)
@@ -155,6 +172,19 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
     predict = make_predict(model, cfg.eval_batch_size)
     n = len(X_train)
     bs = min(cfg.batch_size, n)
+    mesh = data_mesh(cfg.devices)
+    if mesh is not None:
+        from jax.sharding import NamedSharding, PartitionSpec
+
+        ndev = mesh.devices.size
+        if bs % ndev:
+            raise ConfigError(f"train.batch_size = {bs} must be divisible by the {ndev} devices of data-parallel "
+                              f"training (or set train.devices)")
+        replicated, batched = NamedSharding(mesh, PartitionSpec()), NamedSharding(mesh, PartitionSpec("data"))
+        state = jax.device_put(state, replicated)
+        to_batch = lambda a: jax.device_put(a, batched)  # noqa: E731
+    else:
+        to_batch = jnp.asarray
     steps = max(1, n // bs)  # full batches only: one compiled shape
     start = int(state["epoch"])
     bar = tqdm(range(start, cfg.max_epochs), desc=desc, disable=not cfg.progress, leave=False,
@@ -170,8 +200,8 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
         losses, accs = [], []
         for s in range(steps):
             idx = order[s * bs:(s + 1) * bs]
-            params, opt_state, loss, acc = train_step(params, opt_state, jnp.asarray(X_train[idx]),
-                                                      jnp.asarray(y_train[idx]), jax.random.fold_in(ekey, s))
+            params, opt_state, loss, acc = train_step(params, opt_state, to_batch(X_train[idx]),
+                                                      to_batch(y_train[idx]), jax.random.fold_in(ekey, s))
             losses.append(loss), accs.append(acc)
         train_loss, train_acc = float(np.mean(losses)), float(np.mean(accs))
         val_loss, val_acc = _metrics(predict, params, X_val, y_val)

@@ -10,3 +10,4 @@ seed: 0
 resume: true          # continue from the orbax checkpoint in the output dir, if any
 progress: true
 eval_batch_size: 1024
+devices: null          # data-parallel training over this many devices (null: all local devices)

@@ -1,0 +1,154 @@
+"""The physics-residual gate: a window belongs to the context whose model explains it best.
+
+Each context c gets an *expert*, its planar model in the regressor form
+ν̇ = W_c φ(ν, n) (``auvjax.dynamics.planar_features``), identified from a short
+trajectory of that context by least squares on the accelerations (the equation-error
+estimator of ``auvjax.sysid``, unconstrained: ``fit_linear_regression``). A window is
+scored by the Gaussian log-likelihood of its acceleration residuals under each expert,
+
+    log p(window | c) = -½ Σ_t Σ_d ((ν̇_d(t) - [W_c φ(ν(t), n(t))]_d) / σ_d)²,
+
+and the gate's probabilities are the normalised likelihoods (a flat prior). σ_d is
+the residual standard deviation of the experts on their own fitting data (floored, so
+noise-free data does not give infinite confidence). No network is trained, the
+decision is explained by the residual per context, and a new context needs one
+trajectory.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from auvjax.dynamics import planar_features
+from auvjax.errors import GateError
+
+NU = ("u", "v", "r")
+NU_DOT = ("udot", "vdot", "rdot")
+
+
+@dataclass
+class Experts:
+    """Per-context regressor models.
+
+    Attributes:
+        W: (K, 3, F) regressor weights, ν̇ = W_c φ(ν, n), SI units.
+        sigma: (3,) residual standard deviation per DOF (m/s², m/s², rad/s²).
+        nu_idx, acc_idx, cmd_idx: columns of ν, ν̇ and the commands in the feature list.
+        fit_samples: samples used per context.
+    """
+
+    W: np.ndarray
+    sigma: np.ndarray
+    nu_idx: tuple[int, ...]
+    acc_idx: tuple[int, ...]
+    cmd_idx: tuple[int, ...]
+    fit_samples: int
+
+    @property
+    def num_classes(self) -> int:
+        return int(self.W.shape[0])
+
+    def split(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(ν, ν̇, n) of windows X (..., f) in physical units."""
+        return X[..., list(self.nu_idx)], X[..., list(self.acc_idx)], X[..., list(self.cmd_idx)]
+
+
+def feature_columns(features: Sequence[str]) -> tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...]]:
+    """Indices of ν, ν̇ and the thruster commands (``th*``) in a feature list."""
+    features = list(features)
+    missing = [n for n in NU + NU_DOT if n not in features]
+    cmd = tuple(i for i, n in enumerate(features) if n.startswith("th"))
+    if missing or not cmd:
+        raise GateError(f"the residual gate needs the features {list(NU_DOT + NU)} and the thruster commands "
+                        f"(th1, th2, ...); missing {missing or ['th*']} from {features}")
+    return tuple(features.index(n) for n in NU), tuple(features.index(n) for n in NU_DOT), cmd
+
+
+_features = jax.jit(jax.vmap(planar_features))
+
+
+def regressors(nu: np.ndarray, cmd: np.ndarray) -> np.ndarray:
+    """φ(ν, n) for arrays (..., 3) and (..., m): (..., 2m + 18)."""
+    lead = nu.shape[:-1]
+    phi = _features(jnp.asarray(nu.reshape(-1, 3)), jnp.asarray(cmd.reshape(-1, cmd.shape[-1])))
+    return np.asarray(phi).reshape(*lead, -1)
+
+
+def fit_experts(trajectories: Sequence[np.ndarray], features: Sequence[str], *, ridge: float = 1e-8,
+                sigma_floor: float = 1e-3) -> Experts:
+    """One expert per trajectory (T_c, f) of raw features, by (ridge-regularised) least squares.
+
+    ``ridge`` is relative to the mean diagonal of ΦᵀΦ; ``sigma_floor`` is relative to
+    the accelerations' standard deviation.
+    """
+    nu_idx, acc_idx, cmd_idx = feature_columns(features)
+    Ws, res, accs = [], [], []
+    F = None
+    for c, X in enumerate(trajectories):
+        X = np.asarray(X, float)
+        nu, acc, cmd = X[:, list(nu_idx)], X[:, list(acc_idx)], X[:, list(cmd_idx)]
+        Phi = regressors(nu, cmd)
+        F = Phi.shape[1]
+        if len(X) < F:
+            raise GateError(f"context {c}: {len(X)} samples cannot identify an expert with {F} regressors")
+        A = Phi.T @ Phi
+        A[np.diag_indices(F)] += ridge * np.trace(A) / F
+        W = np.linalg.solve(A, Phi.T @ acc).T
+        Ws.append(W), res.append(acc - Phi @ W.T), accs.append(acc)
+    acc_std = np.concatenate(accs).std(axis=0)
+    sigma = np.maximum(np.concatenate(res).std(axis=0), sigma_floor * np.maximum(acc_std, 1e-12))
+    return Experts(np.stack(Ws), sigma, nu_idx, acc_idx, cmd_idx, int(min(len(t) for t in trajectories)))
+
+
+def sample_log_likelihood(experts: Experts, X: np.ndarray, batch: int = 200_000) -> np.ndarray:
+    """Per-sample log-likelihood under every expert: X (..., f) -> (..., K)."""
+    lead = X.shape[:-1]
+    flat = np.asarray(X, float).reshape(-1, X.shape[-1])
+    out = np.empty((len(flat), experts.num_classes))
+    for s in range(0, len(flat), batch):
+        nu, acc, cmd = experts.split(flat[s:s + batch])
+        pred = np.einsum("nf,kdf->nkd", regressors(nu, cmd), experts.W)
+        out[s:s + batch] = -0.5 * (((acc[:, None, :] - pred) / experts.sigma) ** 2).sum(-1)
+    return out.reshape(*lead, experts.num_classes)
+
+
+class ResidualClassifier:
+    """The residual gate's estimator (used through :class:`auvjax.gate.Gate`)."""
+
+    def __init__(self, experts: Experts):
+        self.experts = experts
+
+    def window_log_likelihood(self, X: np.ndarray) -> np.ndarray:
+        """(n, l, f) windows -> (n, K) summed log-likelihoods."""
+        return sample_log_likelihood(self.experts, X).sum(axis=1)
+
+    def predict_proba(self, X: np.ndarray) -> np.ndarray:
+        ll = self.window_log_likelihood(X)
+        ll -= ll.max(axis=1, keepdims=True)
+        p = np.exp(ll)
+        return p / p.sum(axis=1, keepdims=True)
+
+    def residuals(self, X: np.ndarray) -> np.ndarray:
+        """Per-window RMS normalised acceleration residual of every expert: (n, K)."""
+        return np.sqrt(-2.0 * sample_log_likelihood(self.experts, X).mean(axis=1) / 3.0)
+
+
+def fit_residual(X_train: np.ndarray, y_train: np.ndarray, X_val: np.ndarray, y_val: np.ndarray, *,
+                 features: Sequence[str], fit_samples: int = 600, ridge: float = 1e-8,
+                 sigma_floor: float = 1e-3) -> tuple[ResidualClassifier, dict]:
+    """Experts from the first ``fit_samples`` training samples of each class (raw windows)."""
+    K = int(y_train.max()) + 1
+    trajectories = []
+    for c in range(K):
+        windows = X_train[y_train == c]
+        need = -(-int(fit_samples) // windows.shape[1])
+        trajectories.append(windows[:need].reshape(-1, windows.shape[2])[:fit_samples])
+    est = ResidualClassifier(fit_experts(trajectories, features, ridge=ridge, sigma_floor=sigma_floor))
+    val_acc = float((est.predict_proba(X_val).argmax(1) == y_val).mean())
+    return est, {"fit_samples": int(min(len(t) for t in trajectories)), "val_acc": val_acc,
+                 "sigma": est.experts.sigma.tolist()}

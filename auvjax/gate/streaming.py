@@ -1,0 +1,175 @@
+"""Streaming gates: context probabilities at every sample of a live stream, O(1) per step.
+
+* A recurrent gate (``lstm``, ``light_lstm``) carries its LSTM state from step to
+  step: no re-windowing. Started from zeros, its output after l steps equals the
+  window gate's output on those l samples (tested).
+* The physics-residual gate keeps one exponentially forgotten log-likelihood per
+  context, S_c ← λ S_c + log p(x_t | c) with λ = exp(-dt / memory_s); each step's
+  log-likelihood is floored at ``-max_step_nll`` so that one outlier cannot swamp
+  the evidence.
+
+A window-trained LSTM only ever saw l samples from a zero state; streamed over a
+whole mission, its state drifts into regions it was never trained on.
+:func:`train_streaming_gate` trains the same network for the stream instead: on
+simulated missions that switch context, with a cross-entropy loss at every step
+(``per_step`` head), so it learns to forget the old context. The result is an
+ordinary gate (its last-step output classifies windows too).
+
+Both expose ``init(batch) -> state``, ``step(state, x) -> (state, probs)`` (x: (B, f)
+raw features in physical units, jitted) and ``run(X) -> probs`` for whole recorded
+streams (B, T, f) -> (B, T, K), a ``lax.scan`` over the same step.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from auvjax.dynamics import planar_features
+from auvjax.errors import GateError
+from auvjax.gate.models import ARCHITECTURES, TEMPORAL, LSTMStep, build_model
+
+
+class StreamingGate:
+    """Base class: subclasses define ``init`` and ``_step`` (pure, jittable)."""
+
+    num_classes: int
+    num_features: int
+
+    def __init__(self):
+        self.step = jax.jit(self._step)
+        self._run = jax.jit(lambda state, X: jax.lax.scan(self._step, state, jnp.swapaxes(X, 0, 1)))
+
+    def init(self, batch: int = 1) -> Any:
+        raise NotImplementedError
+
+    def _step(self, state, x):
+        raise NotImplementedError
+
+    def run(self, X: np.ndarray) -> np.ndarray:
+        """Probabilities (B, T, K) of recorded streams X (B, T, f), from a fresh state."""
+        X = np.asarray(X, float)
+        if X.ndim != 3 or X.shape[-1] != self.num_features:
+            raise GateError(f"streams must have shape (batch, time, {self.num_features}), got {X.shape}")
+        _, probs = self._run(self.init(X.shape[0]), jnp.asarray(X))
+        return np.asarray(jnp.swapaxes(probs, 0, 1))
+
+    def step_latency_us(self, repeats: int = 2000, seed: int = 0) -> dict[str, float]:
+        """Wall time of one jitted single-stream step (batch 1), µs: median and p99."""
+        x = jnp.asarray(np.random.default_rng(seed).normal(size=(1, self.num_features)))
+        state = self.init(1)
+        state, p = self.step(state, x)  # compile
+        jax.block_until_ready(p)
+        times = np.empty(repeats)
+        for i in range(repeats):
+            t0 = time.perf_counter()
+            state, p = self.step(state, x)
+            jax.block_until_ready(p)
+            times[i] = time.perf_counter() - t0
+        return {"median": float(np.median(times) * 1e6), "p99": float(np.percentile(times, 99) * 1e6)}
+
+
+class StreamingLSTM(StreamingGate):
+    """A trained ``lstm`` / ``light_lstm`` gate run one sample at a time."""
+
+    def __init__(self, gate):
+        if gate.model not in TEMPORAL:
+            raise GateError(f"only recurrent gates stream with a carried state; got {gate.model!r}")
+        spec = {**ARCHITECTURES[gate.model], **gate.model_kwargs}
+        spec.pop("cls")
+        spec.pop("unroll", None)
+        self.hidden = tuple(spec["hidden"])
+        self.net = LSTMStep(num_classes=gate.num_classes, **spec)
+        self.params = gate.params
+        self.mean = jnp.asarray(gate.scaler.mean, jnp.float32)
+        self.std = jnp.asarray(gate.scaler.std, jnp.float32)
+        self.num_classes, self.num_features = gate.num_classes, gate.num_features
+        super().__init__()
+
+    def init(self, batch: int = 1):
+        return tuple((jnp.zeros((batch, n), jnp.float32), jnp.zeros((batch, n), jnp.float32))
+                     for n in self.hidden)
+
+    def _step(self, state, x):
+        z = (x.astype(jnp.float32) - self.mean) / self.std
+        state, logits = self.net.apply({"params": self.params}, state, z)
+        return state, jax.nn.softmax(logits, axis=-1)
+
+
+class StreamingResidual(StreamingGate):
+    """The physics-residual gate with exponential forgetting (see the module docstring)."""
+
+    def __init__(self, gate, memory_s: float = 20.0, dt: float = 1.0, max_step_nll: float = 25.0):
+        if gate.model != "residual":
+            raise GateError(f"expected a residual gate, got {gate.model!r}")
+        if not memory_s > 0 or not dt > 0:
+            raise GateError(f"memory_s and dt must be positive, got {memory_s}, {dt}")
+        e = gate.estimator.experts
+        self.W, self.sigma = jnp.asarray(e.W), jnp.asarray(e.sigma)
+        self.idx = tuple(jnp.asarray(i) for i in (e.nu_idx, e.acc_idx, e.cmd_idx))
+        self.lam = float(np.exp(-dt / memory_s))
+        self.max_step_nll = float(max_step_nll)
+        self.num_classes, self.num_features = e.num_classes, gate.num_features
+        super().__init__()
+
+    def init(self, batch: int = 1):
+        return jnp.zeros((batch, self.num_classes))
+
+    def _step(self, state, x):
+        nu, acc, cmd = (x[:, i] for i in self.idx)
+        pred = jnp.einsum("bf,kdf->bkd", jax.vmap(planar_features)(nu, cmd), self.W)
+        ll = -0.5 * (((acc[:, None, :] - pred) / self.sigma) ** 2).sum(-1)
+        state = self.lam * state + jnp.maximum(ll, -self.max_step_nll)
+        return state, jax.nn.softmax(state, axis=-1)
+
+
+def streaming_gate(gate, **kwargs) -> StreamingGate:
+    """The streaming form of a trained gate (recurrent or residual)."""
+    if gate.model == "residual":
+        return StreamingResidual(gate, **kwargs)
+    if kwargs:
+        raise GateError(f"options {sorted(kwargs)} apply to the residual gate only")
+    return StreamingLSTM(gate)
+
+
+def train_streaming_gate(vehicle, data, model: str = "light_lstm", train=None, *, num_missions: int = 1200,
+                         val_missions: int = 200, mission_s: float = 600.0,
+                         switch_range_s: tuple[float, float] = (100.0, 500.0), num_classes: int | None = None,
+                         noise_std=0.0, seed: int = 1000, workdir=None):
+    """A recurrent gate trained on switch missions with a per-step loss (see the module docstring).
+
+    Training and validation missions start in a random context and switch once to
+    another; their seeds (``seed``, ``seed + 1``) differ from the monitor's evaluation
+    missions (seed 0). Returns a :class:`auvjax.gate.Gate`.
+    """
+    import time as _time
+    from dataclasses import asdict
+
+    from auvjax.gate import Gate
+    from auvjax.gate.train import TrainConfig, train_network
+    from auvjax.missions import simulate_missions
+    from auvjax.windows import Scaler, add_noise
+
+    if model not in TEMPORAL:
+        raise GateError(f"streaming training needs a recurrent model, got {model!r}")
+    train = train or TrainConfig()
+    t0 = _time.perf_counter()
+    sets = []
+    for i, n in enumerate((num_missions, val_missions)):
+        ms = simulate_missions(vehicle, data, num_missions=n, duration_s=mission_s, switch_range_s=switch_range_s,
+                               num_classes=num_classes, before=None, seed=seed + i)
+        y = np.where(np.arange(ms.X.shape[1])[None] < ms.switch[:, None], ms.before[:, None], ms.after[:, None])
+        sets.append((add_noise(ms.X, noise_std, seed + 10 + i), y.astype(np.int64)))
+    (X, y), (Xv, yv) = sets
+    K = int(num_classes or data.num_contexts)
+    scaler = Scaler.fit(X)
+    net = build_model(model, K, per_step=True)
+    params, hist = train_network(net, scaler(X), y, scaler(Xv), yv, train, workdir=workdir,
+                                 desc=f"training {model} on missions")
+    info = {"train": asdict(train), "training": "stream", "missions": num_missions, "mission_s": mission_s}
+    return Gate(model, K, scaler, build_model(model, K), params=params, history=hist, info=info,
+                train_time_s=_time.perf_counter() - t0)

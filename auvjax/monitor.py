@@ -1,0 +1,258 @@
+"""Online context detection: ``python -m auvjax.monitor [gate=PATH] [log=PATH] ...``.
+
+With no arguments it trains a light LSTM gate for D10's contexts twice — on
+simulated switch missions with a per-step loss (``stream``, the selected gate) and on
+the D10 windows as in the paper (``windows``) — or reuses the copies cached beside
+the dataset (keyed by the data, vehicle and training config), fits the
+physics-residual gate beside them, simulates 20 missions that switch from the nominal
+vehicle to another D10 context at a random time, and streams both gates through them
+sample by sample (:mod:`auvjax.gate.streaming`). It writes to the Hydra output folder:
+
+* ``monitor.json`` — ``{"median_delay_s", "p90_delay_s", "false_switches_per_10000s",
+  "step_latency_us", "gate", "k", "gates": {MODEL: {... per-mission details}}}`` (the
+  top-level numbers are those of the streamed gate, ``gate``);
+* ``monitor.png`` — context probabilities over time for a few missions, the true
+  switch and the detection marked;
+* ``monitor.md`` — the gates side by side.
+
+``gate=PATH`` streams a saved recurrent or residual gate instead; ``log=PATH`` replays a
+log file (CSV/HDF5, see ``auvjax.logs``) and writes the declared context changes of
+each run (``log_replay.json``, ``log_replay.png``). ``noise=true`` adds the data
+config's sensor noise (``data.noise_condition_std``) to the training data and the
+missions. ``python -m auvjax.monitor --help`` shows the config.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import hydra
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+
+from auvjax._cli import check_writable, clean_errors, entry, log, output_dir
+from auvjax.config import DataConfig, load_data_config, structured
+from auvjax.errors import ConfigError
+from auvjax.gate import Gate, cached_gate, fit, fit_or_load, load
+from auvjax.gate.streaming import streaming_gate, train_streaming_gate
+from auvjax.gate.train import TrainConfig
+from auvjax.generate import cache_key, cached_dataset, default_cache_dir
+from auvjax.missions import (
+    Missions,
+    declared_changes,
+    detection_metrics,
+    simulate_missions,
+)
+from auvjax.vehicle import load_vehicle
+from auvjax.windows import add_noise, make_splits
+
+
+def gate_cache_dir(data: DataConfig, vehicle, model: str, train: TrainConfig, noise: Any, options: dict) -> Path:
+    """Where the default gate of this data, vehicle and training config is cached."""
+    train_dict = {k: v for k, v in dataclasses.asdict(train).items() if k not in ("progress", "resume")}
+    blob = json.dumps({"dataset": cache_key(data, vehicle), "series_length": data.series_length,
+                       "stride": data.stride, "features": list(data.features), "model": model,
+                       "train": train_dict, "noise": noise, "options": options}, sort_keys=True)
+    return default_cache_dir(data) / f"gate-{model}-{hashlib.sha256(blob.encode()).hexdigest()[:16]}"
+
+
+def prepare_gates(cfg: DictConfig, data: DataConfig, vehicle, noise_std) -> dict[str, Gate]:
+    """The gates to stream, keyed by name, the selected one first: a saved gate
+    (``gate=PATH``), or ``gate_model`` trained as ``gate_training`` says (cached),
+    and optionally the residual gate."""
+    ds, path, reused = cached_dataset(data, vehicle)
+    log.info("%s dataset %s", "reusing cached" if reused else "generated", path)
+    K = int(cfg.num_classes or data.num_contexts)
+    sp = make_splits(ds, K, data.features, data.series_length, data.stride, noise_std=noise_std,
+                     noise_seed=data.noise_seed)
+    tr, va = sp["train"], sp["val"]
+    gates: dict[str, Gate] = {}
+    if cfg.gate:
+        gate = load(cfg.gate)
+        log.info("streaming the saved %s gate %s", gate.model, cfg.gate)
+        gates[gate.model] = gate
+    else:
+        train = structured(TrainConfig, cfg.train, "train")
+        opts = OmegaConf.to_container(cfg.gate_options, resolve=True) or {}
+        kinds = [cfg.gate_training] if isinstance(cfg.gate_training, str) else list(cfg.gate_training)
+        for kind in kinds:
+            if kind not in ("stream", "windows"):
+                raise ConfigError(f"gate_training must be 'stream', 'windows' or a list of them, got {kind!r}")
+            t0 = time.perf_counter()
+            if kind == "windows":
+                where = gate_cache_dir(data, vehicle, cfg.gate_model, train, noise_std, opts)
+                gate, loaded = fit_or_load(where, tr.X, tr.y, va.X, va.y, model=cfg.gate_model,
+                                           **{**dataclasses.asdict(train), **opts})
+            else:
+                st = OmegaConf.to_container(cfg.stream_training, resolve=True)
+                st_train = structured(TrainConfig, OmegaConf.merge(cfg.train, st.pop("train", None) or {}),
+                                      "stream_training.train")
+                where = gate_cache_dir(data, vehicle, cfg.gate_model, st_train, noise_std, {"stream": st})
+                gate, loaded = cached_gate(where, lambda wd: train_streaming_gate(
+                    vehicle, data, cfg.gate_model, st_train, num_classes=K, noise_std=noise_std, workdir=wd,
+                    num_missions=int(st["missions"]), val_missions=int(st["val_missions"]),
+                    mission_s=float(st["mission_s"]), switch_range_s=tuple(st["switch_range_s"]),
+                    seed=int(st["seed"])))
+            log.info("%s %s gate %s (%.0f s)", "reusing cached" if loaded else "trained", cfg.gate_model, where,
+                     time.perf_counter() - t0)
+            gates[f"{cfg.gate_model}_{kind}"] = gate
+    if cfg.compare_residual and "residual" not in gates:
+        gates["residual"] = fit(tr.X, tr.y, va.X, va.y, model="residual", features=list(data.features),
+                                fit_samples=int(cfg.residual.fit_samples))
+    for name, g in gates.items():
+        if g.num_features != len(data.features):
+            raise ConfigError(f"{name} gate expects {g.num_features} features, data.features has "
+                              f"{len(data.features)}")
+    return gates
+
+
+def _stream(gate: Gate, cfg: DictConfig, dt: float):
+    kw = {"memory_s": float(cfg.residual.memory_s), "dt": dt} if gate.model == "residual" else {}
+    return streaming_gate(gate, **kw)
+
+
+def evaluate_missions(gates: dict[str, Gate], missions: Missions, cfg: DictConfig) -> dict[str, Any]:
+    out = {}
+    for name, gate in gates.items():
+        sg = _stream(gate, cfg, missions.dt)
+        t0 = time.perf_counter()
+        probs = sg.run(missions.X)
+        replay_s = time.perf_counter() - t0
+        m = detection_metrics(probs, missions, int(cfg.k))
+        m["step_latency_us"] = sg.step_latency_us()["median"]
+        m["step_latency_p99_us"] = sg.step_latency_us()["p99"]
+        m["replay_us_per_sample"] = replay_s / missions.X[:, :, 0].size * 1e6
+        m["model"] = gate.model
+        m["num_params"] = gate.num_params
+        out[name] = (m, probs)
+        log.info("%s (%s): median delay %s s, p90 %s s, %d missed, %.2f false switches / 10,000 s, step %.0f µs",
+                 name, gate.model, m["median_delay_s"], m["p90_delay_s"], m["missed"],
+                 m["false_switches_per_10000s"], m["step_latency_us"])
+    return out
+
+
+def plot_missions(path: Path, missions: Missions, results: dict, k: int, num: int = 4) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    num = min(num, len(missions.switch))
+    fig, axes = plt.subplots(num, 1, figsize=(8, 1.9 * num + 0.6), sharex=True, squeeze=False)
+    styles = ["-", "--", ":"]
+    for i, ax in enumerate(axes[:, 0]):
+        a, b, s = int(missions.before[i]), int(missions.after[i]), missions.switch[i] * missions.dt
+        for j, (name, (m, probs)) in enumerate(results.items()):
+            ls = styles[j % len(styles)]
+            ax.plot(missions.t, probs[i, :, a], ls, color="C0", lw=1.1, label=f"{name}: p(context {a})")
+            ax.plot(missions.t, probs[i, :, b], ls, color="C3", lw=1.1, label=f"{name}: p(context {b})")
+            d = m["missions"][i]["delay_s"]
+            if d is not None:
+                ax.plot([s + d], [1.04], "v", color="C3", ms=6, alpha=0.8)
+        ax.axvline(s, color="k", lw=1, alpha=0.6)
+        ax.set_ylim(-0.05, 1.1), ax.set_ylabel("probability")
+        ax.set_title(f"mission {i}: context {a} → {b} at {s:.0f} s (▼ detected, k = {k})", fontsize=9)
+    axes[0, 0].legend(fontsize=7, loc="center left", ncol=2)
+    axes[-1, 0].set_xlabel("time (s)")
+    fig.tight_layout(), fig.savefig(path, dpi=110), plt.close(fig)
+
+
+def replay_log(gates: dict[str, Gate], cfg: DictConfig, data: DataConfig, out: Path) -> dict[str, Any]:
+    """Stream a log through the gates; per run, the declared context changes."""
+    from auvjax.identify import resolve_path
+    from auvjax.logs import load_log
+
+    lg = load_log(resolve_path(cfg.log))
+    names = list(data.features)
+    report: dict[str, Any] = {"log": str(cfg.log), "sample_period_s": lg.sample_period_s, "k": int(cfg.k), "runs": {}}
+    if abs(lg.sample_period_s * data.sample_rate_hz - 1.0) > 1e-6:
+        log.warning("the log is sampled every %.3g s, the gates were trained at %.3g Hz", lg.sample_period_s,
+                    data.sample_rate_hz)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(lg.runs), 1, figsize=(8, 1.8 * len(lg.runs) + 0.6), squeeze=False)
+    for ax, run in zip(axes[:, 0], lg.runs):
+        cols = {"u": run.nu[:, 0], "v": run.nu[:, 1], "r": run.nu[:, 2]}
+        if run.nu_dot is None:
+            raise ConfigError(f"{lg.source}: run {run.run_id} has no accelerations (udot, vdot, rdot)")
+        cols.update(udot=run.nu_dot[:, 0], vdot=run.nu_dot[:, 1], rdot=run.nu_dot[:, 2])
+        cols.update({f"th{j + 1}": run.cmd[:, j] for j in range(run.cmd.shape[1])})
+        missing = [n for n in names if n not in cols]
+        if missing:
+            raise ConfigError(f"{lg.source}: the gates need features {missing} that the log lacks")
+        X = np.stack([cols[n] for n in names], -1)[None]
+        entry = {}
+        for name, gate in gates.items():
+            probs = _stream(gate, cfg, lg.sample_period_s).run(X)[0]
+            entry[name] = {"declared_changes": [{"t_s": float(run.t[t]), "context": int(c)}
+                                                for t, c in declared_changes(probs.argmax(-1), int(cfg.k))],
+                           "context_share": np.bincount(probs.argmax(-1), minlength=gate.num_classes).tolist()}
+            ax.plot(run.t, probs.max(-1), label=f"{name}: max p")
+            ax.plot(run.t, probs.argmax(-1) / max(1, gate.num_classes - 1), ".", ms=1.5,
+                    label=f"{name}: argmax / (K-1)")
+        ax.set_title(f"run {run.run_id}", fontsize=9), ax.set_ylim(-0.05, 1.05)
+        report["runs"][str(run.run_id)] = entry
+    axes[0, 0].legend(fontsize=7)
+    axes[-1, 0].set_xlabel("time (s)")
+    fig.tight_layout(), fig.savefig(out / "log_replay.png", dpi=110), plt.close(fig)
+    (out / "log_replay.json").write_text(json.dumps(report, indent=1))
+    return report
+
+
+def monitor(cfg: DictConfig, out: Path) -> dict[str, Any]:
+    """Everything the command does, writing into ``out`` (testable without Hydra)."""
+    check_writable(out)
+    data = load_data_config(cfg.data)
+    if int(cfg.k) < 1:
+        raise ConfigError(f"k must be >= 1, got {cfg.k}")
+    if int(cfg.missions) < 1:
+        raise ConfigError(f"missions must be >= 1, got {cfg.missions}")
+    vehicle = load_vehicle(OmegaConf.to_container(cfg.vehicle, resolve=True))
+    noise_std = list(data.noise_condition_std) if cfg.noise else 0.0
+    gates = prepare_gates(cfg, data, vehicle, noise_std)
+    if cfg.log:
+        return replay_log(gates, cfg, data, out)
+    missions = simulate_missions(vehicle, data, num_missions=int(cfg.missions), duration_s=float(cfg.mission_s),
+                                 switch_range_s=tuple(cfg.switch_range_s), num_classes=cfg.num_classes,
+                                 seed=int(cfg.seed))
+    if cfg.noise:
+        missions.X = add_noise(missions.X, noise_std, int(cfg.seed) + 7)
+    results = evaluate_missions(gates, missions, cfg)
+    primary = next(iter(gates))
+    main_m = results[primary][0]
+    summary = {key: main_m[key] for key in ("median_delay_s", "p90_delay_s", "false_switches_per_10000s",
+                                            "step_latency_us")}
+    summary.update(gate=primary, model=gates[primary].model, k=int(cfg.k), missions=int(cfg.missions), noise=bool(cfg.noise),
+                   mission_s=float(cfg.mission_s), num_classes=int(cfg.num_classes or data.num_contexts),
+                   gates={name: m for name, (m, _) in results.items()})
+    (out / "monitor.json").write_text(json.dumps(summary, indent=1))
+    lines = ["| gate | model | median delay (s) | p90 delay (s) | missed | false switches / 10,000 s | "
+             "step latency (µs) |", "|---|---|---|---|---|---|---|"]
+    for name, (m, _) in results.items():
+        fmt = lambda v: "-" if v is None else f"{v:.1f}"  # noqa: E731
+        lines.append(f"| {name} | {m['model']} | {fmt(m['median_delay_s'])} | {fmt(m['p90_delay_s'])} | "
+                     f"{m['missed']} | {m['false_switches_per_10000s']:.2f} | {m['step_latency_us']:.0f} |")
+    (out / "monitor.md").write_text("\n".join(lines) + "\n")
+    plot_missions(out / "monitor.png", missions, results, int(cfg.k))
+    return summary
+
+
+@hydra.main(version_base="1.3", config_path="../conf", config_name="monitor")
+@clean_errors
+def main(cfg: DictConfig) -> None:
+    out = output_dir()
+    t0 = time.perf_counter()
+    monitor(cfg, out)
+    log.info("done in %.0f s; monitor.json and the figure in %s", time.perf_counter() - t0, out)
+
+
+if __name__ == "__main__":
+    entry(main)

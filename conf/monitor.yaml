@@ -1,0 +1,37 @@
+# python -m auvjax.monitor: online context detection on simulated switch missions (or a log).
+defaults:
+  - data: default
+  - train: default
+  - vehicle: dagon
+  - hydra: default
+  - _self_
+
+gate: null                  # a saved gate directory (recurrent or residual); null: train gate_model
+gate_model: light_lstm      # the default gate's network, trained for `data`'s contexts and cached
+gate_training: [stream, windows]   # stream: on switch missions, per-step loss (the selected gate);
+                                   # windows: on the dataset's windows (the paper's); first is selected
+gate_options: {}            # extra auvjax.gate.fit options of the window-trained gate
+stream_training:            # the missions the stream-trained gate learns from (seeds != the monitor's)
+  missions: 1200
+  val_missions: 200
+  mission_s: 600.0
+  switch_range_s: [100.0, 500.0]
+  seed: 1000
+  train: {batch_size: 32}   # overrides of `train` for it (missions are few and long)
+compare_residual: true      # also stream the physics-residual gate
+residual:
+  fit_samples: 600          # samples per context for its experts
+  memory_s: 10.0            # forgetting time constant of its streaming likelihood, s
+log: null                   # replay a log (CSV/HDF5) instead of missions
+missions: 20                # switch missions ...
+mission_s: 2000.0           # ... of this length, s
+switch_range_s: [500.0, 1500.0]   # switch time ~ U[low, high], s
+num_classes: null           # contexts the gates know and the missions switch among (null: data's)
+k: 10                       # a context is declared after k consecutive argmax samples
+noise: false                # true: sensor noise data.noise_condition_std on training data and missions
+seed: 0                     # missions' seed
+
+train:                      # the quick D10 recipe of experiments/reproduce.sh
+  batch_size: 128
+  learning_rate: 2.0e-3
+  max_epochs: 80

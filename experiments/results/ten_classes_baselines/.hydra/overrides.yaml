@@ -1,6 +1,0 @@
-- experiment=ten_classes
-- noise=both
-- model=[mlp,mlp_window,svm,svm_window,rf,rf_window,minirocket]
-- train.max_epochs=40
-- train.batch_size=256
-- train.progress=false

@@ -1,0 +1,227 @@
+"""Beyond the paper: streaming gates, switch missions and detection metrics, the
+physics-residual gate, the multi-context forward model and ``python -m auvjax.monitor``."""
+
+import json
+import subprocess
+import sys
+
+import jax
+import numpy as np
+import pytest
+
+from auvjax.config import DataConfig
+from auvjax.contexts import context_table, stack_contexts
+from auvjax.dynamics import planar_feature_weights
+from auvjax.errors import GateError
+from auvjax.gate import fit, load
+from auvjax.gate.residual import fit_experts, regressors
+from auvjax.gate.streaming import streaming_gate
+from auvjax.generate import build_dataset
+from auvjax.inputs import command, draw_excitation
+from auvjax.missions import Missions, declared_changes, detection_metrics, resegment, simulate_missions
+from auvjax.multimodel import evaluate_forward_model
+from auvjax.windows import make_splits
+
+from .conftest import ROOT
+from .test_gate import toy
+
+DATA = DataConfig(num_contexts=5, duration_s=3000.0)
+FEATURES = list(DATA.features)
+
+
+@pytest.fixture(scope="module")
+def splits(vehicle):
+    ds = build_dataset(DATA, vehicle, progress=False)
+    return make_splits(ds, 5, FEATURES, 50)
+
+
+@pytest.fixture(scope="module")
+def residual_gate(splits):
+    tr, va = splits["train"], splits["val"]
+    return fit(tr.X, tr.y, va.X, va.y, model="residual", features=FEATURES, fit_samples=300)
+
+
+@pytest.fixture(scope="module")
+def missions(vehicle):
+    return simulate_missions(vehicle, DATA, num_missions=4, duration_s=600.0, switch_range_s=(200.0, 400.0))
+
+
+def test_streaming_lstm_carries_its_state_and_matches_the_window_gate():
+    X, y = toy()
+    gate = fit(X, y, X, y, model="light_lstm", max_epochs=2, batch_size=16, progress=False)
+    sg = streaming_gate(gate)
+    probs = sg.run(X)
+    assert probs.shape == (len(X), X.shape[1], 3)
+    # after l steps from a zero state, the stream's output is the window gate's
+    np.testing.assert_allclose(probs[:, -1], gate.predict_proba(X), atol=1e-5)
+    # stepping one sample at a time (carried state, O(1) work per step) gives the same stream
+    state = sg.init(len(X))
+    for t in range(X.shape[1]):
+        state, p = sg.step(state, X[:, t])
+        np.testing.assert_allclose(np.asarray(p), probs[:, t], atol=1e-5)
+    assert sg.step_latency_us(repeats=20)["median"] > 0
+    with pytest.raises(GateError, match="only recurrent gates"):
+        streaming_gate(fit(X, y, X, y, model="rf", grid={"n_estimators": [5], "max_depth": [3]}))
+
+
+def test_resegmented_excitation_is_the_same_signal():
+    exc = draw_excitation(0, 0, 3, 3000.0, amplitude=12.0)
+    fine = resegment(exc, 1.0)
+    assert fine.period.shape[0] == 3000
+    for t in (0.0, 1.0, 17.0, 999.0, 1000.0, 1001.0, 2534.0):
+        np.testing.assert_allclose(command(fine, t), command(exc, t), atol=1e-9)
+
+
+def test_missions_switch_parameters_but_not_the_state(vehicle, missions):
+    from auvjax.vehicle import to_planar
+
+    specs = context_table(5, 3, DATA.seed)
+    params = stack_contexts(to_planar(vehicle), specs)
+    W = np.asarray(jax.vmap(planar_feature_weights)(params))
+    X = missions.X
+    nu, acc, cmd = X[..., 3:6], X[..., 0:3], X[..., 6:9]
+    phi = regressors(nu, cmd)
+    for m in range(len(X)):
+        s, a, b = missions.switch[m], missions.before[m], missions.after[m]
+        assert a == 0 and b != a and 200 <= s <= 400
+        res = lambda c, sl: np.abs(acc[m, sl] - phi[m, sl] @ W[c].T).max()  # noqa: E731
+        assert res(a, slice(0, s)) < 1e-9 and res(b, slice(s, None)) < 1e-9  # each leg is its context
+        assert res(b, slice(0, s)) > 1e-3 and res(a, slice(s, None)) > 1e-3
+        # the velocity is continuous across the switch: one step changes it like any other step
+        jumps = np.abs(np.diff(nu[m], axis=0)).max(axis=0)
+        assert np.all(np.abs(nu[m, s] - nu[m, s - 1]) <= jumps + 1e-12)
+        assert np.abs(nu[m, s] - nu[m, s - 1]).max() < 0.2
+
+
+def test_detection_metrics_on_known_label_streams():
+    T = 100
+    labels = np.zeros((2, T), int)
+    labels[0, 40:] = 3              # switch at 40, seen at once
+    labels[0, 10:14] = 2            # a blip shorter than k: not a switch
+    labels[1, 20:30] = 1            # a false switch (10 samples of 1) and back to 0: two changes
+    labels[1, 55:] = 2              # switch at 50, seen 5 samples late
+    ms = Missions(X=np.zeros((2, T, 1)), t=np.arange(T, dtype=float), switch=np.array([40, 50]),
+                  before=np.array([0, 0]), after=np.array([3, 2]), feature_names=["x"])
+    probs = np.eye(4)[labels]
+    r = detection_metrics(probs, ms, k=5)
+    assert [m["delay_s"] for m in r["missions"]] == [4.0, 9.0]  # (k - 1) after the first sample
+    assert r["median_delay_s"] == 6.5 and r["missed"] == 0
+    assert [m["false_switches"] for m in r["missions"]] == [0, 2]
+    observed = (40 + (T - 1 - 44)) + (50 + (T - 1 - 59))
+    assert r["false_switches"] == 2 and r["false_switches_per_10000s"] == pytest.approx(2 / observed * 1e4)
+    assert declared_changes(labels[1], 5) == [(24, 1), (34, 0), (59, 2)]
+    labels[0, 40:] = 0  # never detected
+    assert detection_metrics(np.eye(4)[labels], ms, k=5)["missed"] == 1
+
+
+def test_residual_gate_classifies_and_explains(vehicle, splits, residual_gate):
+    te = splits["test"]
+    assert residual_gate.evaluate(te.X, te.y)["accuracy"] > 0.99
+    res = residual_gate.estimator.residuals(te.X)  # RMS normalised residual per context
+    assert res.shape == (len(te.y), 5) and (res.argmin(1) == te.y).mean() > 0.99
+    assert residual_gate.num_params == 5 * 3 * 24
+    # noise: still far above chance
+    noisy = make_splits(build_dataset(DATA, vehicle, progress=False), 5, FEATURES, 50,
+                        noise_std=list(DATA.noise_condition_std))
+    g = fit(noisy["train"].X, noisy["train"].y, noisy["val"].X, noisy["val"].y, model="residual", features=FEATURES)
+    assert g.evaluate(noisy["test"].X, noisy["test"].y)["accuracy"] > 0.9
+    with pytest.raises(GateError, match="needs the feature names"):
+        fit(te.X, te.y, te.X, te.y, model="residual")
+    with pytest.raises(GateError, match="missing"):
+        fit(te.X, te.y, te.X, te.y, model="residual", features=["a"] * 9)
+
+
+def test_a_new_context_from_one_trajectory(vehicle, splits, residual_gate):
+    # a sixth context the gate never saw: one trajectory of it extends the experts
+    ds6 = build_dataset(DataConfig(num_contexts=6, duration_s=3000.0), vehicle, progress=False)
+    X6 = ds6.features(FEATURES)
+    e = residual_gate.estimator.experts
+    trajectories = [X6[c, :300] for c in range(6)]
+    extended = fit_experts(trajectories, FEATURES)
+    np.testing.assert_allclose(extended.W[:5], e.W, rtol=1e-6, atol=1e-9)
+    from auvjax.gate.residual import ResidualClassifier
+
+    windows = X6[5, 2000:3000].reshape(-1, 50, 9)
+    assert (ResidualClassifier(extended).predict_proba(windows).argmax(1) == 5).all()
+
+
+def test_streaming_residual_gate_detects_switches(residual_gate, missions):
+    sg = streaming_gate(residual_gate, memory_s=10.0)
+    r = detection_metrics(sg.run(missions.X), missions, k=10)
+    assert r["missed"] == 0 and r["median_delay_s"] <= 30.0
+    assert r["false_switches"] <= 1
+    with pytest.raises(GateError, match="positive"):
+        streaming_gate(residual_gate, memory_s=0.0)
+
+
+def test_forward_model_mixture_matches_the_oracle_and_beats_one_model(splits, residual_gate):
+    te = splits["test"]
+    experts = residual_gate.estimator.experts
+    r = evaluate_forward_model(experts, residual_gate.predict_proba(te.X), te.X, te.y, horizon_s=30.0)
+    assert r["gate_accuracy"] > 0.99
+    assert r["mixture"]["nrmse_sim_mean"] <= 1.1 * r["oracle"]["nrmse_sim_mean"] + 1e-6
+    assert r["single"]["nrmse_sim_mean"] > 5 * r["mixture"]["nrmse_sim_mean"]
+    assert r["oracle"]["nrmse_accel_mean"] < 0.1  # experts from 300 s predict their context to a few %
+    # a uniform gate (no information) mixes every context and loses to the oracle
+    flat = np.full((len(te.y), 5), 0.2)
+    u = evaluate_forward_model(experts, flat, te.X, te.y)
+    assert u["mixture"]["nrmse_sim_mean"] > 2 * r["oracle"]["nrmse_sim_mean"]
+    with pytest.raises(GateError, match="horizon"):
+        evaluate_forward_model(experts, flat, te.X, te.y, horizon_s=100.0)
+
+
+def run(args, timeout=600):
+    return subprocess.run([sys.executable, "-m", *args], cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+
+
+SMALL = ["data.num_contexts=4", "data.duration_s=2000", "data.series_length=40", "train.max_epochs=2",
+         "train.progress=false", "missions=3", "mission_s=400", "switch_range_s=[150,250]", "residual.fit_samples=200",
+         "stream_training.missions=16", "stream_training.val_missions=4", "stream_training.mission_s=200",
+         "stream_training.switch_range_s=[50,150]"]
+
+
+def test_monitor_cli_missions_saved_gate_and_log_replay(tmp_path):
+    out, cache = tmp_path / "mon", tmp_path / "cache"
+    r = run(["auvjax.monitor", *SMALL, f"hydra.run.dir={out}", f"data.cache_dir={cache}"])
+    assert r.returncode == 0, r.stderr[-3000:]
+    res = json.loads((out / "monitor.json").read_text())
+    assert {"median_delay_s", "p90_delay_s", "false_switches_per_10000s", "step_latency_us"} <= set(res)
+    assert res["gate"] == "light_lstm_stream" and res["model"] == "light_lstm"
+    assert set(res["gates"]) == {"light_lstm_stream", "light_lstm_windows", "residual"}
+    assert res["gates"]["residual"]["missed"] == 0 and res["step_latency_us"] > 0
+    assert (out / "monitor.png").stat().st_size > 10_000 and "| residual |" in (out / "monitor.md").read_text()
+    cached = list(cache.glob("gate-light_lstm-*"))
+    assert len(cached) == 2 and all((c / "gate.json").exists() for c in cached)
+    assert not list(cache.glob("*.ckpt")) and not list(cache.glob(".gate-*"))  # no leftovers
+    again = run(["auvjax.monitor", *SMALL, f"hydra.run.dir={tmp_path / 'again'}", f"data.cache_dir={cache}"])
+    assert again.returncode == 0 and "reusing cached light_lstm gate" in again.stderr + again.stdout
+
+    # a saved residual gate, streamed on a mission written as a log file
+    from auvjax.vehicle import load_vehicle
+
+    veh = load_vehicle("dagon")
+    data = DataConfig(num_contexts=4, duration_s=2000.0, series_length=40)
+    sp = make_splits(build_dataset(data, veh, progress=False), 4, FEATURES, 40)
+    gate = fit(sp["train"].X, sp["train"].y, sp["val"].X, sp["val"].y, model="residual", features=FEATURES,
+               fit_samples=200)
+    gate.save(tmp_path / "residual_gate")
+    assert load(tmp_path / "residual_gate").model == "residual"
+    ms = simulate_missions(veh, data, num_missions=1, duration_s=400.0, switch_range_s=(150.0, 250.0))
+    x = ms.X[0]
+    csv = tmp_path / "mission.csv"
+    cols = ["t", "run", "u", "v", "r", "th1", "th2", "th3", "udot", "vdot", "rdot"]
+    order = [3, 4, 5, 6, 7, 8, 0, 1, 2]
+    csv.write_text(",".join(cols) + "\n" + "\n".join(
+        ",".join([f"{ms.t[i]:.1f}", "1", *(f"{x[i, j]:.10g}" for j in order)]) for i in range(len(x))) + "\n")
+    out2 = tmp_path / "replay"
+    r = run(["auvjax.monitor", *SMALL, f"gate={tmp_path / 'residual_gate'}", f"log={csv}",
+             f"hydra.run.dir={out2}", f"data.cache_dir={cache}"])
+    assert r.returncode == 0, r.stderr[-3000:]
+    rep = json.loads((out2 / "log_replay.json").read_text())
+    changes = rep["runs"]["1"]["residual"]["declared_changes"]
+    assert changes and changes[-1]["context"] == int(ms.after[0])
+    assert 0 <= changes[-1]["t_s"] - ms.switch[0] <= 30
+    assert (out2 / "log_replay.png").exists()
+
+    bad = run(["auvjax.monitor", *SMALL, "k=0", f"hydra.run.dir={tmp_path / 'bad'}", f"data.cache_dir={cache}"])
+    assert bad.returncode == 2 and "k must be >= 1" in bad.stderr and "Traceback" not in bad.stderr

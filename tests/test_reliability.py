@@ -1,0 +1,172 @@
+"""Faults and scale-out: skipped sweep jobs, resumed interrupted jobs, disk full and
+unwritable folders, and data-parallel training on 2 (forced) CPU devices."""
+
+import errno
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from auvjax.config import DataConfig
+from auvjax.errors import ConfigError, DatasetError
+from auvjax.vehicle import load_vehicle
+
+from .conftest import ROOT
+from .test_run import run
+
+
+def logs(r):
+    return r.stdout + r.stderr
+
+
+def test_rerun_skips_a_completed_job_and_resumes_an_interrupted_one(tmp_path):
+    out, cache = tmp_path / "job", tmp_path / "cache"
+    args = ["auvjax.run", "experiment=smoke", "model=[rf,light_lstm]", f"hydra.run.dir={out}",
+            f"data.cache_dir={cache}"]
+    assert run(args).returncode == 0
+    first = json.loads((out / "results.json").read_text())
+    assert first["complete"] and set(first["models"]) == {"rf", "light_lstm"}
+
+    again = run(args)
+    assert again.returncode == 0 and "skipping" in logs(again) and "already completed" in logs(again)
+    assert json.loads((out / "results.json").read_text()) == first
+
+    # as if the job had been killed after the forest: results.json has rf only and no completion
+    partial = dict(first, complete=False, models={"rf": first["models"]["rf"]})
+    (out / "results.json").write_text(json.dumps(partial))
+    resumed = run(args)
+    assert resumed.returncode == 0 and "reusing rf from the interrupted run" in logs(resumed)
+    assert "training light_lstm" in logs(resumed)
+    final = json.loads((out / "results.json").read_text())
+    assert final["complete"] and final["models"]["rf"] == first["models"]["rf"]
+    # the same seed gives the same gate again
+    assert final["models"]["light_lstm"]["test_acc"] == first["models"]["light_lstm"]["test_acc"]
+
+    # a changed config is never served stale results
+    changed = run([*args[:-2], "train.seed=5", f"hydra.run.dir={out}", f"data.cache_dir={cache}"])
+    assert changed.returncode == 0 and "another config" in logs(changed) and "skipping" not in logs(changed)
+
+
+def test_interrupted_sweep_reruns_only_the_missing_jobs(tmp_path):
+    sweep, cache = tmp_path / "sweep", tmp_path / "cache"
+    args = ["auvjax.run", "-m", "experiment=smoke", "model=rf", "data.series_length=10,20",
+            f"hydra.sweep.dir={sweep}", f"data.cache_dir={cache}"]
+    assert run(args).returncode == 0
+    jobs = sorted(p.parent for p in sweep.rglob("results.json"))
+    assert len(jobs) == 2
+    (jobs[1] / "results.json").unlink()  # the second job never finished
+    r = run(args)
+    assert r.returncode == 0
+    assert logs(r).count("skipping") == 1 and str(jobs[0]) in logs(r)
+    assert json.loads((jobs[1] / "results.json").read_text())["complete"]
+
+
+def test_no_disk_space_is_refused_before_any_work(tmp_path, monkeypatch):
+    import shutil
+
+    from auvjax import run as run_mod
+
+    class Usage:
+        free = 200_000_000  # 200 MB: room for the gates, not for the D100 dataset
+
+    monkeypatch.setattr(shutil, "disk_usage", lambda path: Usage)
+    data = DataConfig(num_contexts=100, duration_s=40_000.0, cache_dir=str(tmp_path / "cache"))
+    with pytest.raises(ConfigError, match="not enough free disk space in .*cache: the job needs about 528 MB, "
+                                          "200 MB are free"):
+        run_mod.check_free_space(tmp_path / "out", data, load_vehicle("dagon"), 2)
+    Usage.free = 1_000_000_000
+    run_mod.check_free_space(tmp_path / "out", data, load_vehicle("dagon"), 2)
+
+
+def test_a_full_disk_while_writing_leaves_no_file_and_a_clear_error(tmp_path, monkeypatch):
+    import h5py
+
+    from auvjax.dataset import write_dataset
+    from auvjax.generate import build_dataset
+
+    ds = build_dataset(DataConfig(num_contexts=2, duration_s=1000.0), load_vehicle("dagon"), progress=False)
+
+    def full(self, *a, **k):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(h5py.Group, "create_dataset", full)
+    target = tmp_path / "d.h5"
+    with pytest.raises(DatasetError, match="could not write the dataset .*No space left on device"):
+        write_dataset(target, ds)
+    assert os.listdir(tmp_path) == []  # neither the target nor a partial file
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes anywhere")
+def test_unwritable_output_folder_is_refused(tmp_path):
+    ro = tmp_path / "ro"
+    ro.mkdir(mode=0o500)
+    r = run(["auvjax.run", "experiment=smoke", f"hydra.run.dir={ro / 'x'}"])
+    assert r.returncode == 2 and "is not writable" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_unwritable_output_path_is_refused(tmp_path):
+    # works as root too: a regular file where the output folder should be
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    r = run(["auvjax.run", "experiment=smoke", f"hydra.run.dir={blocker / 'out'}",
+             f"data.cache_dir={tmp_path / 'c'}"])
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert "cannot create the output folder" in r.stderr and "is not a directory" in r.stderr
+
+
+def test_data_parallel_training_on_two_devices_matches_one_device():
+    script = textwrap.dedent("""
+        import os
+        os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=2"
+        import jax, numpy as np
+        from auvjax.errors import ConfigError
+        from auvjax.gate import fit
+        from tests.test_gate import toy
+        assert jax.device_count() == 2
+        X, y = toy(n_per_class=32)
+        Xv, yv = toy(n_per_class=10, seed=1)
+        kw = dict(model="light_lstm", max_epochs=3, batch_size=16, progress=False, seed=2)
+        one = fit(X, y, Xv, yv, devices=1, **kw)
+        two = fit(X, y, Xv, yv, devices=2, **kw)
+        a, b = jax.tree.leaves(one.params), jax.tree.leaves(two.params)
+        err = max(float(np.abs(np.asarray(p) - np.asarray(q)).max()) for p, q in zip(a, b))
+        print("max param diff", err)
+        assert err < 1e-4, err
+        np.testing.assert_allclose(one.history.val_loss, two.history.val_loss, rtol=1e-4)
+        try:
+            fit(X, y, Xv, yv, devices=2, **{**kw, "batch_size": 15})
+        except ConfigError as exc:
+            assert "divisible by the 2 devices" in str(exc)
+        else:
+            raise AssertionError("odd batch accepted")
+        try:
+            fit(X, y, Xv, yv, devices=3, **kw)
+        except ConfigError as exc:
+            assert "train.devices must be in 1..2" in str(exc)
+        else:
+            raise AssertionError("3 devices accepted")
+        print("ok")
+    """)
+    r = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0 and "ok" in r.stdout, r.stdout + r.stderr[-3000:]
+    print(r.stdout)
+
+
+def test_dataset_cache_never_serves_a_partial_file(tmp_path):
+    """A generation killed mid-write leaves only a hidden .partial file; the next run regenerates."""
+    from auvjax.generate import cache_key, cached_dataset
+
+    data = DataConfig(num_contexts=2, duration_s=1000.0, cache_dir=str(tmp_path))
+    veh = load_vehicle("dagon")
+    # a half-written file at the cache path itself (e.g. copied in by hand): rejected, regenerated
+    target = tmp_path / f"dataset-{cache_key(data, veh)}.h5"
+    target.write_bytes(b"\x89HDF\r\n\x1a\n" + b"\0" * 100)
+    ds, path, reused = cached_dataset(data, veh, progress=False)
+    assert path == target and not reused and ds.states.shape == (2, 1000, 15)
+    assert np.isfinite(ds.states).all()
+    ds2, _, reused2 = cached_dataset(data, veh, progress=False)
+    assert reused2
