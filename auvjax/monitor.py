@@ -124,6 +124,11 @@ def evaluate_missions(gates: dict[str, Gate], missions: Missions, cfg: DictConfi
         probs = sg.run(missions.X)
         replay_s = time.perf_counter() - t0
         m = detection_metrics(probs, missions, int(cfg.k))
+        m["k_sweep"] = {}  # the delay / false-alarm trade-off of the declaration rule, same probabilities
+        for k in sorted({1, 5, 10, 20, 30, int(cfg.k)}):
+            mk = detection_metrics(probs, missions, k)
+            m["k_sweep"][str(k)] = {key: mk[key] for key in ("median_delay_s", "p90_delay_s", "missed",
+                                                             "false_switches_per_10000s")}
         m["step_latency_us"] = sg.step_latency_us()["median"]
         m["step_latency_p99_us"] = sg.step_latency_us()["p99"]
         m["replay_us_per_sample"] = replay_s / missions.X[:, :, 0].size * 1e6
@@ -149,8 +154,8 @@ def plot_missions(path: Path, missions: Missions, results: dict, k: int, num: in
         a, b, s = int(missions.before[i]), int(missions.after[i]), missions.switch[i] * missions.dt
         for j, (name, (m, probs)) in enumerate(results.items()):
             ls = styles[j % len(styles)]
-            ax.plot(missions.t, probs[i, :, a], ls, color="C0", lw=1.1, label=f"{name}: p(context {a})")
-            ax.plot(missions.t, probs[i, :, b], ls, color="C3", lw=1.1, label=f"{name}: p(context {b})")
+            ax.plot(missions.t, probs[i, :, a], ls, color="C0", lw=1.1, label=f"{name}: p(old context)")
+            ax.plot(missions.t, probs[i, :, b], ls, color="C3", lw=1.1, label=f"{name}: p(new context)")
             d = m["missions"][i]["delay_s"]
             if d is not None:
                 ax.plot([s + d], [1.04], "v", color="C3", ms=6, alpha=0.8)
@@ -207,6 +212,10 @@ def replay_log(gates: dict[str, Gate], cfg: DictConfig, data: DataConfig, out: P
     return report
 
 
+def _fmt(v: float | None) -> str:
+    return "-" if v is None else f"{v:.1f}"
+
+
 def monitor(cfg: DictConfig, out: Path) -> dict[str, Any]:
     """Everything the command does, writing into ``out`` (testable without Hydra)."""
     check_writable(out)
@@ -230,16 +239,24 @@ def monitor(cfg: DictConfig, out: Path) -> dict[str, Any]:
     main_m = results[primary][0]
     summary = {key: main_m[key] for key in ("median_delay_s", "p90_delay_s", "false_switches_per_10000s",
                                             "step_latency_us")}
-    summary.update(gate=primary, model=gates[primary].model, k=int(cfg.k), missions=int(cfg.missions), noise=bool(cfg.noise),
-                   mission_s=float(cfg.mission_s), num_classes=int(cfg.num_classes or data.num_contexts),
+    summary.update(gate=primary, model=gates[primary].model, k=int(cfg.k), missions=int(cfg.missions),
+                   noise=bool(cfg.noise), mission_s=float(cfg.mission_s),
+                   num_classes=int(cfg.num_classes or data.num_contexts),
                    gates={name: m for name, (m, _) in results.items()})
     (out / "monitor.json").write_text(json.dumps(summary, indent=1))
     lines = ["| gate | model | median delay (s) | p90 delay (s) | missed | false switches / 10,000 s | "
              "step latency (µs) |", "|---|---|---|---|---|---|---|"]
     for name, (m, _) in results.items():
-        fmt = lambda v: "-" if v is None else f"{v:.1f}"  # noqa: E731
-        lines.append(f"| {name} | {m['model']} | {fmt(m['median_delay_s'])} | {fmt(m['p90_delay_s'])} | "
+        lines.append(f"| {name} | {m['model']} | {_fmt(m['median_delay_s'])} | {_fmt(m['p90_delay_s'])} | "
                      f"{m['missed']} | {m['false_switches_per_10000s']:.2f} | {m['step_latency_us']:.0f} |")
+    lines += ["", "Trade-off of the declaration rule (same probabilities): median delay (s) / false switches "
+              "per 10,000 s for k consecutive samples", "",
+              "| gate | " + " | ".join(f"k = {k}" for k in main_m["k_sweep"]) + " |",
+              "|---|" + "---|" * len(main_m["k_sweep"])]
+    for name, (m, _) in results.items():
+        cells = [f"{_fmt(v['median_delay_s'])} / {v['false_switches_per_10000s']:.2f}"
+                 for v in m["k_sweep"].values()]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
     (out / "monitor.md").write_text("\n".join(lines) + "\n")
     plot_missions(out / "monitor.png", missions, results, int(cfg.k))
     return summary

@@ -67,6 +67,7 @@ def test_multirun_sweep_and_collect(tmp_path, cache):
     ("data.series_length=5000", "longer than the shortest split"),
     ("data.noise_std=-1", "noise_std must be >= 0"),
     ("data.duration_s=-10", "duration_s must be positive"),
+    ("data.sample_rate_hz=0", "sample_rate_hz must be positive"),
     ("train.batch_size=0", "batch_size must be >= 1"),
 ])
 def test_bad_config_is_rejected_with_a_clear_message(tmp_path, override, message):

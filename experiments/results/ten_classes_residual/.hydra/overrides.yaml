@@ -1,0 +1,4 @@
+- experiment=ten_classes
+- model=[residual]
+- noise=both
+- train.progress=false
