@@ -1,6 +1,6 @@
 """The multi-context forward model on held-out D10 (or D100) data, clean and noisy.
 
-    python experiments/multicontext.py [--classes 10] [--out experiments/results/multicontext]
+    python experiments/multicontext.py [--classes 10] [--gates-from RUN_DIR] [--out DIR]
 
 For each noise condition: the residual gate's experts (one planar model per context,
 from 600 s of its training data), gated by the residual gate and by the light LSTM
@@ -22,7 +22,7 @@ import numpy as np
 from hydra import compose, initialize_config_dir
 
 from auvjax.config import load_data_config, structured
-from auvjax.gate import fit, fit_or_load
+from auvjax.gate import fit, fit_or_load, load
 from auvjax.gate.train import TrainConfig
 from auvjax.generate import cached_dataset
 from auvjax.monitor import gate_cache_dir
@@ -35,8 +35,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--classes", type=int, default=10)
     ap.add_argument("--lstm", default="light_lstm", help="the neural gate (cached by auvjax.monitor)")
-    ap.add_argument("--out", type=Path, default=Path("experiments/results/multicontext"))
+    ap.add_argument("--gates-from", type=Path, default=None,
+                    help="an auvjax.run noise=both output folder: use its saved {clean,noise}/gates/LSTM")
+    ap.add_argument("--out", type=Path, default=None, help="default: experiments/results/multicontext[_dK]")
     args = ap.parse_args()
+    if args.out is None:
+        args.out = Path("experiments/results/multicontext" + ("" if args.classes == 10 else f"_d{args.classes}"))
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = compose("monitor", overrides=[f"data.num_contexts={args.classes}", f"gate_model={args.lstm}"])
     data = load_data_config(cfg.data)
@@ -56,9 +60,12 @@ def main() -> None:
         residual = fit(tr.X, tr.y, va.X, va.y, model="residual", features=list(data.features),
                        fit_samples=int(cfg.residual.fit_samples))
         gates = {"residual": residual}
-        where = gate_cache_dir(data, vehicle, args.lstm, train, noise, {})
-        gates[args.lstm], loaded = fit_or_load(where, tr.X, tr.y, va.X, va.y, model=args.lstm,
-                                               **dataclasses.asdict(train))
+        if args.gates_from is not None:
+            gates[args.lstm], loaded = load(args.gates_from / cond / "gates" / args.lstm), True
+        else:
+            where = gate_cache_dir(data, vehicle, args.lstm, train, noise, {})
+            gates[args.lstm], loaded = fit_or_load(where, tr.X, tr.y, va.X, va.y, model=args.lstm,
+                                                   **dataclasses.asdict(train))
         print(f"{cond}: experts and gates ready in {time.perf_counter() - t0:.0f} s "
               f"({args.lstm} {'cached' if loaded else 'trained'})", flush=True)
         experts = residual.estimator.experts
