@@ -1,0 +1,2 @@
+- noise=true
+- train.progress=false
