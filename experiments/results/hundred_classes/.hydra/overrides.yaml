@@ -1,0 +1,7 @@
+- experiment=hundred_classes
+- model=[residual,light_lstm]
+- noise=both
+- train.batch_size=128
+- train.learning_rate=2e-3
+- train.max_epochs=40
+- train.progress=false
