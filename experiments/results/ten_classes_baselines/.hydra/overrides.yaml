@@ -1,0 +1,9 @@
+- experiment=ten_classes
+- noise=both
+- model=[mlp,mlp_window,svm,svm_window,rf,rf_window,minirocket]
+- train.max_epochs=40
+- train.batch_size=256
+- train.progress=false
+- model.rf.grid={n_estimators:[100],max_depth:[null,20]}
+- model.rf_window.grid={n_estimators:[100],max_depth:[null,20]}
+- model.svm_window.grid={C:[10.0,100.0],gamma:[scale,0.1]}
