@@ -220,6 +220,33 @@ def load(directory: str | Path) -> Gate:
                 train_time_s=meta["train_time_s"])
 
 
+# options of the models that are not trained by the optax loop
+ESTIMATOR_OPTIONS = {
+    "svm": ("grid", "svm_max_samples", "seed", "n_jobs"),
+    "rf": ("grid", "seed", "n_jobs"),
+    "minirocket": ("n_kernels", "seed", "n_jobs"),
+    "residual": ("features", "fit_samples", "ridge", "sigma_floor"),
+}
+
+
+def _fit_estimator(model, X_train, y_train, X_val, y_val, Ztr, Zva, overrides) -> tuple[Any, dict]:
+    """SVM, RF (per sample or pooled), MiniRocket or the residual gate; X raw, Z standardised."""
+    base = POOLED.get(model, model)
+    allowed = ESTIMATOR_OPTIONS[base]
+    kw = {k: overrides.pop(k) for k in allowed if k in overrides}
+    if overrides:
+        raise GateError(f"unknown options for {model}: {sorted(overrides)}; valid: {list(allowed)}")
+    if base == "residual":
+        if "features" not in kw:
+            raise GateError("the residual gate needs the feature names: fit(..., features=[...])")
+        return fit_residual(X_train, y_train, X_val, y_val, **kw)  # physical units
+    if base == "minirocket":
+        return fit_minirocket(Ztr, y_train, Zva, y_val, **kw)
+    f, l, lv = X_train.shape[2], X_train.shape[1], X_val.shape[1]
+    return fit_baseline(base, Ztr.reshape(-1, f), np.repeat(y_train, l), Zva.reshape(-1, f), np.repeat(y_val, lv),
+                        pool_length=lv if model in POOLED else None, **kw)
+
+
 def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: str | Path | None = None,
         **overrides) -> Gate:
     """Train a gate. Overrides: ``TrainConfig`` fields (neural models), layer sizes
@@ -239,24 +266,8 @@ def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: s
     Ztr, Zva = scaler(X_train), scaler(X_val)
     t0 = time.perf_counter()
     base = POOLED.get(model, model)
-    if base in ("svm", "rf", "minirocket", "residual"):
-        allowed = {"minirocket": ("n_kernels", "seed", "n_jobs"),
-                   "residual": ("features", "fit_samples", "ridge", "sigma_floor")}.get(
-            base, ("grid", "svm_max_samples", "seed", "n_jobs"))
-        kw = {k: overrides.pop(k) for k in allowed if k in overrides}
-        if overrides:
-            raise GateError(f"unknown options for {model}: {sorted(overrides)}; valid: {list(allowed)}")
-        if base == "residual":
-            if "features" not in kw:
-                raise GateError("the residual gate needs the feature names: fit(..., features=[...])")
-            est, info = fit_residual(X_train, y_train, X_val, y_val, **kw)
-        elif base == "minirocket":
-            est, info = fit_minirocket(Ztr, y_train, Zva, y_val, **kw)
-        else:
-            f, l = X_train.shape[2], X_train.shape[1]
-            est, info = fit_baseline(base, Ztr.reshape(-1, f), np.repeat(y_train, l), Zva.reshape(-1, f),
-                                     np.repeat(y_val, X_val.shape[1]), pool_length=X_val.shape[1]
-                                     if model in POOLED else None, **kw)
+    if base in ESTIMATOR_OPTIONS:
+        est, info = _fit_estimator(model, X_train, y_train, X_val, y_val, Ztr, Zva, overrides)
         return Gate(model, K, scaler, est, info=info, train_time_s=time.perf_counter() - t0)
     train_keys = {f.name for f in fields(TrainConfig)}
     tcfg = TrainConfig(**{k: overrides.pop(k) for k in list(overrides) if k in train_keys})
