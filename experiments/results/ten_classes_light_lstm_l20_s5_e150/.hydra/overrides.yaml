@@ -1,0 +1,9 @@
+- experiment=ten_classes
+- model=light_lstm
+- noise=both
+- data.series_length=20
+- data.stride=5
+- train.batch_size=128
+- train.learning_rate=2e-3
+- train.max_epochs=150
+- train.progress=false
