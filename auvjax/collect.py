@@ -108,18 +108,24 @@ def collect(sweep: Path, out: Path) -> dict[str, Path]:
     import matplotlib.pyplot as plt
 
     models = sorted({r["model"] for r in rows})
-    fig, axes = plt.subplots(1, len(models), figsize=(4.2 * len(models), 3.4), squeeze=False, sharey=True)
-    for ax, model in zip(axes[0], models):
-        lines = defaultdict(list)
+    ncols = min(4, len(models))
+    nrows = -(-len(models) // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 3.2 * nrows), squeeze=False, sharey=True)
+    for ax in axes.flat[len(models):]:
+        ax.set_visible(False)
+    for ax, model in zip(axes.flat, models):
+        lines: dict[int, dict[int, float]] = defaultdict(dict)  # classes -> length -> best val acc
         for r in clean or rows:
-            if r["model"] == model:
-                lines[r["num_classes"]].append((r["series_length"], r["val_acc"]))
+            if r["model"] == model and r["val_acc"] is not None:
+                best = lines[r["num_classes"]]
+                best[r["series_length"]] = max(best.get(r["series_length"], 0.0), r["val_acc"])
         for k in sorted(lines):
-            pts = sorted(lines[k])
+            pts = sorted(lines[k].items())
             ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", label=f"{k} classes")
         ax.set_title(model), ax.set_xlabel("series length"), ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    axes[0, 0].set_ylabel("validation accuracy")
+    for row in axes:
+        row[0].set_ylabel("validation accuracy")
     fig.tight_layout()
     fig.savefig(out / "fig4_val_acc_vs_series_length.png", dpi=110)
     plt.close(fig)
