@@ -1,0 +1,2 @@
+- data.num_contexts=100
+- gate_training=[]
