@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Reproduce the paper's Tables II-IV and Figs. 3-5 with auvjax. Run from the project root.
 #
-#   bash experiments/reproduce.sh quick   # what fits this 2-core CPU in ~30 min (the committed results)
+#   bash experiments/reproduce.sh quick   # the committed results (~4 h on this 2-core CPU, one step after another)
 #   bash experiments/reproduce.sh full    # the paper's full protocol (hours here; see README)
 set -euo pipefail
 mode=${1:-quick}
@@ -15,6 +15,26 @@ if [ "$mode" = quick ]; then
   # 2. D10, series length 100, both noise conditions, the two LSTM gates (Table III, Figs. 3 and 5).
   python -m auvjax.run experiment=ten_classes noise=both 'model=[lstm,light_lstm]' \
     train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=80 hydra.run.dir="$out/ten_classes"
+  # 3. Issue 8: the per-sample and window-level baselines and MiniRocket on the same windows (~50 min),
+  #    and the Light LSTM with shorter, overlapping windows.
+  python -m auvjax.run experiment=ten_classes noise=both \
+    'model=[mlp,mlp_window,svm,svm_window,rf,rf_window,minirocket]' train.max_epochs=40 train.batch_size=256 \
+    'model.rf.grid={n_estimators:[100],max_depth:[null,20]}' 'model.rf_window.grid={n_estimators:[100],max_depth:[null,20]}' \
+    'model.svm_window.grid={C:[10.0,100.0],gamma:[scale,0.1]}' hydra.run.dir="$out/ten_classes_baselines"
+  python -m auvjax.run experiment=ten_classes model=light_lstm noise=both data.series_length=20 data.stride=5 \
+    train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=150 hydra.run.dir="$out/ten_classes_light_lstm_l20_s5_e150"
+  python -m auvjax.run -m experiment=ten_classes model=light_lstm data.series_length=20,50 \
+    train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=80 hydra.sweep.dir="$out/sweep_d10_light_lstm"
+  # 4. Issue 6: the residual gate against the LSTMs (D10, D100), online detection, the forward model.
+  python -m auvjax.run experiment=ten_classes 'model=[residual]' noise=both hydra.run.dir="$out/ten_classes_residual"
+  python -m auvjax.run experiment=hundred_classes 'model=[residual,light_lstm]' noise=both \
+    train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=40 hydra.run.dir="$out/hundred_classes"
+  python -m auvjax.monitor hydra.run.dir="$out/monitor"
+  python -m auvjax.monitor noise=true hydra.run.dir="$out/monitor_noise"
+  python -m auvjax.monitor data.num_contexts=100 'gate_training=[]' hydra.run.dir="$out/monitor_d100_residual"
+  python experiments/multicontext.py
+  python experiments/multicontext.py --classes 100 --gates-from "$out/hundred_classes"
+  python -m auvjax.collect "$out" --out "$out/comparison"
 else
   # 2. Every class count with all its models and both noise conditions (Tables II-IV, Figs. 3 and 5).
   for e in three_classes six_classes ten_classes hundred_classes; do
