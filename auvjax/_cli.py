@@ -50,6 +50,13 @@ def check_writable(folder: Path) -> None:
         raise ConfigError(f"output folder {folder} is not writable: {exc}") from None
 
 
+def existing_ancestor(path: Path) -> Path:
+    """``path`` itself if it exists, else its nearest existing parent."""
+    while not path.exists() and path != path.parent:
+        path = path.parent
+    return path
+
+
 def precheck_output_dirs(argv: list[str]) -> None:
     """Hydra creates ``hydra.run.dir`` / ``hydra.sweep.dir`` before the job starts and fails
     with a traceback when it cannot: check those overrides first and exit with one line."""
@@ -59,9 +66,7 @@ def precheck_output_dirs(argv: list[str]) -> None:
         key, _, value = arg.partition("=")
         if key.lstrip("+") not in ("hydra.run.dir", "hydra.sweep.dir") or not value:
             continue
-        probe = Path(value).expanduser().absolute()
-        while not probe.exists() and probe != probe.parent:
-            probe = probe.parent
+        probe = existing_ancestor(Path(value).expanduser().absolute())
         problem = (f"{probe} is not a directory" if not probe.is_dir() else
                    f"{probe} is not writable" if not os.access(probe, os.W_OK | os.X_OK) else None)
         if problem:

@@ -95,6 +95,11 @@ def default_cache_dir(data: DataConfig) -> Path:
     return Path(os.environ.get("AUVJAX_CACHE", Path.home() / ".cache" / "auvjax"))
 
 
+def dataset_path(data: DataConfig, vehicle: Vehicle) -> Path:
+    """Where :func:`cached_dataset` keeps the dataset of ``data``: ``data.path`` or the cache file."""
+    return Path(data.path) if data.path else default_cache_dir(data) / f"dataset-{cache_key(data, vehicle)}.h5"
+
+
 def cached_dataset(data: DataConfig, vehicle: Vehicle, *, config_yaml: str = "",
                    progress: bool = True) -> tuple[Dataset, Path, bool]:
     """The dataset for ``data``: reused from the cache when its key matches, else generated.
@@ -105,7 +110,7 @@ def cached_dataset(data: DataConfig, vehicle: Vehicle, *, config_yaml: str = "",
     regenerated. Returns (dataset, path, reused).
     """
     key = cache_key(data, vehicle)
-    path = Path(data.path) if data.path else default_cache_dir(data) / f"dataset-{key}.h5"
+    path = dataset_path(data, vehicle)
     if path.exists():
         try:
             ds = read_dataset(path)

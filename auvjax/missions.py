@@ -85,7 +85,8 @@ def simulate_missions(vehicle: Vehicle, data: DataConfig, *, num_missions: int =
     if K < 2:
         raise ConfigError("switch missions need at least 2 contexts")
     if not 0 < lo <= hi < duration_s:
-        raise ConfigError(f"switch_range_s must satisfy 0 < low <= high < duration_s ({duration_s}), got {switch_range_s}")
+        raise ConfigError(f"switch_range_s must satisfy 0 < low <= high < duration_s ({duration_s}), "
+                          f"got {switch_range_s}")
     planar = to_planar(vehicle)
     n = planar.thrusters.num_thrusters
     specs = context_table(K, n, data.seed, damage_factor=data.damage_factor, damping_factor=data.damping_factor,

@@ -129,8 +129,8 @@ def evaluate_missions(gates: dict[str, Gate], missions: Missions, cfg: DictConfi
             mk = detection_metrics(probs, missions, k)
             m["k_sweep"][str(k)] = {key: mk[key] for key in ("median_delay_s", "p90_delay_s", "missed",
                                                              "false_switches_per_10000s")}
-        m["step_latency_us"] = sg.step_latency_us()["median"]
-        m["step_latency_p99_us"] = sg.step_latency_us()["p99"]
+        latency = sg.step_latency_us()
+        m["step_latency_us"], m["step_latency_p99_us"] = latency["median"], latency["p99"]
         m["replay_us_per_sample"] = replay_s / missions.X[:, :, 0].size * 1e6
         m["model"] = gate.model
         m["num_params"] = gate.num_params

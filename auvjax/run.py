@@ -17,8 +17,9 @@ subfolders ``clean/`` and ``noise/``.
 Rerunning a job into the same folder (``hydra.run.dir=``, or a sweep with the same
 ``hydra.sweep.dir=``) skips it when its ``results.json`` says it completed with the
 same config, and says so; a job killed partway reuses the gates it had finished and
-resumes the interrupted one from its checkpoint (``skip_completed=false`` redoes it). Experiments: smoke, three_classes, six_classes,
-ten_classes, hundred_classes. ``python -m auvjax.run --help`` shows the config.
+resumes the interrupted one from its checkpoint (``skip_completed=false`` redoes it).
+Experiments: smoke, three_classes, six_classes, ten_classes, hundred_classes.
+``python -m auvjax.run --help`` shows the config.
 """
 
 from __future__ import annotations
@@ -35,12 +36,19 @@ import hydra
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from auvjax._cli import check_writable, clean_errors, entry, log, output_dir
+from auvjax._cli import (
+    check_writable,
+    clean_errors,
+    entry,
+    existing_ancestor,
+    log,
+    output_dir,
+)
 from auvjax.config import DataConfig, load_data_config, structured
 from auvjax.errors import ConfigError
 from auvjax.gate import MODELS, NEURAL, fit, load
 from auvjax.gate.train import TrainConfig
-from auvjax.generate import cached_dataset, resolved_yaml
+from auvjax.generate import cached_dataset, dataset_path, resolved_yaml
 from auvjax.vehicle import load_vehicle
 from auvjax.windows import make_splits
 
@@ -93,14 +101,14 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
         gate = fit(tr.X, tr.y, va.X, va.y, model=name,
                    workdir=workdir / "checkpoints" / name if name in NEURAL else None, **opts)
         gates[name] = gate
-        gate.predict(te.X)  # warm-up: compilation is not prediction time
+        test = gate.evaluate(te.X, te.y)  # also the warm-up: compilation is not prediction time
         t0 = time.perf_counter()
         gate.predict(te.X)
         predict_s = (time.perf_counter() - t0) / len(te.y)
         row = {
             "train_acc": gate.evaluate(tr.X, tr.y)["accuracy"],
             "val_acc": gate.evaluate(va.X, va.y)["accuracy"],
-            "test_acc": (test := gate.evaluate(te.X, te.y))["accuracy"],
+            "test_acc": test["accuracy"],
             "epochs": len(gate.history.epoch) if gate.history else None,
             "train_time_s": gate.train_time_s,
             "predict_time_per_window_s": predict_s,
@@ -153,18 +161,13 @@ def check_free_space(workdir: Path, data: DataConfig, vehicle, num_models: int) 
 
     The estimate: the dataset (contexts × samples × 15 float64 columns, unless it is
     cached already) and ~50 MB per model (gates, checkpoints, figures)."""
-    from auvjax.generate import cache_key, default_cache_dir
-
     need = {workdir: 50e6 * max(1, num_models)}
-    target = Path(data.path) if data.path else default_cache_dir(data) / f"dataset-{cache_key(data, vehicle)}.h5"
+    target = dataset_path(data, vehicle)
     if not target.exists():
         samples = data.num_contexts * data.duration_s * data.sample_rate_hz
         need[target.parent] = need.get(target.parent, 0.0) + samples * 15 * 8 * 1.1
     for folder, nbytes in need.items():
-        probe = folder
-        while not probe.exists() and probe != probe.parent:
-            probe = probe.parent
-        free = shutil.disk_usage(probe).free
+        free = shutil.disk_usage(existing_ancestor(folder)).free
         if free < nbytes:
             raise ConfigError(f"not enough free disk space in {folder}: the job needs about {nbytes / 1e6:.0f} MB, "
                               f"{free / 1e6:.0f} MB are free")

@@ -43,6 +43,11 @@ class Scaler:
     std: np.ndarray
 
     @classmethod
+    def identity(cls, num_features: int) -> Scaler:
+        """No scaling: for models that work in physical units."""
+        return cls(np.zeros(num_features), np.ones(num_features))
+
+    @classmethod
     def fit(cls, X: np.ndarray) -> Scaler:
         flat = X.reshape(-1, X.shape[-1])
         std = flat.std(axis=0)

@@ -23,13 +23,16 @@ of each window (0..K-1, every class present in train). Models:
   its accelerations best. It needs the feature names (``features=``).
 
 Inputs are standardised with statistics of the training data, stored with the gate
-(the residual gate works in physical units).
+(the residual gate works in physical units: its scaler is the identity).
 """
 
 from __future__ import annotations
 
 import json
+import os
 import pickle
+import shutil
+import tempfile
 import time
 from dataclasses import asdict, fields
 from pathlib import Path
@@ -40,7 +43,7 @@ import numpy as np
 import orbax.checkpoint as ocp
 
 from auvjax.errors import GateError
-from auvjax.gate.baselines import fit_baseline, fit_minirocket
+from auvjax.gate.baselines import fit_baseline, fit_minirocket, pool_log_proba
 from auvjax.gate.models import TEMPORAL, build_model, count_params
 from auvjax.gate.residual import fit_residual
 from auvjax.gate.train import History, TrainConfig, make_predict, train_network
@@ -50,7 +53,8 @@ SAMPLE_MODELS = ("mlp", "svm", "rf")
 POOLED = {"mlp_window": "mlp", "svm_window": "svm", "rf_window": "rf"}
 MODELS = ("lstm", "light_lstm", *SAMPLE_MODELS, *POOLED, "minirocket", "residual")
 NEURAL = ("lstm", "light_lstm", "mlp", "mlp_window")  # trained by the optax loop (checkpointed)
-__all__ = ["MODELS", "NEURAL", "POOLED", "SAMPLE_MODELS", "Gate", "cached_gate", "fit", "fit_or_load", "load", "TrainConfig"]
+__all__ = ["MODELS", "NEURAL", "POOLED", "SAMPLE_MODELS", "Gate", "TrainConfig", "cached_gate", "fit",
+           "fit_or_load", "load", "pool_log_proba"]
 
 
 def _check_inputs(X, y=None, *, num_features=None, num_classes=None, name="X"):
@@ -119,18 +123,12 @@ class Gate:
     def _inputs(self, X) -> np.ndarray:
         """Standardised windows (n, l, f), flattened to (n·l, f) for per-sample classifiers."""
         X, _ = _check_inputs(X, num_features=self.num_features)
-        if self.model == "residual":
-            return X
         X = self.scaler(X)
-        return X if self.base_model in TEMPORAL or self.model == "minirocket" else X.reshape(-1, X.shape[-1])
+        return X.reshape(-1, X.shape[-1]) if self.base_model in SAMPLE_MODELS else X
 
     def _proba(self, Z: np.ndarray) -> np.ndarray:
         if self.params is not None:
             return np.asarray(jax.nn.softmax(self._predict(self.params, Z), axis=-1))
-        if self.model == "minirocket":
-            Z = Z.transpose(0, 2, 1)  # aeon: (n, channels, length)
-        if self.model == "residual":
-            return self.estimator.predict_proba(Z)
         if hasattr(self.estimator, "predict_proba"):
             return self.estimator.predict_proba(Z)
         onehot = np.zeros((len(Z), self.num_classes))  # SVC without probability: hard votes
@@ -185,16 +183,6 @@ class Gate:
         return d
 
 
-def pool_log_proba(p: np.ndarray, eps: float = 1e-6) -> np.ndarray:
-    """Window probabilities (n, K) from per-sample ones (n, l, K): the normalised
-    exponential of the mean log-probability (a product of experts over the samples;
-    ``eps`` keeps one confident zero from vetoing a class)."""
-    logp = np.log(np.clip(p, eps, 1.0)).mean(axis=1)
-    logp -= logp.max(axis=1, keepdims=True)
-    q = np.exp(logp)
-    return q / q.sum(axis=1, keepdims=True)
-
-
 def load(directory: str | Path) -> Gate:
     """A gate saved by :meth:`Gate.save`."""
     d = Path(directory).absolute()
@@ -229,8 +217,8 @@ ESTIMATOR_OPTIONS = {
 }
 
 
-def _fit_estimator(model, X_train, y_train, X_val, y_val, Ztr, Zva, overrides) -> tuple[Any, dict]:
-    """SVM, RF (per sample or pooled), MiniRocket or the residual gate; X raw, Z standardised."""
+def _fit_estimator(model, Ztr, y_train, Zva, y_val, overrides) -> tuple[Any, dict]:
+    """SVM, RF (per sample or pooled), MiniRocket or the residual gate on the scaled windows Z."""
     base = POOLED.get(model, model)
     allowed = ESTIMATOR_OPTIONS[base]
     kw = {k: overrides.pop(k) for k in allowed if k in overrides}
@@ -239,10 +227,10 @@ def _fit_estimator(model, X_train, y_train, X_val, y_val, Ztr, Zva, overrides) -
     if base == "residual":
         if "features" not in kw:
             raise GateError("the residual gate needs the feature names: fit(..., features=[...])")
-        return fit_residual(X_train, y_train, X_val, y_val, **kw)  # physical units
+        return fit_residual(Ztr, y_train, Zva, y_val, **kw)  # identity scaler: physical units
     if base == "minirocket":
         return fit_minirocket(Ztr, y_train, Zva, y_val, **kw)
-    f, l, lv = X_train.shape[2], X_train.shape[1], X_val.shape[1]
+    f, l, lv = Ztr.shape[2], Ztr.shape[1], Zva.shape[1]
     return fit_baseline(base, Ztr.reshape(-1, f), np.repeat(y_train, l), Zva.reshape(-1, f), np.repeat(y_val, lv),
                         pool_length=lv if model in POOLED else None, **kw)
 
@@ -262,12 +250,12 @@ def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: s
     if missing:
         raise GateError(f"classes {missing} are missing from the training labels (classes must be 0..K-1)")
     X_val, y_val = _check_inputs(X_val, y_val, num_features=X_train.shape[2], num_classes=K, name="X_val")
-    scaler = Scaler.fit(X_train)
+    scaler = Scaler.identity(X_train.shape[2]) if model == "residual" else Scaler.fit(X_train)
     Ztr, Zva = scaler(X_train), scaler(X_val)
     t0 = time.perf_counter()
     base = POOLED.get(model, model)
     if base in ESTIMATOR_OPTIONS:
-        est, info = _fit_estimator(model, X_train, y_train, X_val, y_val, Ztr, Zva, overrides)
+        est, info = _fit_estimator(model, Ztr, y_train, Zva, y_val, overrides)
         return Gate(model, K, scaler, est, info=info, train_time_s=time.perf_counter() - t0)
     train_keys = {f.name for f in fields(TrainConfig)}
     tcfg = TrainConfig(**{k: overrides.pop(k) for k in list(overrides) if k in train_keys})
@@ -292,10 +280,6 @@ def cached_gate(directory: str | Path, make) -> tuple[Gate, bool]:
     The save is atomic (written next to the target, then renamed), so a killed job never
     leaves a half-saved gate to be loaded later; ``make`` gets ``directory``.ckpt as its
     checkpoint folder, so a killed training resumes. Returns (gate, loaded)."""
-    import os
-    import shutil
-    import tempfile
-
     d = Path(directory).absolute()
     if (d / "gate.json").exists():
         return load(d), True

@@ -47,6 +47,16 @@ def _stratified_subsample(y: np.ndarray, max_samples: int, seed: int) -> np.ndar
     return np.sort(np.concatenate(idx))
 
 
+def pool_log_proba(p: np.ndarray, eps: float = 1e-6) -> np.ndarray:
+    """Window probabilities (n, K) from per-sample ones (n, l, K): the normalised
+    exponential of the mean log-probability (a product of experts over the samples;
+    ``eps`` keeps one confident zero from vetoing a class)."""
+    logp = np.log(np.clip(p, eps, 1.0)).mean(axis=1)
+    logp -= logp.max(axis=1, keepdims=True)
+    q = np.exp(logp)
+    return q / q.sum(axis=1, keepdims=True)
+
+
 def fit_baseline(kind: str, X: np.ndarray, y: np.ndarray, X_val: np.ndarray, y_val: np.ndarray, *,
                  grid: dict[str, list[Any]] | None = None, seed: int = 0, svm_max_samples: int = 5000,
                  n_jobs: int = -1, pool_length: int | None = None) -> tuple[Any, dict[str, Any]]:
@@ -54,8 +64,6 @@ def fit_baseline(kind: str, X: np.ndarray, y: np.ndarray, X_val: np.ndarray, y_v
 
     X (N, f), y (N,) are samples; with ``pool_length`` l the validation samples are
     consecutive windows of l samples, scored by their pooled window label."""
-    from auvjax.gate import pool_log_proba
-
     def score(est) -> float:
         if pool_length is None:
             return float((est.predict(X_val) == y_val).mean())
@@ -97,7 +105,23 @@ def fit_minirocket(X: np.ndarray, y: np.ndarray, X_val: np.ndarray, y_val: np.nd
         raise GateError("model 'minirocket' needs aeon: pip install 'auvjax[tsc]'") from None
     if X.shape[1] < 9:
         raise GateError(f"minirocket needs windows of at least 9 samples, got {X.shape[1]}")
-    est = MiniRocketClassifier(n_kernels=n_kernels, random_state=seed, n_jobs=n_jobs)
-    est.fit(X.transpose(0, 2, 1), y)
-    val_acc = float((est.predict(X_val.transpose(0, 2, 1)) == y_val).mean())
+    est = ChannelsLast(MiniRocketClassifier(n_kernels=n_kernels, random_state=seed, n_jobs=n_jobs)).fit(X, y)
+    val_acc = float((est.predict(X_val) == y_val).mean())
     return est, {"n_kernels": n_kernels, "val_acc": val_acc}
+
+
+class ChannelsLast:
+    """An aeon classifier (which takes (n, channels, length)) on the gates' (n, length, f) windows."""
+
+    def __init__(self, estimator):
+        self.estimator = estimator
+
+    def fit(self, X: np.ndarray, y: np.ndarray) -> ChannelsLast:
+        self.estimator.fit(X.transpose(0, 2, 1), y)
+        return self
+
+    def predict(self, X: np.ndarray) -> np.ndarray:
+        return self.estimator.predict(X.transpose(0, 2, 1))
+
+    def predict_proba(self, X: np.ndarray) -> np.ndarray:
+        return self.estimator.predict_proba(X.transpose(0, 2, 1))

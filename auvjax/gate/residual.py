@@ -105,6 +105,16 @@ def fit_experts(trajectories: Sequence[np.ndarray], features: Sequence[str], *, 
     return Experts(np.stack(Ws), sigma, nu_idx, acc_idx, cmd_idx, int(min(len(t) for t in trajectories)))
 
 
+def log_likelihood(W, sigma, nu, acc, cmd):
+    """Gaussian log-likelihood (B, K) of accelerations acc (B, 3) at ν (B, 3), n (B, m)
+    under experts W (K, 3, F) with residual std sigma (3,) (pure JAX)."""
+    pred = jnp.einsum("bf,kdf->bkd", jax.vmap(planar_features)(nu, cmd), W)
+    return -0.5 * (((acc[:, None, :] - pred) / sigma) ** 2).sum(-1)
+
+
+_log_likelihood = jax.jit(log_likelihood)
+
+
 def sample_log_likelihood(experts: Experts, X: np.ndarray, batch: int = 200_000) -> np.ndarray:
     """Per-sample log-likelihood under every expert: X (..., f) -> (..., K)."""
     lead = X.shape[:-1]
@@ -112,8 +122,7 @@ def sample_log_likelihood(experts: Experts, X: np.ndarray, batch: int = 200_000)
     out = np.empty((len(flat), experts.num_classes))
     for s in range(0, len(flat), batch):
         nu, acc, cmd = experts.split(flat[s:s + batch])
-        pred = np.einsum("nf,kdf->nkd", regressors(nu, cmd), experts.W)
-        out[s:s + batch] = -0.5 * (((acc[:, None, :] - pred) / experts.sigma) ** 2).sum(-1)
+        out[s:s + batch] = np.asarray(_log_likelihood(experts.W, experts.sigma, nu, acc, cmd))
     return out.reshape(*lead, experts.num_classes)
 
 

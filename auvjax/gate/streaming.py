@@ -22,6 +22,7 @@ streams (B, T, f) -> (B, T, K), a ``lax.scan`` over the same step.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from typing import Any
 
@@ -29,9 +30,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from auvjax.dynamics import planar_features
 from auvjax.errors import GateError
+from auvjax.gate import Gate
 from auvjax.gate.models import ARCHITECTURES, TEMPORAL, LSTMStep, build_model
+from auvjax.gate.residual import log_likelihood
+from auvjax.gate.train import TrainConfig, train_network
+from auvjax.missions import simulate_missions
+from auvjax.windows import Scaler, add_noise
 
 
 class StreamingGate:
@@ -121,8 +126,7 @@ class StreamingResidual(StreamingGate):
 
     def _step(self, state, x):
         nu, acc, cmd = (x[:, i] for i in self.idx)
-        pred = jnp.einsum("bf,kdf->bkd", jax.vmap(planar_features)(nu, cmd), self.W)
-        ll = -0.5 * (((acc[:, None, :] - pred) / self.sigma) ** 2).sum(-1)
+        ll = log_likelihood(self.W, self.sigma, nu, acc, cmd)
         state = self.lam * state + jnp.maximum(ll, -self.max_step_nll)
         return state, jax.nn.softmax(state, axis=-1)
 
@@ -146,18 +150,10 @@ def train_streaming_gate(vehicle, data, model: str = "light_lstm", train=None, *
     another; their seeds (``seed``, ``seed + 1``) differ from the monitor's evaluation
     missions (seed 0). Returns a :class:`auvjax.gate.Gate`.
     """
-    import time as _time
-    from dataclasses import asdict
-
-    from auvjax.gate import Gate
-    from auvjax.gate.train import TrainConfig, train_network
-    from auvjax.missions import simulate_missions
-    from auvjax.windows import Scaler, add_noise
-
     if model not in TEMPORAL:
         raise GateError(f"streaming training needs a recurrent model, got {model!r}")
     train = train or TrainConfig()
-    t0 = _time.perf_counter()
+    t0 = time.perf_counter()
     sets = []
     for i, n in enumerate((num_missions, val_missions)):
         ms = simulate_missions(vehicle, data, num_missions=n, duration_s=mission_s, switch_range_s=switch_range_s,
@@ -170,6 +166,6 @@ def train_streaming_gate(vehicle, data, model: str = "light_lstm", train=None, *
     net = build_model(model, K, per_step=True)
     params, hist = train_network(net, scaler(X), y, scaler(Xv), yv, train, workdir=workdir,
                                  desc=f"training {model} on missions")
-    info = {"train": asdict(train), "training": "stream", "missions": num_missions, "mission_s": mission_s}
+    info = {"train": dataclasses.asdict(train), "training": "stream", "missions": num_missions, "mission_s": mission_s}
     return Gate(model, K, scaler, build_model(model, K), params=params, history=hist, info=info,
-                train_time_s=_time.perf_counter() - t0)
+                train_time_s=time.perf_counter() - t0)
