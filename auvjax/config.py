@@ -44,6 +44,7 @@ class DataConfig:
     # windowing (used by the gates)
     series_length: int = 100
     stride: int | None = None  # None: stride = series_length
+    eval_stride: int | None = None  # val/test windows; None: = stride
     noise_std: Any = 0.0  # one std for every feature, or one per feature (physical units)
     noise_seed: int = 1
     # per-feature std of the "noise" condition (noise=both), physical units of `features`
@@ -80,8 +81,9 @@ class DataConfig:
             raise ConfigError(
                 f"data.series_length = {self.series_length} is longer than the shortest split "
                 f"({shortest_split} samples: 20% of {samples}); use a shorter window or a longer dataset")
-        if self.stride is not None and self.stride < 1:
-            raise ConfigError(f"data.stride must be >= 1, got {self.stride}")
+        for key in ("stride", "eval_stride"):
+            if getattr(self, key) is not None and getattr(self, key) < 1:
+                raise ConfigError(f"data.{key} must be >= 1, got {getattr(self, key)}")
         noise = self.noise_std if isinstance(self.noise_std, list | tuple) else [self.noise_std]
         try:
             noise = [float(x) for x in noise]

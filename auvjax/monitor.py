@@ -57,7 +57,10 @@ def gate_cache_dir(data: DataConfig, vehicle, model: str, train: TrainConfig, no
     train_dict = {k: v for k, v in dataclasses.asdict(train).items() if k not in ("progress", "resume")}
     blob = json.dumps({"dataset": cache_key(data, vehicle), "series_length": data.series_length,
                        "stride": data.stride, "features": list(data.features), "model": model,
-                       "train": train_dict, "noise": noise, "options": options}, sort_keys=True)
+                       "train": train_dict, "noise": noise, "options": options,
+                       # only when set, so caches made before the key existed stay valid
+                       **({"eval_stride": data.eval_stride} if data.eval_stride is not None else {})},
+                      sort_keys=True)
     return default_cache_dir(data) / f"gate-{model}-{hashlib.sha256(blob.encode()).hexdigest()[:16]}"
 
 
@@ -68,8 +71,8 @@ def prepare_gates(cfg: DictConfig, data: DataConfig, vehicle, noise_std) -> dict
     ds, path, reused = cached_dataset(data, vehicle)
     log.info("%s dataset %s", "reusing cached" if reused else "generated", path)
     K = int(cfg.num_classes or data.num_contexts)
-    sp = make_splits(ds, K, data.features, data.series_length, data.stride, noise_std=noise_std,
-                     noise_seed=data.noise_seed)
+    sp = make_splits(ds, K, data.features, data.series_length, data.stride, eval_stride=data.eval_stride,
+                     noise_std=noise_std, noise_seed=data.noise_seed)
     tr, va = sp["train"], sp["val"]
     gates: dict[str, Gate] = {}
     if cfg.gate:

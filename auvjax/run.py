@@ -77,7 +77,7 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
     ds, path, reused = cached_dataset(data, vehicle, config_yaml=resolved_yaml(cfg))
     log.info("%s dataset %s: %s", "reusing cached" if reused else "generated", path, ds.states.shape)
     splits = make_splits(ds, num_classes, data.features, data.series_length, data.stride,
-                         noise_std=data.noise_std, noise_seed=data.noise_seed)
+                         eval_stride=data.eval_stride, noise_std=data.noise_std, noise_seed=data.noise_seed)
     log.info("windows of %d samples: train %d, val %d, test %d", data.series_length,
              *(len(splits[s].y) for s in ("train", "val", "test")))
     results: dict[str, Any] = {"experiment": cfg.experiment_name, "num_classes": num_classes,

@@ -8,7 +8,9 @@ Protocol (the paper's, made explicit):
   window straddles two blocks.
 * **Windows** of ``series_length`` samples with ``stride`` (default: the length, so
   N = n × l) for the temporal models; the non-temporal models get the same samples
-  flattened to (N, f).
+  flattened to (N, f). ``eval_stride`` sets the validation and test windows apart
+  (default: ``stride``), so overlapping training windows can be scored on the paper's
+  non-overlapping test windows.
 * **Noise**: optional Gaussian sensor noise, per-feature standard deviation in
   physical units, applied to all splits with its own seed.
 * **Scaling**: standardisation fitted on the training windows only (:class:`Scaler`).
@@ -79,6 +81,7 @@ def make_splits(
     features: Sequence[str] = ("udot", "vdot", "rdot", "u", "v", "r", "th1", "th2", "th3"),
     series_length: int = 100,
     stride: int | None = None,
+    eval_stride: int | None = None,
     fractions: tuple[float, float, float] = (0.6, 0.2, 0.2),
     noise_std: float | Sequence[float] = 0.0,
     noise_seed: int = 1,
@@ -88,8 +91,9 @@ def make_splits(
     if not 1 <= K <= ds.num_contexts:
         raise ConfigError(f"num_classes = {K}, but the dataset has {ds.num_contexts} contexts")
     stride = series_length if stride is None else int(stride)
-    if series_length < 1 or stride < 1:
-        raise ConfigError("series_length and stride must be >= 1")
+    eval_stride = stride if eval_stride is None else int(eval_stride)
+    if series_length < 1 or stride < 1 or eval_stride < 1:
+        raise ConfigError("series_length, stride and eval_stride must be >= 1")
     T = ds.states.shape[1]
     bounds = np.floor(np.cumsum((0.0,) + tuple(fractions)) * T).astype(int)
     shortest = int(np.diff(bounds).min())
@@ -101,7 +105,8 @@ def make_splits(
     labels = ds.labels[:K]
     out = {}
     for i, name in enumerate(SPLITS):
-        parts = [_windows(X[c, bounds[i]:bounds[i + 1]], series_length, stride) for c in range(K)]
+        step = stride if name == "train" else eval_stride
+        parts = [_windows(X[c, bounds[i]:bounds[i + 1]], series_length, step) for c in range(K)]
         out[name] = Split(np.concatenate(parts), np.concatenate(
             [np.full(len(p), labels[c], dtype=np.int64) for c, p in enumerate(parts)]))
     return out

@@ -44,6 +44,12 @@ def test_splits_are_consecutive_per_class_and_never_straddle(small_ds):
     np.testing.assert_array_equal(s["test"].y, np.repeat([0, 1, 2], 6))
     strided = make_splits(small_ds, 3, series_length=50, stride=25)
     assert strided["train"].X.shape[0] == 3 * 35
+    assert strided["test"].X.shape[0] == 3 * 11
+    # overlapping training windows, the paper's non-overlapping val/test windows
+    mixed = make_splits(small_ds, 3, series_length=50, stride=25, eval_stride=50)
+    np.testing.assert_array_equal(mixed["train"].X, strided["train"].X)
+    np.testing.assert_array_equal(mixed["test"].X, s["test"].X)
+    np.testing.assert_array_equal(mixed["val"].y, s["val"].y)
     with pytest.raises(ConfigError, match="longer than the shortest split"):
         make_splits(small_ds, 3, series_length=400)
 

@@ -18,6 +18,7 @@ rtol: 1.0e-8
 atol: 1.0e-10
 series_length: 100      # window length l (samples)
 stride: null            # null: stride = series_length (N = n x l, as in the paper)
+eval_stride: null       # val/test window stride; null: = stride (e.g. stride=10 eval_stride=100)
 noise_std: 0.0          # Gaussian sensor noise std (one value or one per feature)
 noise_seed: 1
 noise_condition_std: [0.01, 0.01, 0.02, 0.01, 0.01, 0.02, 0.2, 0.2, 0.2]   # noise=both: udot vdot rdot u v r th1-3
