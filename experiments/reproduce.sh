@@ -25,6 +25,10 @@ if [ "$mode" = quick ]; then
     train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=150 hydra.run.dir="$out/ten_classes_light_lstm_l20_s5_e150"
   python -m auvjax.run -m experiment=ten_classes model=light_lstm data.series_length=20,50 \
     train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=80 hydra.sweep.dir="$out/sweep_d10_light_lstm"
+  #    The l = 100 gates with overlapping training windows (stride 10 / 25), scored on the paper's
+  #    non-overlapping val/test windows (~15 min and ~30 min per condition).
+  python -m auvjax.run experiment=ten_classes model=light_lstm noise=both data.stride=10 data.eval_stride=100 \
+    train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=100 hydra.run.dir="$out/ten_classes_light_lstm_l100_s10"
   # 4. Issue 6: the residual gate against the LSTMs (D10, D100), online detection, the forward model.
   python -m auvjax.run experiment=ten_classes 'model=[residual]' noise=both hydra.run.dir="$out/ten_classes_residual"
   python -m auvjax.run experiment=hundred_classes 'model=[residual,light_lstm]' noise=both \
