@@ -1,0 +1,4 @@
+- stream_training.missions=600
+- stream_training.mission_s=1500
+- stream_training.switch_range_s=[100.0,1400.0]
+- stream_training.train.batch_size=16
