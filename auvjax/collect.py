@@ -31,6 +31,20 @@ PAPER_D10_TEST = {("lstm", False): 0.949, ("light_lstm", False): 0.958,
                   ("lstm", True): 0.939, ("light_lstm", True): 0.936}
 
 
+def _train_stride(path: Path, res: dict[str, Any]) -> int:
+    """The training-window stride of a run: ``results.json``, else the job's Hydra config."""
+    if res.get("stride"):
+        return int(res["stride"])
+    for d in (path.parent, path.parent.parent):  # noise=both writes into clean/ and noise/
+        cfg = d / ".hydra" / "config.yaml"
+        if cfg.exists():
+            import yaml
+
+            stride = (yaml.safe_load(cfg.read_text()).get("data") or {}).get("stride")
+            return int(stride or res["series_length"])
+    return int(res["series_length"])
+
+
 def load_rows(sweep: Path) -> list[dict[str, Any]]:
     rows = []
     for path in sorted(sweep.rglob("results.json")):
@@ -42,7 +56,7 @@ def load_rows(sweep: Path) -> list[dict[str, Any]]:
         for model, r in res.get("models", {}).items():
             rows.append({"job": str(path.parent.relative_to(sweep)), "experiment": res["experiment"],
                          "num_classes": res["num_classes"], "series_length": res["series_length"],
-                         "noisy": noisy, "model": model, **{k: r.get(k) for k in
+                         "stride": _train_stride(path, res), "noisy": noisy, "model": model, **{k: r.get(k) for k in
                          ("train_acc", "val_acc", "test_acc", "epochs", "train_time_s",
                           "predict_time_per_window_s", "num_params")},
                          "level": "sample" if r.get("per_sample", model in ("mlp", "svm", "rf")) else "window"})
@@ -78,8 +92,9 @@ def collect(sweep: Path, out: Path) -> dict[str, Path]:
 
     clean = [r for r in rows if not r["noisy"]]
     t2 = best_by(clean or rows, ("num_classes", "model"))
-    _write(out, "table2", ["classes", "model", "series length", "best val acc", "train acc"],
-           [[k[0], k[1], r["series_length"], r["val_acc"], r["train_acc"]] for k, r in sorted(t2.items())],
+    _write(out, "table2", ["classes", "model", "series length", "train stride", "best val acc", "train acc"],
+           [[k[0], k[1], r["series_length"], r["stride"], r["val_acc"], r["train_acc"]]
+            for k, r in sorted(t2.items())],
            "Table II: best validation accuracy (and its training accuracy)")
     written["table2"] = out / "table2.md"
 
@@ -88,15 +103,18 @@ def collect(sweep: Path, out: Path) -> dict[str, Path]:
     for k in sorted({(c, m) for c, m, _ in best_cond}):
         a, b = best_cond.get(k + (False,)), best_cond.get(k + (True,))
         paper = (PAPER_D10_TEST.get((k[1], False)), PAPER_D10_TEST.get((k[1], True))) if k[0] == 10 else (None, None)
-        t3.append([k[0], k[1], a and a["test_acc"], b and b["test_acc"], paper[0], paper[1]])
+        t3.append([k[0], k[1], a and a["test_acc"], b and b["test_acc"], paper[0], paper[1],
+                   "/".join(str(r["series_length"]) + (f" s{r['stride']}" if r["stride"] != r["series_length"] else "")
+                            if r else "-" for r in (a, b))])
     _write(out, "table3", ["classes", "model", "test acc (no noise)", "test acc (noise)",
-                           "paper (no noise)", "paper (noise)"], t3,
+                           "paper (no noise)", "paper (noise)", "length (stride) no noise / noise"], t3,
            "Table III: test accuracy without and with noise (best validation series length)")
     written["table3"] = out / "table3.md"
 
-    t4 = [[r["model"], r["series_length"], r["noisy"], r["test_acc"], r["train_time_s"], r["epochs"]]
+    t4 = [[r["model"], r["series_length"], r["stride"], r["noisy"], r["test_acc"], r["train_time_s"], r["epochs"]]
           for r in best_cond.values() if r["num_classes"] == 100]
-    _write(out, "table4", ["model", "series length", "noise", "test acc", "train time (s)", "epochs"], t4,
+    _write(out, "table4", ["model", "series length", "train stride", "noise", "test acc", "train time (s)",
+                           "epochs"], t4,
            "Table IV: 100 classes, test accuracy and training time")
     written["table4"] = out / "table4.md"
 
@@ -160,6 +178,11 @@ def comparison_table(rows: list[dict[str, Any]], out: Path) -> Path:
               + ["fit time (s)", "predict (ms/window)", "parameters", "timed on"])
     _write(out, "comparison", header, table,
            "Per-sample and window-level methods: test accuracy (best validation series length)")
+    overlapping = sorted(f"{m} D{k}{' noise' if n else ''}" for (m, k, n), r in best.items()
+                         if r["stride"] != r["series_length"])
+    if overlapping:  # say which cells come from overlapping training windows
+        with (out / "comparison.md").open("a") as fh:
+            fh.write("\nTrained on overlapping windows (stride < series length): " + ", ".join(overlapping) + ".\n")
     return out / "comparison.md"
 
 

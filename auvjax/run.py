@@ -82,6 +82,8 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
              *(len(splits[s].y) for s in ("train", "val", "test")))
     results: dict[str, Any] = {"experiment": cfg.experiment_name, "num_classes": num_classes,
                                "series_length": data.series_length, "noise_std": data.noise_std,
+                               "stride": data.stride or data.series_length,
+                               "eval_stride": data.eval_stride or data.stride or data.series_length,
                                "dataset": str(path), "config_hash": config_hash, "complete": False, "models": {}}
     gates = {}
     for name in models:

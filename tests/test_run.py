@@ -1,5 +1,6 @@
 """The main job (python -m auvjax.run), sweeps and auvjax.collect."""
 
+import csv
 import json
 import subprocess
 import sys
@@ -60,6 +61,31 @@ def test_multirun_sweep_and_collect(tmp_path, cache):
     assert "light_lstm" in (out / "table2.md").read_text()
     rows = (out / "all_runs.csv").read_text().splitlines()
     assert len(rows) == 3  # header + two jobs
+
+
+def test_collect_reports_the_training_stride(tmp_path):
+    from auvjax.collect import collect
+
+    def job(d, stride_in_results, hydra_stride, val):
+        res = {"experiment": "ten_classes", "num_classes": 10, "series_length": 100, "noise_std": 0.0,
+               "models": {"light_lstm": {"train_acc": 1.0, "val_acc": val, "test_acc": val, "epochs": 3,
+                                         "train_time_s": 1.0, "num_params": 10}}}
+        if stride_in_results:
+            res["stride"] = stride_in_results
+        (d / "clean").mkdir(parents=True)
+        (d / "clean" / "results.json").write_text(json.dumps(res))
+        (d / ".hydra").mkdir()
+        (d / ".hydra" / "config.yaml").write_text(f"data:\n  stride: {hydra_stride}\n")
+
+    job(tmp_path / "paper", None, "null", 0.9)  # stride = series length
+    job(tmp_path / "overlap", None, 10, 0.95)  # an older results.json: the stride from .hydra
+    job(tmp_path / "new", 25, "null", 0.8)  # results.json says it
+    collect(tmp_path, tmp_path / "out")
+    with (tmp_path / "out" / "all_runs.csv").open() as fh:
+        strides = {r["job"].split("/")[0]: int(r["stride"]) for r in csv.DictReader(fh)}
+    assert strides == {"paper": 100, "overlap": 10, "new": 25}
+    assert "100 s10" in (tmp_path / "out" / "table3.md").read_text()
+    assert "overlapping windows" in (tmp_path / "out" / "comparison.md").read_text()
 
 
 @pytest.mark.parametrize("override,message", [
