@@ -95,12 +95,18 @@ def prepare_gates(cfg: DictConfig, data: DataConfig, vehicle, noise_std) -> dict
                 st = OmegaConf.to_container(cfg.stream_training, resolve=True)
                 st_train = structured(TrainConfig, OmegaConf.merge(cfg.train, st.pop("train", None) or {}),
                                       "stream_training.train")
+                init_gate = None
+                if st.get("init_gate"):  # fine-tune a saved window gate; its content keys the cache
+                    init_gate = load(st["init_gate"])
+                    st["init_gate"] = hashlib.sha256((Path(st["init_gate"]) / "gate.json").read_bytes()).hexdigest()
+                else:
+                    st.pop("init_gate", None)  # unset: the key of caches made before the option existed
                 where = gate_cache_dir(data, vehicle, cfg.gate_model, st_train, noise_std, {"stream": st})
                 gate, loaded = cached_gate(where, lambda wd: train_streaming_gate(
                     vehicle, data, cfg.gate_model, st_train, num_classes=K, noise_std=noise_std, workdir=wd,
                     num_missions=int(st["missions"]), val_missions=int(st["val_missions"]),
                     mission_s=float(st["mission_s"]), switch_range_s=tuple(st["switch_range_s"]),
-                    seed=int(st["seed"])))
+                    seed=int(st["seed"]), init_gate=init_gate))
             log.info("%s %s gate %s (%.0f s)", "reusing cached" if loaded else "trained", cfg.gate_model, where,
                      time.perf_counter() - t0)
             gates[f"{cfg.gate_model}_{kind}"] = gate

@@ -17,6 +17,7 @@ stream_training:            # the missions the stream-trained gate learns from (
   mission_s: 600.0
   switch_range_s: [100.0, 500.0]
   seed: 1000
+  init_gate: null           # a saved window gate (same model, classes) to fine-tune instead of a fresh start
   train: {batch_size: 32}   # overrides of `train` for it (missions are few and long)
 compare_residual: true      # also stream the physics-residual gate
 residual:

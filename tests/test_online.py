@@ -225,3 +225,22 @@ def test_monitor_cli_missions_saved_gate_and_log_replay(tmp_path):
 
     bad = run(["auvjax.monitor", *SMALL, "k=0", f"hydra.run.dir={tmp_path / 'bad'}", f"data.cache_dir={cache}"])
     assert bad.returncode == 2 and "k must be >= 1" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_streaming_training_fine_tunes_a_window_gate(vehicle, splits):
+    from auvjax.gate.streaming import train_streaming_gate
+    from auvjax.gate.train import TrainConfig
+
+    tr, va = splits["train"], splits["val"]
+    window_gate = fit(tr.X, tr.y, va.X, va.y, model="light_lstm", max_epochs=1, batch_size=16, progress=False)
+    tiny = TrainConfig(max_epochs=1, batch_size=4, learning_rate=1e-12, progress=False)
+    kw = dict(num_missions=4, val_missions=2, mission_s=200.0, switch_range_s=(50.0, 150.0))
+    tuned = train_streaming_gate(vehicle, DATA, "light_lstm", tiny, init_gate=window_gate, **kw)
+    # it starts from the window gate's weights and keeps its scaler (a 1e-12 step barely moves them)
+    for a, b in zip(jax.tree.leaves(tuned.params), jax.tree.leaves(window_gate.params)):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), atol=1e-6)
+    np.testing.assert_array_equal(tuned.scaler.mean, window_gate.scaler.mean)
+    assert tuned.info["fine_tuned"]
+    with pytest.raises(GateError, match="3-class"):
+        train_streaming_gate(vehicle, DATA, "light_lstm", tiny, num_classes=5, init_gate=fit(
+            *toy(), *toy(), model="light_lstm", max_epochs=1, batch_size=16, progress=False), **kw)

@@ -143,15 +143,21 @@ def streaming_gate(gate, **kwargs) -> StreamingGate:
 def train_streaming_gate(vehicle, data, model: str = "light_lstm", train=None, *, num_missions: int = 1200,
                          val_missions: int = 200, mission_s: float = 600.0,
                          switch_range_s: tuple[float, float] = (100.0, 500.0), num_classes: int | None = None,
-                         noise_std=0.0, seed: int = 1000, workdir=None):
+                         noise_std=0.0, seed: int = 1000, workdir=None, init_gate: Gate | None = None):
     """A recurrent gate trained on switch missions with a per-step loss (see the module docstring).
 
     Training and validation missions start in a random context and switch once to
     another; their seeds (``seed``, ``seed + 1``) differ from the monitor's evaluation
-    missions (seed 0). Returns a :class:`auvjax.gate.Gate`.
+    missions (seed 0). ``init_gate`` (a trained window gate of the same model and
+    classes) is fine-tuned instead of starting from scratch; its scaler is kept.
+    Returns a :class:`auvjax.gate.Gate`.
     """
     if model not in TEMPORAL:
         raise GateError(f"streaming training needs a recurrent model, got {model!r}")
+    K = int(num_classes or data.num_contexts)
+    if init_gate is not None and (init_gate.model != model or init_gate.num_classes != K):
+        raise GateError(f"init_gate is a {init_gate.num_classes}-class {init_gate.model} gate; "
+                        f"the stream gate is a {K}-class {model}")
     train = train or TrainConfig()
     t0 = time.perf_counter()
     sets = []
@@ -161,11 +167,12 @@ def train_streaming_gate(vehicle, data, model: str = "light_lstm", train=None, *
         y = np.where(np.arange(ms.X.shape[1])[None] < ms.switch[:, None], ms.before[:, None], ms.after[:, None])
         sets.append((add_noise(ms.X, noise_std, seed + 10 + i), y.astype(np.int64)))
     (X, y), (Xv, yv) = sets
-    K = int(num_classes or data.num_contexts)
-    scaler = Scaler.fit(X)
+    scaler = Scaler.fit(X) if init_gate is None else init_gate.scaler
     net = build_model(model, K, per_step=True)
     params, hist = train_network(net, scaler(X), y, scaler(Xv), yv, train, workdir=workdir,
-                                 desc=f"training {model} on missions")
-    info = {"train": dataclasses.asdict(train), "training": "stream", "missions": num_missions, "mission_s": mission_s}
+                                 desc=f"training {model} on missions",
+                                 init_params=None if init_gate is None else init_gate.params)
+    info = {"train": dataclasses.asdict(train), "training": "stream", "missions": num_missions, "mission_s": mission_s,
+            "fine_tuned": init_gate is not None}
     return Gate(model, K, scaler, build_model(model, K), params=params, history=hist, info=info,
                 train_time_s=time.perf_counter() - t0)

@@ -29,7 +29,7 @@ import optax
 import orbax.checkpoint as ocp
 from tqdm.auto import tqdm
 
-from auvjax.errors import ConfigError
+from auvjax.errors import ConfigError, GateError
 
 
 @dataclass
@@ -122,8 +122,10 @@ def data_mesh(devices: int | None):
 
 def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_val: np.ndarray,
                   y_val: np.ndarray, cfg: TrainConfig, workdir: str | Path | None = None,
-                  desc: str = "training") -> tuple[Any, History]:
+                  desc: str = "training", init_params: Any = None) -> tuple[Any, History]:
     """Train ``model`` on standardised inputs; returns the best parameters and the history.
+
+    ``init_params`` starts from given weights (fine-tuning) instead of a fresh init.
 
     With several devices the training is data-parallel: each batch is split over the
     ``data`` mesh axis and the parameters and optimiser state are replicated; the same
@@ -135,6 +137,11 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
     key = jax.random.key(cfg.seed)
     init_key, key = jax.random.split(key)
     params = model.init(init_key, jnp.asarray(X_train[:1]))["params"]
+    if init_params is not None:
+        if jax.tree.structure(init_params) != jax.tree.structure(params) or any(
+                a.shape != b.shape for a, b in zip(jax.tree.leaves(init_params), jax.tree.leaves(params))):
+            raise GateError("init_params do not match the model's parameters (another architecture or class count)")
+        params = jax.tree.map(lambda a: jnp.asarray(a, jnp.float32), init_params)
     tx = optax.inject_hyperparams(optax.adam)(learning_rate=cfg.learning_rate)
     plateau = optax.contrib.reduce_on_plateau(factor=cfg.lr_factor, patience=cfg.lr_patience,
                                               rtol=0.0, atol=cfg.min_delta, accumulation_size=1)
