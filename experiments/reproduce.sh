@@ -29,11 +29,25 @@ if [ "$mode" = quick ]; then
   #    non-overlapping val/test windows (~15 min and ~30 min per condition).
   python -m auvjax.run experiment=ten_classes model=light_lstm noise=both data.stride=10 data.eval_stride=100 \
     train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=100 hydra.run.dir="$out/ten_classes_light_lstm_l100_s10"
+  python -m auvjax.run experiment=ten_classes model=lstm data.stride=25 data.eval_stride=100 \
+    'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 train.learning_rate=2e-3 \
+    train.max_epochs=60 hydra.run.dir="$out/ten_classes_lstm_l100_s25/noise"
+  #    D3 and D6 (Table III): every default method with the paper's windows (~25 and ~40 min), and the
+  #    Light LSTM with stride-10 training windows.
+  for e in three_classes six_classes; do
+    python -m auvjax.run experiment=$e noise=both train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=60 \
+      'model.rf.grid={n_estimators:[100],max_depth:[null,20]}' 'model.rf_window.grid={n_estimators:[100],max_depth:[null,20]}' \
+      'model.svm_window.grid={C:[10.0,100.0],gamma:[scale,0.1]}' hydra.run.dir="$out/$e"
+    python -m auvjax.run experiment=$e model=light_lstm noise=both data.stride=10 data.eval_stride=100 \
+      train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=100 hydra.run.dir="$out/${e}_light_lstm_l100_s10"
+  done
   # 4. Issue 6: the residual gate against the LSTMs (D10, D100), online detection, the forward model.
   python -m auvjax.run experiment=ten_classes 'model=[residual]' noise=both hydra.run.dir="$out/ten_classes_residual"
   python -m auvjax.run experiment=hundred_classes 'model=[residual,light_lstm]' noise=both \
     train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=40 hydra.run.dir="$out/hundred_classes"
   python -m auvjax.monitor hydra.run.dir="$out/monitor"
+  python -m auvjax.monitor stream_training.init_gate=$out/ten_classes_light_lstm_l100_s10/clean/gates/light_lstm \
+    +stream_training.train.learning_rate=1e-3 'gate_training=[stream]' hydra.run.dir="$out/monitor_finetuned"
   python -m auvjax.monitor noise=true hydra.run.dir="$out/monitor_noise"
   python -m auvjax.monitor data.num_contexts=100 'gate_training=[]' hydra.run.dir="$out/monitor_d100_residual"
   python experiments/multicontext.py
