@@ -1,0 +1,3 @@
+- stream_training.init_gate=experiments/results/ten_classes_light_lstm_l100_s10/clean/gates/light_lstm
+- +stream_training.train.learning_rate=1e-3
+- gate_training=[stream]
