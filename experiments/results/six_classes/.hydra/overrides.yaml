@@ -1,0 +1,8 @@
+- experiment=six_classes
+- noise=both
+- train.batch_size=128
+- train.learning_rate=2e-3
+- train.max_epochs=60
+- model.rf.grid={n_estimators:[100],max_depth:[null,20]}
+- model.rf_window.grid={n_estimators:[100],max_depth:[null,20]}
+- model.svm_window.grid={C:[10.0,100.0],gamma:[scale,0.1]}
