@@ -26,6 +26,10 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
+import yaml
+
+from auvjax.windows import resolve_strides
+
 # the paper's D10 numbers quoted in issue 4 (test accuracy without / with noise)
 PAPER_D10_TEST = {("lstm", False): 0.949, ("light_lstm", False): 0.958,
                   ("lstm", True): 0.939, ("light_lstm", True): 0.936}
@@ -38,11 +42,9 @@ def _train_stride(path: Path, res: dict[str, Any]) -> int:
     for d in (path.parent, path.parent.parent):  # noise=both writes into clean/ and noise/
         cfg = d / ".hydra" / "config.yaml"
         if cfg.exists():
-            import yaml
-
-            stride = (yaml.safe_load(cfg.read_text()).get("data") or {}).get("stride")
-            return int(stride or res["series_length"])
-    return int(res["series_length"])
+            data = yaml.safe_load(cfg.read_text()).get("data") or {}
+            return resolve_strides(res["series_length"], data.get("stride"))[0]
+    return resolve_strides(res["series_length"])[0]
 
 
 def load_rows(sweep: Path) -> list[dict[str, Any]]:
@@ -63,7 +65,7 @@ def load_rows(sweep: Path) -> list[dict[str, Any]]:
     return rows
 
 
-def _write(out: Path, name: str, header: list[str], table: list[list[Any]], title: str) -> None:
+def _write(out: Path, name: str, header: list[str], table: list[list[Any]], title: str, note: str = "") -> None:
     with (out / f"{name}.csv").open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(header)
@@ -71,7 +73,14 @@ def _write(out: Path, name: str, header: list[str], table: list[list[Any]], titl
     fmt = lambda v: f"{v:.3f}" if isinstance(v, float) else ("-" if v is None else str(v))  # noqa: E731
     md = [f"## {title}", "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     md += ["| " + " | ".join(fmt(v) for v in row) + " |" for row in table]
-    (out / f"{name}.md").write_text("\n".join(md) + "\n")
+    (out / f"{name}.md").write_text("\n".join(md) + "\n" + (f"\n{note}\n" if note else ""))
+
+
+def _length_label(r: dict[str, Any] | None) -> str:
+    """``100``, or ``100 s10`` for windows of 100 trained with stride 10."""
+    if r is None:
+        return "-"
+    return str(r["series_length"]) + (f" s{r['stride']}" if r["stride"] != r["series_length"] else "")
 
 
 def best_by(rows, keys):
@@ -104,8 +113,7 @@ def collect(sweep: Path, out: Path) -> dict[str, Path]:
         a, b = best_cond.get(k + (False,)), best_cond.get(k + (True,))
         paper = (PAPER_D10_TEST.get((k[1], False)), PAPER_D10_TEST.get((k[1], True))) if k[0] == 10 else (None, None)
         t3.append([k[0], k[1], a and a["test_acc"], b and b["test_acc"], paper[0], paper[1],
-                   "/".join(str(r["series_length"]) + (f" s{r['stride']}" if r["stride"] != r["series_length"] else "")
-                            if r else "-" for r in (a, b))])
+                   f"{_length_label(a)}/{_length_label(b)}"])
     _write(out, "table3", ["classes", "model", "test acc (no noise)", "test acc (noise)",
                            "paper (no noise)", "paper (noise)", "length (stride) no noise / noise"], t3,
            "Table III: test accuracy without and with noise (best validation series length)")
@@ -176,13 +184,12 @@ def comparison_table(rows: list[dict[str, Any]], out: Path) -> Path:
                         f"D{ref['num_classes']}{' noise' if ref['noisy'] else ''}"])
     header = (["method", "level"] + [f"D{k}{' noise' if n else ''}" for k, n in cols]
               + ["fit time (s)", "predict (ms/window)", "parameters", "timed on"])
-    _write(out, "comparison", header, table,
-           "Per-sample and window-level methods: test accuracy (best validation series length)")
     overlapping = sorted(f"{m} D{k}{' noise' if n else ''}" for (m, k, n), r in best.items()
                          if r["stride"] != r["series_length"])
-    if overlapping:  # say which cells come from overlapping training windows
-        with (out / "comparison.md").open("a") as fh:
-            fh.write("\nTrained on overlapping windows (stride < series length): " + ", ".join(overlapping) + ".\n")
+    _write(out, "comparison", header, table,
+           "Per-sample and window-level methods: test accuracy (best validation series length)",
+           note="Trained on overlapping windows (stride < series length): " + ", ".join(overlapping) + "."
+           if overlapping else "")
     return out / "comparison.md"
 
 

@@ -50,7 +50,7 @@ from auvjax.gate import MODELS, NEURAL, fit, load
 from auvjax.gate.train import TrainConfig
 from auvjax.generate import cached_dataset, dataset_path, resolved_yaml
 from auvjax.vehicle import load_vehicle
-from auvjax.windows import make_splits
+from auvjax.windows import make_splits, resolve_strides
 
 NOISE_CONDITIONS = ("clean", "noise")
 
@@ -80,10 +80,10 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
                          eval_stride=data.eval_stride, noise_std=data.noise_std, noise_seed=data.noise_seed)
     log.info("windows of %d samples: train %d, val %d, test %d", data.series_length,
              *(len(splits[s].y) for s in ("train", "val", "test")))
+    stride, eval_stride = resolve_strides(data.series_length, data.stride, data.eval_stride)
     results: dict[str, Any] = {"experiment": cfg.experiment_name, "num_classes": num_classes,
                                "series_length": data.series_length, "noise_std": data.noise_std,
-                               "stride": data.stride or data.series_length,
-                               "eval_stride": data.eval_stride or data.stride or data.series_length,
+                               "stride": stride, "eval_stride": eval_stride,
                                "dataset": str(path), "config_hash": config_hash, "complete": False, "models": {}}
     gates = {}
     for name in models:

@@ -75,6 +75,14 @@ def _windows(series: np.ndarray, length: int, stride: int) -> np.ndarray:
     return np.stack([series[s:s + length] for s in starts]) if len(starts) else np.empty((0, length, series.shape[1]))
 
 
+def resolve_strides(series_length: int, stride: int | None = None,
+                    eval_stride: int | None = None) -> tuple[int, int]:
+    """The (training, val/test) window strides: ``stride`` defaults to the window length,
+    ``eval_stride`` to ``stride``."""
+    stride = series_length if stride is None else int(stride)
+    return stride, stride if eval_stride is None else int(eval_stride)
+
+
 def make_splits(
     ds: Dataset,
     num_classes: int | None = None,
@@ -90,8 +98,7 @@ def make_splits(
     K = ds.num_contexts if num_classes is None else int(num_classes)
     if not 1 <= K <= ds.num_contexts:
         raise ConfigError(f"num_classes = {K}, but the dataset has {ds.num_contexts} contexts")
-    stride = series_length if stride is None else int(stride)
-    eval_stride = stride if eval_stride is None else int(eval_stride)
+    stride, eval_stride = resolve_strides(series_length, stride, eval_stride)
     if series_length < 1 or stride < 1 or eval_stride < 1:
         raise ConfigError("series_length, stride and eval_stride must be >= 1")
     T = ds.states.shape[1]
