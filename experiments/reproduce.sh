@@ -57,6 +57,10 @@ if [ "$mode" = quick ]; then
   python -m auvjax.monitor data.num_contexts=100 'gate_training=[]' hydra.run.dir="$out/monitor_d100_residual"
   python experiments/multicontext.py
   python experiments/multicontext.py --classes 100 --gates-from "$out/hundred_classes"
+  python experiments/multicontext.py --gates-from "$out/ten_classes_light_lstm_l100_s10" \
+    --out "$out/multicontext_light_lstm_s10"
+  python experiments/multicontext.py --classes 100 --gates-from "$out/hundred_classes_light_lstm_l100_s25" \
+    --out "$out/multicontext_d100_light_lstm_s25"
   python -m auvjax.collect "$out" --out "$out/comparison"
 else
   # 2. Every class count with all its models and both noise conditions (Tables II-IV, Figs. 3 and 5).
