@@ -6,11 +6,13 @@ table) from the state the vehicle has reached: the trajectory is continuous, onl
 parameters jump. Commands are the datasets' sinusoids (periods ~U[20, 70] s redrawn
 every ``period_hold_s``), from a seed stream that no dataset uses.
 
-Detection (``k`` consecutive samples):
+Detection (``k`` consecutive confident samples): a sample votes for its argmax
+context when that context's probability is at least ``min_prob`` (0: always); a less
+confident sample votes for nothing and breaks every run.
 
-* **delay** — from the switch to the first sample at which the gate's argmax has
-  equalled the new context for k consecutive samples, all after the switch
-  (at least (k-1)·dt); a mission whose switch is never detected counts as missed.
+* **delay** — from the switch to the first sample at which the new context has had
+  the vote for k consecutive samples, all after the switch (at least (k-1)·dt); a
+  mission whose switch is never detected counts as missed.
 * **false switch** — the declared context (the last argmax held for k samples)
   changes while the truth does not: before the switch, or after the detection.
   Changes between the switch and its detection (to a wrong context) are reported
@@ -129,26 +131,38 @@ def simulate_missions(vehicle: Vehicle, data: DataConfig, *, num_missions: int =
     return Missions(X=X, t=np.arange(T) * dt, switch=ks, before=a, after=b, feature_names=list(data.features))
 
 
+UNDECIDED = -1  # the vote of a sample whose argmax probability is below min_prob
+
+
+def votes(probs: np.ndarray, min_prob: float = 0.0) -> np.ndarray:
+    """Per-sample votes (..., T) of probabilities (..., T, K): the argmax context, or
+    ``UNDECIDED`` where its probability is below ``min_prob``."""
+    if not 0.0 <= min_prob < 1.0:
+        raise ConfigError(f"min_prob must be in [0, 1), got {min_prob}")
+    return np.where(probs.max(-1) >= min_prob, probs.argmax(-1), UNDECIDED)
+
+
 def declared_changes(labels: np.ndarray, k: int) -> list[tuple[int, int]]:
-    """(sample, new context) each time the argmax held for k samples differs from the last one
-    declared; the first declaration is not a change."""
+    """(sample, new context) each time the vote held for k samples differs from the last
+    context declared; the first declaration is not a change, ``UNDECIDED`` is never declared."""
     events, declared, run_label, run_len = [], None, None, 0
     for t, a in enumerate(np.asarray(labels).tolist()):
         run_len = run_len + 1 if a == run_label else 1
         run_label = a
-        if run_len == k and a != declared:
+        if run_len == k and a != declared and a != UNDECIDED:
             if declared is not None:
                 events.append((t, a))
             declared = a
     return events
 
 
-def detection_metrics(probs: np.ndarray, missions: Missions, k: int = 10) -> dict:
-    """Delays and false switches of a gate's probabilities (M, T, K) over the missions."""
+def detection_metrics(probs: np.ndarray, missions: Missions, k: int = 10, min_prob: float = 0.0) -> dict:
+    """Delays and false switches of a gate's probabilities (M, T, K) over the missions,
+    declaring after ``k`` consecutive votes of probability ≥ ``min_prob``."""
     if k < 1:
         raise ConfigError(f"k must be >= 1, got {k}")
     dt = missions.dt
-    labels = probs.argmax(-1)
+    labels = votes(probs, min_prob)
     per, delays, false_count, wrong, observed = [], [], 0, 0, 0.0
     T = labels.shape[1]
     for m in range(labels.shape[0]):
@@ -178,5 +192,39 @@ def detection_metrics(probs: np.ndarray, missions: Missions, k: int = 10) -> dic
         "wrong_detections": int(wrong),
         "observed_no_change_s": float(observed),
         "k": int(k),
+        "min_prob": float(min_prob),
         "missions": per,
     }
+
+
+SUMMARY_KEYS = ("median_delay_s", "p90_delay_s", "missed", "false_switches_per_10000s")
+
+
+def calibrate_rule(probs: np.ndarray, missions: Missions, ks, min_probs,
+                   max_false_per_10000s: float = 1.0) -> dict:
+    """The declaration rule (k, min_prob) of the grid with the shortest median delay among
+    those that miss no switch and stay within ``max_false_per_10000s``; when none does,
+    the one with the fewest false switches (then the shortest delay).
+
+    ``probs`` and ``missions`` must not be the ones the rule is then scored on: a rule
+    picked on the evaluation missions would be tuned on the test set.
+
+    Returns:
+        ``{"k", "min_prob", "met": bool, "grid": [{"k", "min_prob", SUMMARY_KEYS...}]}``.
+    """
+    if not ks or not min_probs:
+        raise ConfigError("the calibration grid needs at least one k and one min_prob")
+    grid = []
+    for k in sorted({int(k) for k in ks}):
+        for p in sorted({float(p) for p in min_probs}):
+            m = detection_metrics(probs, missions, k, p)
+            grid.append({"k": k, "min_prob": p, **{key: m[key] for key in SUMMARY_KEYS}})
+
+    def delay(g):
+        return g["median_delay_s"] if g["median_delay_s"] is not None else float("inf")
+
+    ok = [g for g in grid if g["missed"] == 0 and g["false_switches_per_10000s"] <= max_false_per_10000s]
+    best = (min(ok, key=lambda g: (delay(g), g["k"], g["min_prob"])) if ok else
+            min(grid, key=lambda g: (g["missed"], g["false_switches_per_10000s"], delay(g))))
+    return {"k": best["k"], "min_prob": best["min_prob"], "met": bool(ok),
+            "max_false_per_10000s": float(max_false_per_10000s), "grid": grid}

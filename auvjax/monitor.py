@@ -6,20 +6,25 @@ the D10 windows as in the paper (``windows``) — or reuses the copies cached be
 the dataset (keyed by the data, vehicle and training config), fits the
 physics-residual gate beside them, simulates 20 missions that switch from the nominal
 vehicle to another D10 context at a random time, and streams both gates through them
-sample by sample (:mod:`auvjax.gate.streaming`). It writes to the Hydra output folder:
+sample by sample (:mod:`auvjax.gate.streaming`). Each gate's declaration rule (k
+consecutive votes of probability ≥ ``min_prob``) is first calibrated on 50 missions of
+another seed (``calibration``; ``calibration.missions=0``: the configured ``k`` and
+``min_prob``). It writes to the Hydra output folder:
 
 * ``monitor.json`` — ``{"median_delay_s", "p90_delay_s", "false_switches_per_10000s",
-  "step_latency_us", "gate", "k", "gates": {MODEL: {... per-mission details}}}`` (the
-  top-level numbers are those of the streamed gate, ``gate``);
+  "step_latency_us", "gate", "k", "min_prob", "calibrated", "gates": {MODEL: {"rule", ...
+  per-mission details}}}`` (the top-level numbers and rule are those of the selected gate,
+  ``gate``);
 * ``monitor.png`` — context probabilities over time for a few missions, the true
   switch and the detection marked;
 * ``monitor.md`` — the gates side by side.
 
 ``gate=PATH`` streams a saved recurrent or residual gate instead; ``log=PATH`` replays a
 log file (CSV/HDF5, see ``auvjax.logs``) and writes the declared context changes of
-each run (``log_replay.json``, ``log_replay.png``). ``noise=true`` adds the data
-config's sensor noise (``data.noise_condition_std``) to the training data and the
-missions. ``python -m auvjax.monitor --help`` shows the config.
+each run with the configured ``k`` and ``min_prob`` (``log_replay.json``,
+``log_replay.png``). ``noise=true`` adds the data config's sensor noise
+(``data.noise_condition_std``) to the training data and the missions.
+``python -m auvjax.monitor --help`` shows the config.
 """
 
 from __future__ import annotations
@@ -43,10 +48,13 @@ from auvjax.gate.streaming import streaming_gate, train_streaming_gate
 from auvjax.gate.train import TrainConfig
 from auvjax.generate import cache_key, cached_dataset, default_cache_dir
 from auvjax.missions import (
+    SUMMARY_KEYS,
     Missions,
+    calibrate_rule,
     declared_changes,
     detection_metrics,
     simulate_missions,
+    votes,
 )
 from auvjax.vehicle import load_vehicle
 from auvjax.windows import add_noise, make_splits
@@ -125,32 +133,70 @@ def _stream(gate: Gate, cfg: DictConfig, dt: float):
     return streaming_gate(gate, **kw)
 
 
-def evaluate_missions(gates: dict[str, Gate], missions: Missions, cfg: DictConfig) -> dict[str, Any]:
-    out = {}
+def make_missions(cfg: DictConfig, data: DataConfig, vehicle, noise_std, num: int, seed: int) -> Missions:
+    """``num`` switch missions of the monitor's kind from ``seed`` (noisy when ``cfg.noise``)."""
+    missions = simulate_missions(vehicle, data, num_missions=num, duration_s=float(cfg.mission_s),
+                                 switch_range_s=tuple(cfg.switch_range_s), num_classes=cfg.num_classes, seed=seed)
+    if cfg.noise:
+        missions.X = add_noise(missions.X, noise_std, seed + 7)
+    return missions
+
+
+def declaration_rules(gates: dict[str, Gate], cfg: DictConfig, data: DataConfig, vehicle,
+                      noise_std) -> dict[str, dict[str, Any]]:
+    """Each gate's declaration rule: ``k`` and ``min_prob`` as configured, or, with
+    ``calibration.missions > 0``, the rule :func:`~auvjax.missions.calibrate_rule` picks on
+    missions of ``calibration.seed`` (never the evaluation missions' seed)."""
+    fixed = {"k": int(cfg.k), "min_prob": float(cfg.min_prob), "calibrated": False}
+    cal = cfg.calibration
+    if int(cal.missions) == 0:
+        return {name: dict(fixed) for name in gates}
+    missions = make_missions(cfg, data, vehicle, noise_std, int(cal.missions), int(cal.seed))
+    rules = {}
     for name, gate in gates.items():
+        probs = _stream(gate, cfg, missions.dt).run(missions.X)
+        r = calibrate_rule(probs, missions, list(cal.k), list(cal.min_prob), float(cal.max_false_per_10000s))
+        chosen = next(g for g in r["grid"] if g["k"] == r["k"] and g["min_prob"] == r["min_prob"])
+        log.info("%s: declaration rule k = %d, min_prob = %.2f, calibrated on %d missions of seed %d "
+                 "(there: median delay %s s, %.2f false switches / 10,000 s%s)", name, r["k"], r["min_prob"],
+                 int(cal.missions), int(cal.seed), chosen["median_delay_s"], chosen["false_switches_per_10000s"],
+                 "" if r["met"] else f"; no rule of the grid met {r['max_false_per_10000s']}")
+        rules[name] = {"k": r["k"], "min_prob": r["min_prob"], "calibrated": True,
+                       "calibration": {"missions": int(cal.missions), "seed": int(cal.seed), **r}}
+    return rules
+
+
+def evaluate_missions(gates: dict[str, Gate], missions: Missions, cfg: DictConfig,
+                      rules: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
+    """Stream every gate over the missions and score it with its declaration rule
+    (default: ``cfg.k``, ``cfg.min_prob``)."""
+    out = {}
+    ks = sorted({1, 5, 10, 20, 30, int(cfg.k), *(r["k"] for r in (rules or {}).values())})
+    for name, gate in gates.items():
+        rule = (rules or {}).get(name) or {"k": int(cfg.k), "min_prob": float(cfg.min_prob), "calibrated": False}
         sg = _stream(gate, cfg, missions.dt)
         t0 = time.perf_counter()
         probs = sg.run(missions.X)
         replay_s = time.perf_counter() - t0
-        m = detection_metrics(probs, missions, int(cfg.k))
-        m["k_sweep"] = {}  # the delay / false-alarm trade-off of the declaration rule, same probabilities
-        for k in sorted({1, 5, 10, 20, 30, int(cfg.k)}):
-            mk = detection_metrics(probs, missions, k)
-            m["k_sweep"][str(k)] = {key: mk[key] for key in ("median_delay_s", "p90_delay_s", "missed",
-                                                             "false_switches_per_10000s")}
+        m = detection_metrics(probs, missions, rule["k"], rule["min_prob"])
+        m["rule"] = rule
+        m["k_sweep"] = {}  # the delay / false-alarm trade-off of k at the rule's min_prob, same probabilities
+        for k in ks:
+            mk = detection_metrics(probs, missions, k, rule["min_prob"])
+            m["k_sweep"][str(k)] = {key: mk[key] for key in SUMMARY_KEYS}
         latency = sg.step_latency_us()
         m["step_latency_us"], m["step_latency_p99_us"] = latency["median"], latency["p99"]
         m["replay_us_per_sample"] = replay_s / missions.X[:, :, 0].size * 1e6
         m["model"] = gate.model
         m["num_params"] = gate.num_params
         out[name] = (m, probs)
-        log.info("%s (%s): median delay %s s, p90 %s s, %d missed, %.2f false switches / 10,000 s, step %.0f µs",
-                 name, gate.model, m["median_delay_s"], m["p90_delay_s"], m["missed"],
-                 m["false_switches_per_10000s"], m["step_latency_us"])
+        log.info("%s (%s, k = %d, min_prob = %.2f): median delay %s s, p90 %s s, %d missed, %.2f false switches "
+                 "/ 10,000 s, step %.0f µs", name, gate.model, rule["k"], rule["min_prob"], m["median_delay_s"],
+                 m["p90_delay_s"], m["missed"], m["false_switches_per_10000s"], m["step_latency_us"])
     return out
 
 
-def plot_missions(path: Path, missions: Missions, results: dict, k: int, num: int = 4) -> None:
+def plot_missions(path: Path, missions: Missions, results: dict, num: int = 4) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -170,7 +216,9 @@ def plot_missions(path: Path, missions: Missions, results: dict, k: int, num: in
                 ax.plot([s + d], [1.04], "v", color="C3", ms=6, alpha=0.8)
         ax.axvline(s, color="k", lw=1, alpha=0.6)
         ax.set_ylim(-0.05, 1.1), ax.set_ylabel("probability")
-        ax.set_title(f"mission {i}: context {a} → {b} at {s:.0f} s (▼ detected, k = {k})", fontsize=9)
+        rule = next(iter(results.values()))[0]["rule"]
+        ax.set_title(f"mission {i}: context {a} → {b} at {s:.0f} s (▼ detected; {next(iter(results))}: "
+                     f"k = {rule['k']}, min p = {rule['min_prob']:g})", fontsize=9)
     axes[0, 0].legend(fontsize=7, loc="center left", ncol=2)
     axes[-1, 0].set_xlabel("time (s)")
     fig.tight_layout(), fig.savefig(path, dpi=110), plt.close(fig)
@@ -183,7 +231,8 @@ def replay_log(gates: dict[str, Gate], cfg: DictConfig, data: DataConfig, out: P
 
     lg = load_log(resolve_path(cfg.log))
     names = list(data.features)
-    report: dict[str, Any] = {"log": str(cfg.log), "sample_period_s": lg.sample_period_s, "k": int(cfg.k), "runs": {}}
+    report: dict[str, Any] = {"log": str(cfg.log), "sample_period_s": lg.sample_period_s, "k": int(cfg.k),
+                              "min_prob": float(cfg.min_prob), "runs": {}}
     if abs(lg.sample_period_s * data.sample_rate_hz - 1.0) > 1e-6:
         log.warning("the log is sampled every %.3g s, the gates were trained at %.3g Hz", lg.sample_period_s,
                     data.sample_rate_hz)
@@ -207,7 +256,8 @@ def replay_log(gates: dict[str, Gate], cfg: DictConfig, data: DataConfig, out: P
         for name, gate in gates.items():
             probs = _stream(gate, cfg, lg.sample_period_s).run(X)[0]
             entry[name] = {"declared_changes": [{"t_s": float(run.t[t]), "context": int(c)}
-                                                for t, c in declared_changes(probs.argmax(-1), int(cfg.k))],
+                                                for t, c in declared_changes(votes(probs, float(cfg.min_prob)),
+                                                                             int(cfg.k))],
                            "context_share": np.bincount(probs.argmax(-1), minlength=gate.num_classes).tolist()}
             ax.plot(run.t, probs.max(-1), label=f"{name}: max p")
             ax.plot(run.t, probs.argmax(-1) / max(1, gate.num_classes - 1), ".", ms=1.5,
@@ -233,33 +283,61 @@ def monitor(cfg: DictConfig, out: Path) -> dict[str, Any]:
         raise ConfigError(f"k must be >= 1, got {cfg.k}")
     if int(cfg.missions) < 1:
         raise ConfigError(f"missions must be >= 1, got {cfg.missions}")
+    if not 0.0 <= float(cfg.min_prob) < 1.0:
+        raise ConfigError(f"min_prob must be in [0, 1), got {cfg.min_prob}")
+    cal = cfg.calibration
+    if int(cal.missions) < 0:
+        raise ConfigError(f"calibration.missions must be >= 0, got {cal.missions}")
+    if int(cal.missions) and int(cal.seed) == int(cfg.seed):
+        raise ConfigError(f"calibration.seed must differ from seed ({cfg.seed}): a rule picked on the evaluation "
+                          "missions would be tuned on them")
+    if int(cal.missions) and (not cal.k or not cal.min_prob or min(cal.k) < 1
+                              or not all(0.0 <= float(p) < 1.0 for p in cal.min_prob)):
+        raise ConfigError("calibration.k needs values >= 1 and calibration.min_prob values in [0, 1), "
+                          f"got {list(cal.k)} and {list(cal.min_prob)}")
     vehicle = load_vehicle(OmegaConf.to_container(cfg.vehicle, resolve=True))
     noise_std = list(data.noise_condition_std) if cfg.noise else 0.0
     gates = prepare_gates(cfg, data, vehicle, noise_std)
     if cfg.log:
         return replay_log(gates, cfg, data, out)
-    missions = simulate_missions(vehicle, data, num_missions=int(cfg.missions), duration_s=float(cfg.mission_s),
-                                 switch_range_s=tuple(cfg.switch_range_s), num_classes=cfg.num_classes,
-                                 seed=int(cfg.seed))
-    if cfg.noise:
-        missions.X = add_noise(missions.X, noise_std, int(cfg.seed) + 7)
-    results = evaluate_missions(gates, missions, cfg)
+    rules = declaration_rules(gates, cfg, data, vehicle, noise_std)
+    missions = make_missions(cfg, data, vehicle, noise_std, int(cfg.missions), int(cfg.seed))
+    results = evaluate_missions(gates, missions, cfg, rules)
     primary = next(iter(gates))
     main_m = results[primary][0]
     summary = {key: main_m[key] for key in ("median_delay_s", "p90_delay_s", "false_switches_per_10000s",
                                             "step_latency_us")}
-    summary.update(gate=primary, model=gates[primary].model, k=int(cfg.k), missions=int(cfg.missions),
+    summary.update(gate=primary, model=gates[primary].model, k=rules[primary]["k"],
+                   min_prob=rules[primary]["min_prob"], calibrated=rules[primary]["calibrated"],
+                   missions=int(cfg.missions),
                    noise=bool(cfg.noise), mission_s=float(cfg.mission_s),
                    num_classes=int(cfg.num_classes or data.num_contexts),
                    gates={name: m for name, (m, _) in results.items()})
     (out / "monitor.json").write_text(json.dumps(summary, indent=1))
-    lines = ["| gate | model | median delay (s) | p90 delay (s) | missed | false switches / 10,000 s | "
-             "step latency (µs) |", "|---|---|---|---|---|---|---|"]
+    lines = ["| gate | model | rule (k, min p) | median delay (s) | p90 delay (s) | missed | "
+             "false switches / 10,000 s | step latency (µs) |", "|---|---|---|---|---|---|---|---|"]
     for name, (m, _) in results.items():
-        lines.append(f"| {name} | {m['model']} | {_fmt(m['median_delay_s'])} | {_fmt(m['p90_delay_s'])} | "
+        r = m["rule"]
+        rule = f"{r['k']}, {r['min_prob']:g}" + (" (calibrated)" if r["calibrated"] else "")
+        lines.append(f"| {name} | {m['model']} | {rule} | {_fmt(m['median_delay_s'])} | {_fmt(m['p90_delay_s'])} | "
                      f"{m['missed']} | {m['false_switches_per_10000s']:.2f} | {m['step_latency_us']:.0f} |")
-    lines += ["", "Trade-off of the declaration rule (same probabilities): median delay (s) / false switches "
-              "per 10,000 s for k consecutive samples", "",
+    if int(cfg.calibration.missions):
+        lines += ["", f"Rules calibrated on {int(cfg.calibration.missions)} missions of seed "
+                  f"{int(cfg.calibration.seed)} (evaluation: seed {int(cfg.seed)}): the shortest median delay with no "
+                  f"missed switch and ≤ {float(cfg.calibration.max_false_per_10000s):g} false switches per 10,000 s "
+                  "there; median delay (s) / false switches per 10,000 s on the calibration missions", ""]
+        grid = next(iter(results.values()))[0]["rule"]["calibration"]["grid"]
+        ps = sorted({g["min_prob"] for g in grid})
+        lines += ["| gate | k | " + " | ".join(f"min p = {p:g}" for p in ps) + " |", "|---|---|" + "---|" * len(ps)]
+        for name, (m, _) in results.items():
+            cal = m["rule"]["calibration"]["grid"]
+            for k in sorted({g["k"] for g in cal}):
+                cells = [f"{_fmt(g['median_delay_s'])} / {g['false_switches_per_10000s']:.2f}"
+                         + (" ✓" if (g["k"], g["min_prob"]) == (m["rule"]["k"], m["rule"]["min_prob"]) else "")
+                         for p in ps for g in cal if g["k"] == k and g["min_prob"] == p]
+                lines.append(f"| {name} | {k} | " + " | ".join(cells) + " |")
+    lines += ["", "Trade-off of k at each gate's min p (evaluation missions, same probabilities): median delay (s) / "
+              "false switches per 10,000 s", "",
               "| gate | " + " | ".join(f"k = {k}" for k in main_m["k_sweep"]) + " |",
               "|---|" + "---|" * len(main_m["k_sweep"])]
     for name, (m, _) in results.items():
@@ -267,7 +345,7 @@ def monitor(cfg: DictConfig, out: Path) -> dict[str, Any]:
                  for v in m["k_sweep"].values()]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     (out / "monitor.md").write_text("\n".join(lines) + "\n")
-    plot_missions(out / "monitor.png", missions, results, int(cfg.k))
+    plot_missions(out / "monitor.png", missions, results)
     return summary
 
 

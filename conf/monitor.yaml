@@ -28,7 +28,14 @@ missions: 20                # switch missions ...
 mission_s: 2000.0           # ... of this length, s
 switch_range_s: [500.0, 1500.0]   # switch time ~ U[low, high], s
 num_classes: null           # contexts the gates know and the missions switch among (null: data's)
-k: 10                       # a context is declared after k consecutive argmax samples
+k: 10                       # a context is declared after k consecutive samples voting for it: their argmax ...
+min_prob: 0.0               # ... with a probability of at least min_prob (a less sure sample breaks the run)
+calibration:                # pick each gate's (k, min_prob) on missions of another seed (missions: 0 = use k, min_prob):
+  missions: 50              # the shortest median delay there with no missed switch and at most
+  seed: 1                   # max_false_per_10000s false switches; never the evaluation missions' seed
+  max_false_per_10000s: 1.0
+  k: [5, 10, 15, 20, 30]
+  min_prob: [0.0, 0.5, 0.8, 0.9, 0.95, 0.99]
 noise: false                # true: sensor noise data.noise_condition_std on training data and missions
 seed: 0                     # missions' seed
 

@@ -12,13 +12,21 @@ import pytest
 from auvjax.config import DataConfig
 from auvjax.contexts import context_table, stack_contexts
 from auvjax.dynamics import planar_feature_weights
-from auvjax.errors import GateError
+from auvjax.errors import ConfigError, GateError
 from auvjax.gate import fit, load
 from auvjax.gate.residual import fit_experts, regressors
 from auvjax.gate.streaming import streaming_gate
 from auvjax.generate import build_dataset
 from auvjax.inputs import command, draw_excitation
-from auvjax.missions import Missions, declared_changes, detection_metrics, resegment, simulate_missions
+from auvjax.missions import (
+    Missions,
+    calibrate_rule,
+    declared_changes,
+    detection_metrics,
+    resegment,
+    simulate_missions,
+    votes,
+)
 from auvjax.multimodel import evaluate_forward_model
 from auvjax.windows import make_splits
 
@@ -110,6 +118,20 @@ def test_detection_metrics_on_known_label_streams():
     observed = (40 + (T - 1 - 44)) + (50 + (T - 1 - 59))
     assert r["false_switches"] == 2 and r["false_switches_per_10000s"] == pytest.approx(2 / observed * 1e4)
     assert declared_changes(labels[1], 5) == [(24, 1), (34, 0), (59, 2)]
+    # a confidence floor: the false switch was unsure (p = 0.5), so its samples vote for nothing
+    sure = 0.97 * np.eye(4)[labels] + 0.01
+    sure[1, 20:30] = [1 / 6, 0.5, 1 / 6, 1 / 6]
+    assert detection_metrics(sure, ms, k=5)["false_switches"] == 2
+    r = detection_metrics(sure, ms, k=5, min_prob=0.6)
+    assert r["false_switches"] == 0 and r["median_delay_s"] == 6.5 and r["min_prob"] == 0.6
+    assert declared_changes(votes(sure[1], 0.6), 5) == [(59, 2)]
+    cal = calibrate_rule(sure, ms, ks=[5, 12], min_probs=[0.0, 0.6])
+    assert (cal["k"], cal["min_prob"], cal["met"]) == (5, 0.6, True) and len(cal["grid"]) == 4
+    k12 = [g for g in cal["grid"] if g["k"] == 12]
+    assert all(g["median_delay_s"] == 13.5 and g["false_switches_per_10000s"] == 0 for g in k12)
+    assert calibrate_rule(sure, ms, ks=[5], min_probs=[0.0])["met"] is False
+    with pytest.raises(ConfigError, match="min_prob"):
+        votes(sure, 1.0)
     labels[0, 40:] = 0  # never detected
     assert detection_metrics(np.eye(4)[labels], ms, k=5)["missed"] == 1
 
@@ -177,7 +199,7 @@ def run(args, timeout=600):
 SMALL = ["data.num_contexts=4", "data.duration_s=2000", "data.series_length=40", "train.max_epochs=2",
          "train.progress=false", "missions=3", "mission_s=400", "switch_range_s=[150,250]", "residual.fit_samples=200",
          "stream_training.missions=16", "stream_training.val_missions=4", "stream_training.mission_s=200",
-         "stream_training.switch_range_s=[50,150]"]
+         "stream_training.switch_range_s=[50,150]", "calibration.missions=4"]
 
 
 def test_monitor_cli_missions_saved_gate_and_log_replay(tmp_path):
@@ -189,6 +211,13 @@ def test_monitor_cli_missions_saved_gate_and_log_replay(tmp_path):
     assert res["gate"] == "light_lstm_stream" and res["model"] == "light_lstm"
     assert set(res["gates"]) == {"light_lstm_stream", "light_lstm_windows", "residual"}
     assert res["gates"]["residual"]["missed"] == 0 and res["step_latency_us"] > 0
+    # each gate's declaration rule was picked on the calibration missions (seed 1), from the grid
+    rule = res["gates"]["residual"]["rule"]
+    assert rule["calibrated"] and rule["calibration"]["seed"] == 1 and len(rule["calibration"]["grid"]) == 30
+    assert (res["k"], res["min_prob"]) == (res["gates"]["light_lstm_stream"]["rule"]["k"],
+                                           res["gates"]["light_lstm_stream"]["rule"]["min_prob"])
+    assert "calibrated on 4 missions of seed 1" in r.stdout + r.stderr
+    assert "(calibrated)" in (out / "monitor.md").read_text()
     assert (out / "monitor.png").stat().st_size > 10_000 and "| residual |" in (out / "monitor.md").read_text()
     cached = list(cache.glob("gate-light_lstm-*"))
     assert len(cached) == 2 and all((c / "gate.json").exists() for c in cached)
@@ -225,6 +254,9 @@ def test_monitor_cli_missions_saved_gate_and_log_replay(tmp_path):
 
     bad = run(["auvjax.monitor", *SMALL, "k=0", f"hydra.run.dir={tmp_path / 'bad'}", f"data.cache_dir={cache}"])
     assert bad.returncode == 2 and "k must be >= 1" in bad.stderr and "Traceback" not in bad.stderr
+    bad = run(["auvjax.monitor", *SMALL, "calibration.seed=0", f"hydra.run.dir={tmp_path / 'bad2'}",
+               f"data.cache_dir={cache}"])
+    assert bad.returncode == 2 and "calibration.seed must differ" in bad.stderr and "Traceback" not in bad.stderr
 
 
 def test_streaming_training_fine_tunes_a_window_gate(vehicle, splits):

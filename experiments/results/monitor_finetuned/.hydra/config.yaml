@@ -435,5 +435,23 @@ switch_range_s:
 - 1500.0
 num_classes: null
 k: 10
+min_prob: 0.0
+calibration:
+  missions: 50
+  seed: 1
+  max_false_per_10000s: 1.0
+  k:
+  - 5
+  - 10
+  - 15
+  - 20
+  - 30
+  min_prob:
+  - 0.0
+  - 0.5
+  - 0.8
+  - 0.9
+  - 0.95
+  - 0.99
 noise: false
 seed: 0

@@ -22,6 +22,7 @@ data:
   atol: 1.0e-10
   series_length: 100
   stride: null
+  eval_stride: null
   noise_std: 0.0
   noise_seed: 1
   noise_condition_std:
@@ -54,7 +55,7 @@ train:
   lr_factor: 0.9
   seed: 0
   resume: true
-  progress: false
+  progress: true
   eval_batch_size: 1024
   devices: null
 vehicle:
@@ -419,6 +420,7 @@ stream_training:
   - 100.0
   - 500.0
   seed: 1000
+  init_gate: null
   train:
     batch_size: 32
 compare_residual: true
@@ -433,5 +435,23 @@ switch_range_s:
 - 1500.0
 num_classes: null
 k: 10
+min_prob: 0.0
+calibration:
+  missions: 50
+  seed: 1
+  max_false_per_10000s: 1.0
+  k:
+  - 5
+  - 10
+  - 15
+  - 20
+  - 30
+  min_prob:
+  - 0.0
+  - 0.5
+  - 0.8
+  - 0.9
+  - 0.95
+  - 0.99
 noise: true
 seed: 0

@@ -114,11 +114,10 @@ hydra:
     - hydra.mode=RUN
     task:
     - noise=true
-    - train.progress=false
   job:
     name: monitor
     chdir: false
-    override_dirname: noise=true,train.progress=false
+    override_dirname: noise=true
     id: ???
     num: ???
     config_name: monitor

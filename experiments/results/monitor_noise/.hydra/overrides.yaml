@@ -1,2 +1,1 @@
 - noise=true
-- train.progress=false
