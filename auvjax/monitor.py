@@ -325,7 +325,8 @@ def monitor(cfg: DictConfig, out: Path) -> dict[str, Any]:
         lines += ["", f"Rules calibrated on {int(cfg.calibration.missions)} missions of seed "
                   f"{int(cfg.calibration.seed)} (evaluation: seed {int(cfg.seed)}): the shortest median delay with no "
                   f"missed switch and ≤ {float(cfg.calibration.max_false_per_10000s):g} false switches per 10,000 s "
-                  "there; median delay (s) / false switches per 10,000 s on the calibration missions", ""]
+                  "there (else the fewest missed, then the fewest false switches); median delay (s) / false "
+                  "switches per 10,000 s on the calibration missions", ""]
         grid = next(iter(results.values()))[0]["rule"]["calibration"]["grid"]
         ps = sorted({g["min_prob"] for g in grid})
         lines += ["| gate | k | " + " | ".join(f"min p = {p:g}" for p in ps) + " |", "|---|---|" + "---|" * len(ps)]
@@ -333,6 +334,7 @@ def monitor(cfg: DictConfig, out: Path) -> dict[str, Any]:
             cal = m["rule"]["calibration"]["grid"]
             for k in sorted({g["k"] for g in cal}):
                 cells = [f"{_fmt(g['median_delay_s'])} / {g['false_switches_per_10000s']:.2f}"
+                         + (f" ({g['missed']} missed)" if g["missed"] else "")
                          + (" ✓" if (g["k"], g["min_prob"]) == (m["rule"]["k"], m["rule"]["min_prob"]) else "")
                          for p in ps for g in cal if g["k"] == k and g["min_prob"] == p]
                 lines.append(f"| {name} | {k} | " + " | ".join(cells) + " |")

@@ -55,6 +55,9 @@ if [ "$mode" = quick ]; then
     +stream_training.train.learning_rate=1e-3 'gate_training=[stream]' hydra.run.dir="$out/monitor_finetuned"
   python -m auvjax.monitor noise=true hydra.run.dir="$out/monitor_noise"
   python -m auvjax.monitor data.num_contexts=100 'gate_training=[]' hydra.run.dir="$out/monitor_d100_residual"
+  python -m auvjax.monitor data.num_contexts=100 'gate_training=[stream]' \
+    stream_training.init_gate=$out/hundred_classes_light_lstm_l100_s25/clean/gates/light_lstm \
+    +stream_training.train.learning_rate=1e-3 hydra.run.dir="$out/monitor_d100_finetuned"
   python experiments/multicontext.py
   python experiments/multicontext.py --classes 100 --gates-from "$out/hundred_classes"
   python experiments/multicontext.py --gates-from "$out/ten_classes_light_lstm_l100_s10" \

@@ -1,0 +1,5 @@
+- data.num_contexts=100
+- stream_training.init_gate=experiments/results/hundred_classes_light_lstm_l100_s25/clean/gates/light_lstm
+- +stream_training.train.learning_rate=1e-3
+- gate_training=[stream]
+- train.progress=false
