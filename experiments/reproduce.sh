@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Reproduce the paper's Tables II-IV and Figs. 3-5 with auvjax. Run from the project root.
 #
-#   bash experiments/reproduce.sh quick   # the committed results (~6 h on this 2-core CPU, one step after another)
+#   bash experiments/reproduce.sh quick   # the committed results (~7.5 h on this 2-core CPU, one step after another)
 #   bash experiments/reproduce.sh full    # the paper's full protocol (hours here; see README)
 set -euo pipefail
 mode=${1:-quick}
@@ -32,6 +32,11 @@ if [ "$mode" = quick ]; then
   python -m auvjax.run experiment=ten_classes model=lstm data.stride=25 data.eval_stride=100 \
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 train.learning_rate=2e-3 \
     train.max_epochs=60 hydra.run.dir="$out/ten_classes_lstm_l100_s25/noise"
+  python -m auvjax.run experiment=ten_classes model=lstm data.stride=25 data.eval_stride=100 \
+    train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=60 hydra.run.dir="$out/ten_classes_lstm_l100_s25/clean"
+  python -m auvjax.run experiment=ten_classes model=light_lstm data.stride=5 data.eval_stride=100 \
+    'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 train.learning_rate=2e-3 \
+    train.max_epochs=100 hydra.run.dir="$out/ten_classes_light_lstm_l100_s5/noise"
   #    D3 and D6 (Table III): every default method with the paper's windows (~25 and ~40 min), and the
   #    Light LSTM with stride-10 training windows.
   for e in three_classes six_classes; do
