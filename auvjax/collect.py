@@ -5,7 +5,8 @@ Reads every ``results.json`` below SWEEP_DIR (the jobs of a Hydra multirun such 
 and writes, as Markdown, CSV and PNG:
 
 * ``fig4_val_acc_vs_series_length.png`` — validation accuracy against series length,
-  one line per class count, one panel per model (the paper's Fig. 4);
+  one line per class count (dashed: runs with overlapping training windows), one panel per
+  model (the paper's Fig. 4);
 * ``table2`` — the best validation accuracy of each (classes, model) with its training
   accuracy and series length (Table II);
 * ``table3`` — test accuracy without and with noise, at each condition's best
@@ -140,16 +141,21 @@ def collect(sweep: Path, out: Path) -> dict[str, Path]:
     for ax in axes.flat[len(models):]:
         ax.set_visible(False)
     for ax, model in zip(axes.flat, models):
-        lines: dict[int, dict[int, float]] = defaultdict(dict)  # classes -> length -> best val acc
+        # (classes, overlapping training windows?) -> length -> best val acc: the paper's protocol
+        # (stride = l) and overlapping-window runs are different experiments, drawn apart
+        lines: dict[tuple[int, bool], dict[int, float]] = defaultdict(dict)
         for r in clean or rows:
             if r["model"] == model and r["val_acc"] is not None:
-                best = lines[r["num_classes"]]
+                best = lines[(r["num_classes"], r["stride"] < r["series_length"])]
                 best[r["series_length"]] = max(best.get(r["series_length"], 0.0), r["val_acc"])
-        for k in sorted(lines):
-            pts = sorted(lines[k].items())
-            ax.plot([p[0] for p in pts], [p[1] for p in pts], "o-", label=f"{k} classes")
+        colors = {k: f"C{i}" for i, k in enumerate(sorted({k for k, _ in lines}))}
+        for (k, overlap) in sorted(lines):
+            pts = sorted(lines[(k, overlap)].items())
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], "s--" if overlap else "o-", color=colors[k],
+                    mfc="none" if overlap else colors[k],
+                    label=f"{k} classes" + (", overlapping training windows" if overlap else ""))
         ax.set_title(model), ax.set_xlabel("series length"), ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=6, loc="best", framealpha=0.7)
     for row in axes:
         row[0].set_ylabel("validation accuracy")
     fig.tight_layout()

@@ -25,6 +25,11 @@ if [ "$mode" = quick ]; then
     train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=150 hydra.run.dir="$out/ten_classes_light_lstm_l20_s5_e150"
   python -m auvjax.run -m experiment=ten_classes model=light_lstm data.series_length=20,50 \
     train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=80 hydra.sweep.dir="$out/sweep_d10_light_lstm"
+  #    Fig. 4: the Light LSTM over series lengths, the paper's protocol (stride = l), ~21 min
+  python -m auvjax.run -m experiment=three_classes,six_classes model=light_lstm data.series_length=10,20,40,60,80,100,150 \
+    train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=80 hydra.sweep.dir="$out/sweep_d3_d6_light_lstm"
+  python -m auvjax.run -m experiment=ten_classes model=light_lstm data.series_length=10,40,60,80,150 \
+    train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=80 hydra.sweep.dir="$out/sweep_d10_light_lstm_lengths"
   #    The l = 100 gates with overlapping training windows (stride 10 / 25), scored on the paper's
   #    non-overlapping val/test windows (~15 min and ~30 min per condition).
   python -m auvjax.run experiment=ten_classes model=light_lstm noise=both data.stride=10 data.eval_stride=100 \

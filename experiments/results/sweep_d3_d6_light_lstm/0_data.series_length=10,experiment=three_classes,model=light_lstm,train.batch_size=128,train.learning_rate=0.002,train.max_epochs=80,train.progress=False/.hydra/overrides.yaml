@@ -1,0 +1,7 @@
+- experiment=three_classes
+- model=light_lstm
+- data.series_length=10
+- train.batch_size=128
+- train.learning_rate=0.002
+- train.max_epochs=80
+- train.progress=False
