@@ -1,0 +1,4 @@
+- experiment=hundred_classes
+- model=lstm
+- train.max_epochs=3
+- train.progress=false
