@@ -183,6 +183,19 @@ def test_lr_is_reduced_on_plateau_and_training_stops_early():
     assert min(h.lr) < h.lr[0]  # reduced at least once
 
 
+def test_resuming_with_more_epochs_extends_the_run(tmp_path):
+    """Rerunning with a larger max_epochs continues from the checkpoint, as if run at once."""
+    X, y = toy(n_per_class=10)
+    Xv, yv = toy(n_per_class=5, seed=1)
+    kw = dict(model="light_lstm", batch_size=16, progress=False, patience=100, seed=2)
+    short = fit(X, y, Xv, yv, max_epochs=2, workdir=tmp_path / "run", **kw)
+    assert short.history.stopped == "max_epochs (2)"
+    longer = fit(X, y, Xv, yv, max_epochs=4, workdir=tmp_path / "run", **kw)
+    at_once = fit(X, y, Xv, yv, max_epochs=4, workdir=tmp_path / "once", **kw)
+    assert longer.history.epoch == [1, 2, 3, 4] and longer.history.stopped == "max_epochs (4)"
+    assert longer.history.val_loss == at_once.history.val_loss
+
+
 def test_resume_after_kill_matches_uninterrupted_run(tmp_path):
     """A training process killed with SIGKILL mid-run resumes from its orbax checkpoint."""
     script = textwrap.dedent(f"""

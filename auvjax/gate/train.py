@@ -165,6 +165,7 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
                 n = int(state["epoch"])
                 for k in ("epoch", "train_loss", "train_acc", "val_loss", "val_acc", "lr", "epoch_s"):
                     setattr(hist, k, getattr(hist, k)[:n])  # history matches the checkpoint
+                hist.stopped = ""  # this run says why it stops (a resume may raise max_epochs)
 
     @jax.jit
     def train_step(params, opt_state, xb, yb, rng):
