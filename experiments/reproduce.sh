@@ -55,11 +55,14 @@ if [ "$mode" = quick ]; then
   python -m auvjax.run experiment=ten_classes 'model=[residual]' noise=both hydra.run.dir="$out/ten_classes_residual"
   python -m auvjax.run experiment=hundred_classes 'model=[residual,light_lstm]' noise=both \
     train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=40 hydra.run.dir="$out/hundred_classes"
+  #    The big LSTM on D100: 3 epochs only, to time what the full run needs (kept out of $out)
+  python -m auvjax.run experiment=hundred_classes model=lstm train.max_epochs=3 \
+    hydra.run.dir=experiments/timing/hundred_classes_lstm_3epochs
   python -m auvjax.run experiment=hundred_classes model=light_lstm data.stride=25 data.eval_stride=100 \
-    train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=40 hydra.run.dir="$out/hundred_classes_light_lstm_l100_s25/clean"
+    train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=80 hydra.run.dir="$out/hundred_classes_light_lstm_l100_s25/clean"
   python -m auvjax.run experiment=hundred_classes model=light_lstm data.stride=25 data.eval_stride=100 \
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 train.learning_rate=2e-3 \
-    train.max_epochs=40 hydra.run.dir="$out/hundred_classes_light_lstm_l100_s25/noise"
+    train.max_epochs=80 hydra.run.dir="$out/hundred_classes_light_lstm_l100_s25/noise"
   python -m auvjax.monitor hydra.run.dir="$out/monitor"
   python -m auvjax.monitor stream_training.init_gate=$out/ten_classes_light_lstm_l100_s10/clean/gates/light_lstm \
     +stream_training.train.learning_rate=1e-3 'gate_training=[stream]' hydra.run.dir="$out/monitor_finetuned"

@@ -4,4 +4,5 @@
 - data.eval_stride=100
 - train.batch_size=128
 - train.learning_rate=2e-3
-- train.max_epochs=40
+- train.max_epochs=80
+- train.progress=false
