@@ -134,11 +134,19 @@ def simulate_missions(vehicle: Vehicle, data: DataConfig, *, num_missions: int =
 UNDECIDED = -1  # the vote of a sample whose argmax probability is below min_prob
 
 
+def check_rule(k: int = 1, min_prob: float = 0.0, prefix: str = "") -> None:
+    """Raise ``ConfigError`` unless the declaration rule is valid: k ≥ 1, 0 ≤ min_prob < 1
+    (``prefix`` names the config group in the message)."""
+    if int(k) < 1:
+        raise ConfigError(f"{prefix}k must be >= 1, got {k}")
+    if not 0.0 <= float(min_prob) < 1.0:
+        raise ConfigError(f"{prefix}min_prob must be in [0, 1), got {min_prob}")
+
+
 def votes(probs: np.ndarray, min_prob: float = 0.0) -> np.ndarray:
     """Per-sample votes (..., T) of probabilities (..., T, K): the argmax context, or
     ``UNDECIDED`` where its probability is below ``min_prob``."""
-    if not 0.0 <= min_prob < 1.0:
-        raise ConfigError(f"min_prob must be in [0, 1), got {min_prob}")
+    check_rule(min_prob=min_prob)
     return np.where(probs.max(-1) >= min_prob, probs.argmax(-1), UNDECIDED)
 
 
@@ -159,8 +167,7 @@ def declared_changes(labels: np.ndarray, k: int) -> list[tuple[int, int]]:
 def detection_metrics(probs: np.ndarray, missions: Missions, k: int = 10, min_prob: float = 0.0) -> dict:
     """Delays and false switches of a gate's probabilities (M, T, K) over the missions,
     declaring after ``k`` consecutive votes of probability ≥ ``min_prob``."""
-    if k < 1:
-        raise ConfigError(f"k must be >= 1, got {k}")
+    check_rule(k, min_prob)
     dt = missions.dt
     labels = votes(probs, min_prob)
     per, delays, false_count, wrong, observed = [], [], 0, 0, 0.0

@@ -51,6 +51,7 @@ from auvjax.missions import (
     SUMMARY_KEYS,
     Missions,
     calibrate_rule,
+    check_rule,
     declared_changes,
     detection_metrics,
     simulate_missions,
@@ -147,10 +148,9 @@ def declaration_rules(gates: dict[str, Gate], cfg: DictConfig, data: DataConfig,
     """Each gate's declaration rule: ``k`` and ``min_prob`` as configured, or, with
     ``calibration.missions > 0``, the rule :func:`~auvjax.missions.calibrate_rule` picks on
     missions of ``calibration.seed`` (never the evaluation missions' seed)."""
-    fixed = {"k": int(cfg.k), "min_prob": float(cfg.min_prob), "calibrated": False}
     cal = cfg.calibration
     if int(cal.missions) == 0:
-        return {name: dict(fixed) for name in gates}
+        return {name: {"k": int(cfg.k), "min_prob": float(cfg.min_prob), "calibrated": False} for name in gates}
     missions = make_missions(cfg, data, vehicle, noise_std, int(cal.missions), int(cal.seed))
     rules = {}
     for name, gate in gates.items():
@@ -167,13 +167,13 @@ def declaration_rules(gates: dict[str, Gate], cfg: DictConfig, data: DataConfig,
 
 
 def evaluate_missions(gates: dict[str, Gate], missions: Missions, cfg: DictConfig,
-                      rules: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
+                      rules: dict[str, dict[str, Any]]) -> dict[str, Any]:
     """Stream every gate over the missions and score it with its declaration rule
-    (default: ``cfg.k``, ``cfg.min_prob``)."""
+    (:func:`declaration_rules`)."""
     out = {}
-    ks = sorted({1, 5, 10, 20, 30, int(cfg.k), *(r["k"] for r in (rules or {}).values())})
+    ks = sorted({1, 5, 10, 20, 30, int(cfg.k), *(r["k"] for r in rules.values())})
     for name, gate in gates.items():
-        rule = (rules or {}).get(name) or {"k": int(cfg.k), "min_prob": float(cfg.min_prob), "calibrated": False}
+        rule = rules[name]
         sg = _stream(gate, cfg, missions.dt)
         t0 = time.perf_counter()
         probs = sg.run(missions.X)
@@ -205,6 +205,8 @@ def plot_missions(path: Path, missions: Missions, results: dict, num: int = 4) -
     num = min(num, len(missions.switch))
     fig, axes = plt.subplots(num, 1, figsize=(8, 1.9 * num + 0.6), sharex=True, squeeze=False)
     styles = ["-", "--", ":"]
+    primary, (primary_m, _) = next(iter(results.items()))
+    rule = primary_m["rule"]
     for i, ax in enumerate(axes[:, 0]):
         a, b, s = int(missions.before[i]), int(missions.after[i]), missions.switch[i] * missions.dt
         for j, (name, (m, probs)) in enumerate(results.items()):
@@ -216,8 +218,7 @@ def plot_missions(path: Path, missions: Missions, results: dict, num: int = 4) -
                 ax.plot([s + d], [1.04], "v", color="C3", ms=6, alpha=0.8)
         ax.axvline(s, color="k", lw=1, alpha=0.6)
         ax.set_ylim(-0.05, 1.1), ax.set_ylabel("probability")
-        rule = next(iter(results.values()))[0]["rule"]
-        ax.set_title(f"mission {i}: context {a} → {b} at {s:.0f} s (▼ detected; {next(iter(results))}: "
+        ax.set_title(f"mission {i}: context {a} → {b} at {s:.0f} s (▼ detected; {primary}: "
                      f"k = {rule['k']}, min p = {rule['min_prob']:g})", fontsize=9)
     axes[0, 0].legend(fontsize=7, loc="center left", ncol=2)
     axes[-1, 0].set_xlabel("time (s)")
@@ -279,22 +280,22 @@ def monitor(cfg: DictConfig, out: Path) -> dict[str, Any]:
     """Everything the command does, writing into ``out`` (testable without Hydra)."""
     check_writable(out)
     data = load_data_config(cfg.data)
-    if int(cfg.k) < 1:
-        raise ConfigError(f"k must be >= 1, got {cfg.k}")
+    check_rule(cfg.k, cfg.min_prob)
     if int(cfg.missions) < 1:
         raise ConfigError(f"missions must be >= 1, got {cfg.missions}")
-    if not 0.0 <= float(cfg.min_prob) < 1.0:
-        raise ConfigError(f"min_prob must be in [0, 1), got {cfg.min_prob}")
     cal = cfg.calibration
     if int(cal.missions) < 0:
         raise ConfigError(f"calibration.missions must be >= 0, got {cal.missions}")
-    if int(cal.missions) and int(cal.seed) == int(cfg.seed):
-        raise ConfigError(f"calibration.seed must differ from seed ({cfg.seed}): a rule picked on the evaluation "
-                          "missions would be tuned on them")
-    if int(cal.missions) and (not cal.k or not cal.min_prob or min(cal.k) < 1
-                              or not all(0.0 <= float(p) < 1.0 for p in cal.min_prob)):
-        raise ConfigError("calibration.k needs values >= 1 and calibration.min_prob values in [0, 1), "
-                          f"got {list(cal.k)} and {list(cal.min_prob)}")
+    if int(cal.missions):
+        if int(cal.seed) == int(cfg.seed):
+            raise ConfigError(f"calibration.seed must differ from seed ({cfg.seed}): a rule picked on the "
+                              "evaluation missions would be tuned on them")
+        if not cal.k or not cal.min_prob:
+            raise ConfigError("the calibration grid needs at least one k and one min_prob")
+        for k in cal.k:
+            check_rule(k=k, prefix="calibration.")
+        for p in cal.min_prob:
+            check_rule(min_prob=p, prefix="calibration.")
     vehicle = load_vehicle(OmegaConf.to_container(cfg.vehicle, resolve=True))
     noise_std = list(data.noise_condition_std) if cfg.noise else 0.0
     gates = prepare_gates(cfg, data, vehicle, noise_std)
