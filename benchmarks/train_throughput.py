@@ -1,20 +1,28 @@
 """Gate training throughput: auvjax (Flax + optax) against the same networks in PyTorch.
 
-    python benchmarks/train_throughput.py --json benchmarks/results/train_throughput.json
+    python benchmarks/train_throughput.py --devices 2 --json benchmarks/results/train_throughput.json
 
 Windows per second of a full training step (forward, backward, Adam update) for the
 paper's LSTM and Light LSTM at batch 256 and series length 100 (9 features, 10 classes),
 on the CPU, both frameworks in this one process. The PyTorch models use ``nn.LSTM`` and
-``nn.Linear`` with the same layer sizes and dropout.
+``nn.Linear`` with the same layer sizes and dropout. ``--devices N`` also times auvjax's
+data-parallel step over N forced host devices (``--xla_force_host_platform_device_count``),
+which split the same cores that PyTorch's intra-op threads use.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
+import sys
 import time
 from pathlib import Path
+
+if "--devices" in sys.argv:  # host devices must be set before jax starts
+    _n = sys.argv[sys.argv.index("--devices") + 1]
+    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count={_n}"
 
 import jax
 import jax.numpy as jnp
@@ -23,37 +31,42 @@ import optax
 
 import auvjax  # noqa: F401
 from auvjax.gate.models import build_model, count_params
+from auvjax.gate.train import data_mesh, make_train_step
+from jax.sharding import NamedSharding, PartitionSpec
 
 SIZES = {"lstm": ((128, 256), (512, 128)), "light_lstm": ((16, 32), (256,))}
 
 
-def jax_rate(name, X, y, steps, unroll=1):
-    model = build_model(name, 10, unroll=unroll)
+def jax_runner(name, X, y, devices=1):
+    """A timer ``steps -> windows/s`` of auvjax's own training step (``make_train_step``),
+    data-parallel over ``devices`` local devices when more than one, and the parameter count."""
+    model = build_model(name, 10)
     params = model.init(jax.random.key(0), X[:1])["params"]
     tx = optax.adam(1e-3)
     opt_state = tx.init(params)
-
-    @jax.jit
-    def step(params, opt_state, xb, yb, key):
-        def loss(p):
-            logits = model.apply({"params": p}, xb, train=True, rngs={"dropout": key})
-            return optax.softmax_cross_entropy_with_integer_labels(logits, yb).mean()
-
-        g = jax.grad(loss)(params)
-        upd, opt_state = tx.update(g, opt_state, params)
-        return optax.apply_updates(params, upd), opt_state
-
+    mesh = data_mesh(devices)
+    step = make_train_step(model, tx, mesh)
+    if mesh is not None:
+        rep, bat = NamedSharding(mesh, PartitionSpec()), NamedSharding(mesh, PartitionSpec("data"))
+        params, opt_state = jax.device_put((params, opt_state), rep)
+        X, y = jax.device_put(X, bat), jax.device_put(y, bat)
     key = jax.random.key(1)
-    params, opt_state = step(params, opt_state, X, y, key)
-    jax.block_until_ready(params)
-    t0 = time.perf_counter()
-    for i in range(steps):
-        params, opt_state = step(params, opt_state, X, y, jax.random.fold_in(key, i))
-    jax.block_until_ready(params)
-    return steps * X.shape[0] / (time.perf_counter() - t0), count_params(params)
+    state = [params, opt_state, 0]
+
+    def run(steps):
+        params, opt_state, i = state
+        t0 = time.perf_counter()
+        for i in range(i, i + steps):
+            params, opt_state, *_ = step(params, opt_state, X, y, jax.random.fold_in(key, i))
+        jax.block_until_ready(params)
+        state[:] = params, opt_state, i + 1
+        return steps * X.shape[0] / (time.perf_counter() - t0)
+
+    run(2)  # compile, and warm up with the kind of key the loop passes
+    return run, count_params(params)
 
 
-def torch_rate(name, X, y, steps):
+def torch_runner(name, X, y):
     import torch
     from torch import nn
 
@@ -86,19 +99,25 @@ def torch_rate(name, X, y, steps):
         lossf(net(xb), yb).backward()
         opt.step()
 
-    step()
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        step()
+    def run(steps):
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            step()
+        return steps * X.shape[0] / (time.perf_counter() - t0)
+
+    run(1)
     # torch's LSTM has two bias vectors per gate (b_ih, b_hh): report its own count
-    return steps * X.shape[0] / (time.perf_counter() - t0), sum(p.numel() for p in net.parameters())
+    return run, sum(p.numel() for p in net.parameters())
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--batch", type=int, default=256)
     ap.add_argument("--length", type=int, default=100)
-    ap.add_argument("--steps", type=int, default=10)
+    ap.add_argument("--steps", type=int, default=10, help="training steps per timed run")
+    ap.add_argument("--repeats", type=int, default=3, help="timed runs of each, interleaved; the median counts")
+    ap.add_argument("--devices", type=int, default=1,
+                    help="also time data-parallel training over this many (forced host) devices")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
     import torch
@@ -108,11 +127,23 @@ def main() -> None:
     y = rng.integers(0, 10, args.batch).astype(np.int64)
     cases = []
     for name in ("light_lstm", "lstm"):
-        j, jp = jax_rate(name, jnp.asarray(X), jnp.asarray(y), args.steps)
-        t, tp = torch_rate(name, X, y, args.steps)
-        cases.append({"model": name, "batch": args.batch, "length": args.length, "auvjax_windows_per_s": j,
-                      "torch_windows_per_s": t, "ratio": j / t, "auvjax_params": jp, "torch_params": tp})
-        print(f"{name:11s} auvjax {j:9.1f} windows/s   torch {t:9.1f} windows/s   ratio {j / t:5.2f}", flush=True)
+        runners = {"torch": torch_runner(name, X, y)}
+        for ndev in sorted({1, args.devices}):
+            runners[ndev] = jax_runner(name, jnp.asarray(X), jnp.asarray(y), ndev)
+        # interleaved repeats, median of each: the machine is shared and its speed drifts
+        rates = {k: [] for k in runners}
+        for _ in range(args.repeats):
+            for k, (run, _) in runners.items():
+                rates[k].append(run(args.steps))
+        t = float(np.median(rates["torch"]))
+        for ndev in sorted({1, args.devices}):
+            j = float(np.median(rates[ndev]))
+            cases.append({"model": name, "batch": args.batch, "length": args.length, "auvjax_devices": ndev,
+                          "auvjax_windows_per_s": j, "torch_windows_per_s": t, "ratio": j / t,
+                          "auvjax_runs": rates[ndev], "torch_runs": rates["torch"],
+                          "auvjax_params": runners[ndev][1], "torch_params": runners["torch"][1]})
+            print(f"{name:11s} auvjax ({ndev} device{'s' if ndev > 1 else ''}) {j:9.1f} windows/s   "
+                  f"torch {t:9.1f} windows/s   ratio {j / t:5.2f}", flush=True)
     result = {"cases": cases, "date": time.strftime("%Y-%m-%d"),
               "machine": {"platform": platform.platform(), "jax": jax.__version__, "torch": torch.__version__,
                           "torch_threads": torch.get_num_threads(), "devices": [str(d) for d in jax.devices()]}}

@@ -33,6 +33,26 @@ def small_ds(vehicle):
     return build_dataset(DataConfig(num_contexts=3, duration_s=1500.0), vehicle, progress=False)
 
 
+def test_dropout_draws_flax_masks_and_whole_batch_masks_under_shard_map():
+    """One device: the same mask as flax's nn.Dropout (committed results stay reproducible).
+    A batch split over a shard_map axis: each shard gets its rows of the whole-batch mask."""
+    import flax.linen as nn
+    import jax
+    from jax.sharding import Mesh, PartitionSpec as P
+
+    from auvjax.gate.models import Dropout
+
+    x = jax.numpy.asarray(np.random.default_rng(0).normal(size=(8, 6)), jax.numpy.float32)
+    key = {"dropout": jax.random.key(3)}
+    ours = Dropout(0.5).apply({}, x, rngs=key)
+    np.testing.assert_array_equal(ours, nn.Dropout(0.5, deterministic=False).apply({}, x, rngs=key))
+    assert 0 < int((ours == 0).sum()) < x.size
+    mesh = Mesh(np.asarray(jax.devices()[:1]), ("data",))
+    sharded = jax.shard_map(lambda v: Dropout(0.5, batch_axis="data").apply({}, v, rngs=key), mesh=mesh,
+                            in_specs=P("data"), out_specs=P("data"), check_vma=False)(x)
+    np.testing.assert_array_equal(sharded, ours)
+
+
 def test_splits_are_consecutive_per_class_and_never_straddle(small_ds):
     s = make_splits(small_ds, 3, series_length=50)
     assert s["train"].X.shape == (3 * 18, 50, 9)  # 900 train samples per class / 50

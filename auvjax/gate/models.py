@@ -20,6 +20,32 @@ import jax
 import jax.numpy as jnp
 
 
+class Dropout(nn.Module):
+    """``nn.Dropout`` (same mask, same rng path) that also works under data parallelism.
+
+    With ``batch_axis`` set, the module runs inside ``shard_map`` on one shard of the
+    batch: it draws the mask of the *whole* batch and keeps its own rows, so a
+    data-parallel step drops exactly what the one-device step drops."""
+
+    rate: float
+    deterministic: bool = False
+    batch_axis: str | None = None  # the mesh axis the batch is split over, if any
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> jax.Array:
+        if self.deterministic or self.rate == 0.0:
+            return x
+        keep = 1.0 - self.rate
+        rng = self.make_rng("dropout")
+        if self.batch_axis is None:
+            mask = jax.random.bernoulli(rng, p=keep, shape=x.shape)
+        else:
+            b = x.shape[0]
+            full = jax.random.bernoulli(rng, p=keep, shape=(b * jax.lax.axis_size(self.batch_axis), *x.shape[1:]))
+            mask = jax.lax.dynamic_slice_in_dim(full, jax.lax.axis_index(self.batch_axis) * b, b, 0)
+        return jax.lax.select(mask, x / keep, jnp.zeros_like(x))
+
+
 class LSTMClassifier(nn.Module):
     """Stacked LSTMs, then a dense head with dropout. Input (batch, time, features).
 
@@ -32,6 +58,7 @@ class LSTMClassifier(nn.Module):
     dropout: float = 0.5
     unroll: int = 1  # time steps per iteration of the recurrent scan
     per_step: bool = False  # head on every step: logits (batch, time, K), for streaming training
+    batch_axis: str | None = None  # set by data-parallel training (see :class:`Dropout`)
 
     @nn.compact
     def __call__(self, x: jax.Array, *, train: bool = False) -> jax.Array:
@@ -44,7 +71,7 @@ class LSTMClassifier(nn.Module):
             h = h[:, -1]  # last hidden state of the top LSTM
         for i, size in enumerate(self.dense):
             h = nn.relu(nn.Dense(size, name=f"dense_{i}")(h))
-            h = nn.Dropout(self.dropout, deterministic=not train)(h)
+            h = Dropout(self.dropout, deterministic=not train, batch_axis=self.batch_axis)(h)
         return nn.Dense(self.num_classes, name="logits")(h)
 
 
@@ -79,13 +106,14 @@ class MLPClassifier(nn.Module):
     num_classes: int
     dense: Sequence[int] = (256, 512, 128)
     dropout: float = 0.5
+    batch_axis: str | None = None  # set by data-parallel training (see :class:`Dropout`)
 
     @nn.compact
     def __call__(self, x: jax.Array, *, train: bool = False) -> jax.Array:
         h = x.astype(jnp.float32)
         for i, size in enumerate(self.dense):
             h = nn.relu(nn.Dense(size, name=f"dense_{i}")(h))
-            h = nn.Dropout(self.dropout, deterministic=not train)(h)
+            h = Dropout(self.dropout, deterministic=not train, batch_axis=self.batch_axis)(h)
         return nn.Dense(self.num_classes, name="logits")(h)
 
 

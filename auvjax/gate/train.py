@@ -120,6 +120,39 @@ def data_mesh(devices: int | None):
     return Mesh(np.asarray(devs), ("data",)) if len(devs) > 1 else None
 
 
+def make_train_step(model: nn.Module, tx: optax.GradientTransformation, mesh=None):
+    """The jitted step ``(params, opt_state, xb, yb, rng) -> (params, opt_state, loss, acc)``.
+
+    With a ``data`` mesh the step is data-parallel through ``shard_map``: every device
+    takes its slice of the batch, the gradients are averaged once (one all-reduce after
+    the backward pass) and each device applies the same update to its replica. (Left to
+    GSPMD, the partitioner all-reduced the weight gradients inside the backward
+    recurrence, once per time step, and two CPU devices trained slower than one.) The
+    model's dropout draws the whole batch's mask (``batch_axis``), so the step equals the
+    one-device step up to the order of float reductions."""
+    if mesh is not None:
+        model = model.clone(batch_axis="data")
+
+    def step(params, opt_state, xb, yb, rng):
+        def loss_fn(p):
+            logits = model.apply({"params": p}, xb, train=True, rngs={"dropout": rng})
+            return _cross_entropy(logits, yb), logits
+
+        (loss, logits), grads = jax.value_and_grad(loss_fn, has_aux=True)(params)
+        acc = (logits.argmax(-1) == yb).mean()
+        if mesh is not None:  # equal shards: the mean of the shard means is the batch mean
+            grads, loss, acc = jax.lax.pmean((grads, loss, acc), "data")
+        updates, opt_state = tx.update(grads, opt_state, params)
+        return optax.apply_updates(params, updates), opt_state, loss, acc
+
+    if mesh is None:
+        return jax.jit(step)
+    from jax.sharding import PartitionSpec as P
+
+    return jax.jit(jax.shard_map(step, mesh=mesh, in_specs=(P(), P(), P("data"), P("data"), P()),
+                                 out_specs=(P(), P(), P(), P()), check_vma=False))
+
+
 def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_val: np.ndarray,
                   y_val: np.ndarray, cfg: TrainConfig, workdir: str | Path | None = None,
                   desc: str = "training", init_params: Any = None) -> tuple[Any, History]:
@@ -127,10 +160,10 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
 
     ``init_params`` starts from given weights (fine-tuning) instead of a fresh init.
 
-    With several devices the training is data-parallel: each batch is split over the
-    ``data`` mesh axis and the parameters and optimiser state are replicated; the same
-    jitted step then computes the gradient all-reduce (GSPMD), so the result equals the
-    one-device run up to the order of float reductions."""
+    With several devices the training is data-parallel (see :func:`make_train_step`):
+    each batch is split over the ``data`` mesh axis and the parameters and optimiser
+    state are replicated, so the result equals the one-device run up to the order of
+    float reductions."""
     cfg.validate()
     X_train = np.asarray(X_train, np.float32)
     X_val = np.asarray(X_val, np.float32)
@@ -167,27 +200,19 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
                     setattr(hist, k, getattr(hist, k)[:n])  # history matches the checkpoint
                 hist.stopped = ""  # this run says why it stops (a resume may raise max_epochs)
 
-    @jax.jit
-    def train_step(params, opt_state, xb, yb, rng):
-        def loss_fn(p):
-            logits = model.apply({"params": p}, xb, train=True, rngs={"dropout": rng})
-            return _cross_entropy(logits, yb), logits
-
-        (loss, logits), grads = jax.value_and_grad(loss_fn, has_aux=True)(params)
-        updates, opt_state = tx.update(grads, opt_state, params)
-        return optax.apply_updates(params, updates), opt_state, loss, (logits.argmax(-1) == yb).mean()
-
     predict = make_predict(model, cfg.eval_batch_size)
     n = len(X_train)
     bs = min(cfg.batch_size, n)
     mesh = data_mesh(cfg.devices)
     if mesh is not None:
-        from jax.sharding import NamedSharding, PartitionSpec
-
         ndev = mesh.devices.size
         if bs % ndev:
             raise ConfigError(f"train.batch_size = {bs} must be divisible by the {ndev} devices of data-parallel "
                               f"training (or set train.devices)")
+    train_step = make_train_step(model, tx, mesh)
+    if mesh is not None:
+        from jax.sharding import NamedSharding, PartitionSpec
+
         replicated, batched = NamedSharding(mesh, PartitionSpec()), NamedSharding(mesh, PartitionSpec("data"))
         state = jax.device_put(state, replicated)
         to_batch = lambda a: jax.device_put(a, batched)  # noqa: E731
