@@ -214,6 +214,9 @@ def test_resuming_with_more_epochs_extends_the_run(tmp_path):
     at_once = fit(X, y, Xv, yv, max_epochs=4, workdir=tmp_path / "once", **kw)
     assert longer.history.epoch == [1, 2, 3, 4] and longer.history.stopped == "max_epochs (4)"
     assert longer.history.val_loss == at_once.history.val_loss
+    # the resumed run's training time includes the epochs the first run trained
+    assert short.history.resumed_from == 0 and longer.history.resumed_from == 2
+    assert longer.train_time_s >= sum(longer.history.epoch_s) > sum(longer.history.epoch_s[2:])
 
 
 def test_resume_after_kill_matches_uninterrupted_run(tmp_path):

@@ -270,8 +270,9 @@ def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: s
     else:
         ytr, yva = y_train, y_val
     params, hist = train_network(net, Ztr, ytr, Zva, yva, tcfg, workdir=workdir, desc=f"training {model}")
+    # a resumed run counts the epochs that earlier runs trained, too
     return Gate(model, K, scaler, net, params=params, history=hist, info={"train": asdict(tcfg)},
-                model_kwargs=arch, train_time_s=time.perf_counter() - t0)
+                model_kwargs=arch, train_time_s=time.perf_counter() - t0 + hist.restored_s)
 
 
 def cached_gate(directory: str | Path, make) -> tuple[Gate, bool]:

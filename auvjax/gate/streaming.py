@@ -175,4 +175,4 @@ def train_streaming_gate(vehicle, data, model: str = "light_lstm", train=None, *
     info = {"train": dataclasses.asdict(train), "training": "stream", "missions": num_missions, "mission_s": mission_s,
             "fine_tuned": init_gate is not None}
     return Gate(model, K, scaler, build_model(model, K), params=params, history=hist, info=info,
-                train_time_s=time.perf_counter() - t0)
+                train_time_s=time.perf_counter() - t0 + hist.restored_s)

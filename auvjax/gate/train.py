@@ -74,6 +74,12 @@ class History:
     epoch_s: list[float] = field(default_factory=list)
     best_epoch: int = 0
     stopped: str = ""
+    resumed_from: int = 0  # epochs this run restored from a checkpoint (0: a fresh run)
+
+    @property
+    def restored_s(self) -> float:
+        """Training seconds of the restored epochs (spent by earlier, interrupted runs)."""
+        return float(sum(self.epoch_s[: self.resumed_from]))
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -199,6 +205,7 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
                 for k in ("epoch", "train_loss", "train_acc", "val_loss", "val_acc", "lr", "epoch_s"):
                     setattr(hist, k, getattr(hist, k)[:n])  # history matches the checkpoint
                 hist.stopped = ""  # this run says why it stops (a resume may raise max_epochs)
+                hist.resumed_from = n
 
     predict = make_predict(model, cfg.eval_batch_size)
     n = len(X_train)
