@@ -190,8 +190,8 @@ def comparison_table(rows: list[dict[str, Any]], out: Path) -> Path:
                         f"D{ref['num_classes']}{' noise' if ref['noisy'] else ''}"])
     header = (["method", "level"] + [f"D{k}{' noise' if n else ''}" for k, n in cols]
               + ["fit time (s)", "predict (ms/window)", "parameters", "timed on"])
-    overlapping = sorted(f"{m} D{k}{' noise' if n else ''}" for (m, k, n), r in best.items()
-                         if r["stride"] != r["series_length"])
+    overlapping = sorted(f"{m} D{k}{' noise' if n else ''} (l = {r['series_length']}, stride {r['stride']})"
+                         for (m, k, n), r in best.items() if r["stride"] != r["series_length"])
     _write(out, "comparison", header, table,
            "Per-sample and window-level methods: test accuracy (best validation series length)",
            note="Trained on overlapping windows (stride < series length): " + ", ".join(overlapping) + "."

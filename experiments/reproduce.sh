@@ -42,6 +42,11 @@ if [ "$mode" = quick ]; then
   python -m auvjax.run experiment=ten_classes model=light_lstm data.stride=5 data.eval_stride=100 \
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 train.learning_rate=2e-3 \
     train.max_epochs=100 hydra.run.dir="$out/ten_classes_light_lstm_l100_s5/noise"
+  #    A sweep point with half the learning rate (2 host devices: data-parallel, ~7 min)
+  XLA_FLAGS=--xla_force_host_platform_device_count=2 python -m auvjax.run experiment=ten_classes model=light_lstm \
+    data.stride=10 data.eval_stride=100 'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' \
+    train.batch_size=128 train.learning_rate=1e-3 train.max_epochs=150 \
+    hydra.run.dir="$out/ten_classes_light_lstm_l100_s10_lr1e-3/noise"
   #    D3 and D6 (Table III): every default method with the paper's windows (~25 and ~40 min), and the
   #    Light LSTM with stride-10 training windows.
   for e in three_classes six_classes; do
@@ -55,6 +60,12 @@ if [ "$mode" = quick ]; then
   python -m auvjax.run experiment=ten_classes 'model=[residual]' noise=both hydra.run.dir="$out/ten_classes_residual"
   python -m auvjax.run experiment=hundred_classes 'model=[residual,light_lstm]' noise=both \
     train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=40 hydra.run.dir="$out/hundred_classes"
+  #    D100 baselines for the comparison table: MiniRocket and the forest (one grid point, each tree
+  #    on a 10% bootstrap sample; the SVM's and MLP's D100 costs are out of reach here)
+  python -m auvjax.run experiment=hundred_classes noise=both 'model=[minirocket,rf,rf_window]' \
+    'model.rf.grid.n_estimators=[100]' 'model.rf.grid.max_depth=[null]' '+model.rf.grid.max_samples=[0.1]' \
+    'model.rf_window.grid.n_estimators=[100]' 'model.rf_window.grid.max_depth=[null]' \
+    '+model.rf_window.grid.max_samples=[0.1]' hydra.run.dir="$out/hundred_classes_baselines"
   #    The big LSTM on D100: 3 epochs only, to time what the full run needs (kept out of $out)
   python -m auvjax.run experiment=hundred_classes model=lstm train.max_epochs=3 \
     hydra.run.dir=experiments/timing/hundred_classes_lstm_3epochs

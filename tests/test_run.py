@@ -85,7 +85,7 @@ def test_collect_reports_the_training_stride(tmp_path):
         strides = {r["job"].split("/")[0]: int(r["stride"]) for r in csv.DictReader(fh)}
     assert strides == {"paper": 100, "overlap": 10, "new": 25}
     assert "100 s10" in (tmp_path / "out" / "table3.md").read_text()
-    assert "overlapping windows" in (tmp_path / "out" / "comparison.md").read_text()
+    assert "light_lstm D10 (l = 100, stride 10)" in (tmp_path / "out" / "comparison.md").read_text()
 
 
 @pytest.mark.parametrize("override,message", [
