@@ -47,6 +47,10 @@ if [ "$mode" = quick ]; then
     data.stride=10 data.eval_stride=100 'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' \
     train.batch_size=128 train.learning_rate=1e-3 train.max_epochs=150 \
     hydra.run.dir="$out/ten_classes_light_lstm_l100_s10_lr1e-3/noise"
+  #    Longer windows, l = 200 (stride 10, scored on non-overlapping windows of 200; ~15 min)
+  XLA_FLAGS=--xla_force_host_platform_device_count=2 python -m auvjax.run experiment=ten_classes model=light_lstm \
+    data.series_length=200 data.stride=10 data.eval_stride=200 'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' \
+    train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=100 hydra.run.dir="$out/ten_classes_light_lstm_l200_s10/noise"
   #    D3 and D6 (Table III): every default method with the paper's windows (~25 and ~40 min), and the
   #    Light LSTM with stride-10 training windows.
   for e in three_classes six_classes; do
@@ -60,20 +64,18 @@ if [ "$mode" = quick ]; then
   python -m auvjax.run experiment=ten_classes 'model=[residual]' noise=both hydra.run.dir="$out/ten_classes_residual"
   python -m auvjax.run experiment=hundred_classes 'model=[residual,light_lstm]' noise=both \
     train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=40 hydra.run.dir="$out/hundred_classes"
-  #    D100 baselines for the comparison table: MiniRocket and the forest (one grid point, each tree
-  #    on a 10% bootstrap sample; the SVM's and MLP's D100 costs are out of reach here)
-  python -m auvjax.run experiment=hundred_classes noise=both 'model=[minirocket,rf,rf_window]' \
-    'model.rf.grid.n_estimators=[100]' 'model.rf.grid.max_depth=[null]' '+model.rf.grid.max_samples=[0.1]' \
-    'model.rf_window.grid.n_estimators=[100]' 'model.rf_window.grid.max_depth=[null]' \
-    '+model.rf_window.grid.max_samples=[0.1]' hydra.run.dir="$out/hundred_classes_baselines"
+  #    D100 baselines for the comparison table: MiniRocket, clean (~13 min). The forest (100 trees, each on a
+  #    10% bootstrap sample, 100 classes) had not finished its first fit after 18 min and was stopped; the
+  #    SVM's and MLP's D100 costs are out of reach here too.
+  python -m auvjax.run experiment=hundred_classes 'model=[minirocket]' hydra.run.dir="$out/hundred_classes_baselines"
   #    The big LSTM on D100: 3 epochs only, to time what the full run needs (kept out of $out)
   python -m auvjax.run experiment=hundred_classes model=lstm train.max_epochs=3 \
     hydra.run.dir=experiments/timing/hundred_classes_lstm_3epochs
   python -m auvjax.run experiment=hundred_classes model=light_lstm data.stride=25 data.eval_stride=100 \
-    train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=80 hydra.run.dir="$out/hundred_classes_light_lstm_l100_s25/clean"
+    train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=120 hydra.run.dir="$out/hundred_classes_light_lstm_l100_s25/clean"
   python -m auvjax.run experiment=hundred_classes model=light_lstm data.stride=25 data.eval_stride=100 \
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 train.learning_rate=2e-3 \
-    train.max_epochs=80 hydra.run.dir="$out/hundred_classes_light_lstm_l100_s25/noise"
+    train.max_epochs=120 hydra.run.dir="$out/hundred_classes_light_lstm_l100_s25/noise"
   python -m auvjax.monitor hydra.run.dir="$out/monitor"
   python -m auvjax.monitor stream_training.init_gate=$out/ten_classes_light_lstm_l100_s10/clean/gates/light_lstm \
     +stream_training.train.learning_rate=1e-3 'gate_training=[stream]' hydra.run.dir="$out/monitor_finetuned"

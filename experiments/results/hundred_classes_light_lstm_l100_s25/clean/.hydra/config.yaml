@@ -79,7 +79,7 @@ sysid:
   seed: 0
   progress: true
 train:
-  max_epochs: 80
+  max_epochs: 120
   batch_size: 128
   learning_rate: 0.002
   patience: 20
@@ -88,7 +88,7 @@ train:
   lr_factor: 0.9
   seed: 0
   resume: true
-  progress: false
+  progress: true
   eval_batch_size: 1024
   devices: null
 model:

@@ -4,5 +4,4 @@
 - data.eval_stride=100
 - train.batch_size=128
 - train.learning_rate=2e-3
-- train.max_epochs=80
-- train.progress=false
+- train.max_epochs=120

@@ -120,12 +120,11 @@ hydra:
     - data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]
     - train.batch_size=128
     - train.learning_rate=2e-3
-    - train.max_epochs=80
-    - train.progress=false
+    - train.max_epochs=120
   job:
     name: run
     chdir: false
-    override_dirname: data.eval_stride=100,data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2],data.stride=25,experiment=hundred_classes,model=light_lstm,train.batch_size=128,train.learning_rate=2e-3,train.max_epochs=80,train.progress=false
+    override_dirname: data.eval_stride=100,data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2],data.stride=25,experiment=hundred_classes,model=light_lstm,train.batch_size=128,train.learning_rate=2e-3,train.max_epochs=120
     id: ???
     num: ???
     config_name: config

@@ -5,5 +5,4 @@
 - data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]
 - train.batch_size=128
 - train.learning_rate=2e-3
-- train.max_epochs=80
-- train.progress=false
+- train.max_epochs=120
