@@ -20,8 +20,10 @@ import sys
 import time
 from pathlib import Path
 
-if "--devices" in sys.argv:  # host devices must be set before jax starts
-    _n = sys.argv[sys.argv.index("--devices") + 1]
+if "--devices" in " ".join(sys.argv):  # host devices must be set before jax starts (--devices N or =N)
+    _pre = argparse.ArgumentParser(add_help=False)
+    _pre.add_argument("--devices", type=int, default=1)
+    _n = _pre.parse_known_args()[0].devices
     os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count={_n}"
 
 import jax
@@ -31,8 +33,7 @@ import optax
 
 import auvjax  # noqa: F401
 from auvjax.gate.models import build_model, count_params
-from auvjax.gate.train import data_mesh, make_train_step
-from jax.sharding import NamedSharding, PartitionSpec
+from auvjax.gate.train import data_mesh, data_shardings, make_train_step
 
 SIZES = {"lstm": ((128, 256), (512, 128)), "light_lstm": ((16, 32), (256,))}
 
@@ -47,7 +48,7 @@ def jax_runner(name, X, y, devices=1):
     mesh = data_mesh(devices)
     step = make_train_step(model, tx, mesh)
     if mesh is not None:
-        rep, bat = NamedSharding(mesh, PartitionSpec()), NamedSharding(mesh, PartitionSpec("data"))
+        rep, bat = data_shardings(mesh)
         params, opt_state = jax.device_put((params, opt_state), rep)
         X, y = jax.device_put(X, bat), jax.device_put(y, bat)
     key = jax.random.key(1)
@@ -120,6 +121,8 @@ def main() -> None:
                     help="also time data-parallel training over this many (forced host) devices")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
+    if jax.local_device_count() < args.devices:
+        ap.error(f"--devices {args.devices}: jax sees {jax.local_device_count()} device(s) (XLA_FLAGS set elsewhere?)")
     import torch
 
     rng = np.random.default_rng(0)

@@ -126,6 +126,14 @@ def data_mesh(devices: int | None):
     return Mesh(np.asarray(devs), ("data",)) if len(devs) > 1 else None
 
 
+def data_shardings(mesh):
+    """(replicated, batch-split) shardings of a ``data`` mesh: parameters and optimiser
+    state are replicated, batches split along their first axis."""
+    from jax.sharding import NamedSharding, PartitionSpec
+
+    return NamedSharding(mesh, PartitionSpec()), NamedSharding(mesh, PartitionSpec("data"))
+
+
 def make_train_step(model: nn.Module, tx: optax.GradientTransformation, mesh=None):
     """The jitted step ``(params, opt_state, xb, yb, rng) -> (params, opt_state, loss, acc)``.
 
@@ -216,15 +224,12 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
         if bs % ndev:
             raise ConfigError(f"train.batch_size = {bs} must be divisible by the {ndev} devices of data-parallel "
                               f"training (or set train.devices)")
-    train_step = make_train_step(model, tx, mesh)
-    if mesh is not None:
-        from jax.sharding import NamedSharding, PartitionSpec
-
-        replicated, batched = NamedSharding(mesh, PartitionSpec()), NamedSharding(mesh, PartitionSpec("data"))
+        replicated, batched = data_shardings(mesh)
         state = jax.device_put(state, replicated)
         to_batch = lambda a: jax.device_put(a, batched)  # noqa: E731
     else:
         to_batch = jnp.asarray
+    train_step = make_train_step(model, tx, mesh)
     steps = max(1, n // bs)  # full batches only: one compiled shape
     start = int(state["epoch"])
     bar = tqdm(range(start, cfg.max_epochs), desc=desc, disable=not cfg.progress, leave=False,
