@@ -21,7 +21,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from auvjax.thrusters import thruster_tau
-from auvjax.vehicle import PlanarVehicle, Vehicle, skew
+from auvjax.vehicle import PlanarVehicle, Thrusters, Vehicle, skew
 
 
 def matvec(A: Float[Array, "... n m"], x: Float[Array, "... m"]) -> Float[Array, "... n"]:
@@ -194,31 +194,43 @@ def kinetic_energy(M: Float[Array, "n n"], nu: Float[Array, " n"]) -> Float[Arra
 _PAIRS = tuple((i, k) for i in range(3) for k in range(i, 3))
 
 
-def planar_features(nu: Float[Array, " 3"], cmd: Float[Array, " m"]) -> Float[Array, " f"]:
-    """φ(ν, n) of length 2m + 18 (see the section comment)."""
+def command_features(cmd: Float[Array, "m ..."]) -> Float[Array, "2m ..."]:
+    """The command part of φ: [n|n|, n]."""
+    return jnp.concatenate([cmd * jnp.abs(cmd), cmd])
+
+
+def velocity_features(nu: Float[Array, "3 ..."]) -> Float[Array, "18 ..."]:
+    """The velocity part of φ: [ν, |ν_i| ν_k (9), ν_i ν_k for i ≤ k (6)]."""
     speed = jnp.abs(nu)
     return jnp.concatenate(
-        [
-            cmd * jnp.abs(cmd),
-            cmd,
-            nu,
-            (speed[:, None] * nu[None, :]).reshape(-1),
-            jnp.stack([nu[i] * nu[k] for i, k in _PAIRS]),
-        ]
+        [nu, (speed[:, None] * nu[None, :]).reshape(9, *nu.shape[1:]), jnp.stack([nu[i] * nu[k] for i, k in _PAIRS])]
     )
+
+
+def planar_features(nu: Float[Array, "3 ..."], cmd: Float[Array, "m ..."]) -> Float[Array, "f ..."]:
+    """φ(ν, n) = [command_features(n), velocity_features(ν)], length 2m + 18.
+
+    Trailing axes (...) are batch axes (the simulator puts contexts there, so every
+    feature is a contiguous row that XLA:CPU vectorises).
+    """
+    return jnp.concatenate([command_features(cmd), velocity_features(nu)])
+
+
+def thrust_feature_weights(thrusters: Thrusters) -> Float[Array, "3 2m"]:
+    """T such that ``T @ command_features(n)`` is the generalised force τ (N, N·m)."""
+    t = thrusters
+    return jnp.concatenate([t.allocation * (t.gain * t.k_quad)[None, :], t.allocation * (t.gain * t.k_lin)[None, :]],
+                           axis=1)
 
 
 def planar_feature_weights(params: PlanarVehicle) -> Float[Array, "3 f"]:
     """W such that ``W @ planar_features(ν, n)`` equals the planar ν̇ (exactly)."""
-    t = params.thrusters
-    thrust_quad = t.allocation * (t.gain * t.k_quad)[None, :]
-    thrust_lin = t.allocation * (t.gain * t.k_lin)[None, :]
     # d_a = Σ_i Σ_k D[i, a, k] |ν_i| ν_k  -> coefficient of |ν_i| ν_k in row a
     d_quad = jnp.transpose(params.D, (1, 0, 2)).reshape(3, 9)
     # C(ν)ν is a quadratic form in ν: read its coefficients off the (constant) Hessian
     H = jax.hessian(lambda nu: coriolis_force(params.M, nu))(jnp.zeros(3, params.M.dtype))
     c_coef = jnp.stack([H[:, i, k] * (0.5 if i == k else 1.0) for i, k in _PAIRS], axis=-1)
-    forces = jnp.concatenate([thrust_quad, thrust_lin, -params.D_lin, -d_quad, -c_coef], axis=1)
+    forces = jnp.concatenate([thrust_feature_weights(params.thrusters), -params.D_lin, -d_quad, -c_coef], axis=1)
     return jnp.linalg.solve(params.M, forces)
 
 

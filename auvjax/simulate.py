@@ -16,12 +16,14 @@ State y = (u, v, r, x, y, ψ). Thruster commands come from an open-loop
 * **Adaptive** (``adaptive=True``): ``diffrax.diffeqsolve`` with a PID controller that
   is told where the excitation periods switch.
 
-The fixed-step hot path evaluates ν̇ in regressor form W φ(ν, n)
-(:func:`~auvjax.dynamics.planar_feature_weights`), so each RK stage is one fused
-loop, and advances the sinusoidal commands by exact rotations instead of evaluating
-sines at every stage. Time is never accumulated: sample k is at k·Δt in float64, so
-nothing drifts over 40,000 s. The run is split into chunks along time (one compiled
-program reused) to show progress and stop at the first diverging chunk.
+The fixed-step hot path (:func:`_fixed_step_batch`) evaluates ν̇ in regressor form
+W φ(ν, n) (:func:`~auvjax.dynamics.planar_feature_weights`) with the contexts along
+the minor axis, so each RK stage is one vectorised loop kernel; it advances the
+sinusoidal commands by exact rotations and integrates (cos ψ, sin ψ) within a sample,
+so no stage evaluates a sine; and it emits ν̇ (its first stage), τ and the commands at
+every sample. Time is never accumulated: sample k is at k·Δt in float64, so nothing
+drifts over 40,000 s. The run is split into chunks along time (one compiled program
+reused) to show progress and stop at the first diverging chunk.
 """
 
 from __future__ import annotations
@@ -38,10 +40,12 @@ from jaxtyping import Array, Float
 from tqdm.auto import tqdm
 
 from auvjax.dynamics import (
+    command_features,
     planar_accel,
     planar_feature_weights,
-    planar_features,
     planar_kinematics,
+    thrust_feature_weights,
+    velocity_features,
 )
 from auvjax.errors import ConfigError, SimulationDivergedError
 from auvjax.inputs import SineExcitation, command
@@ -112,63 +116,103 @@ def tableau(method: str) -> tuple[tuple[tuple[float, ...], ...], tuple[float, ..
     return tuple(a[: s - 1]), tuple(b), tuple(c[:s])
 
 
-def _features_rhs(W, y, cmd):
-    """dy/dt = (W φ(ν, n), R(ψ) ν): the fixed-step hot path."""
-    nu = y[:3]
-    u, v, r = nu[0], nu[1], nu[2]
-    cp, sp = jnp.cos(y[5]), jnp.sin(y[5])
-    phi = planar_features(nu, cmd)
-    # W φ unrolled into element-wise FMAs: XLA then fuses the stage into one loop kernel
-    # (a reduce would be a kernel of its own, and kernel launches dominate on CPU)
-    nu_dot = sum(W[:, f] * phi[f] for f in range(1, phi.shape[0])) + W[:, 0] * phi[0]
-    return jnp.concatenate([nu_dot, jnp.stack([cp * u - sp * v, sp * u + cp * v, r])])
+def _stage_rhs(W_nu, y, accel_cmd):
+    """dy/dt of the extended state y = (u, v, r, x, y, ψ, cos ψ, sin ψ): the fixed-step hot path.
+
+    ν̇ = W_ν φ_ν(ν) + a_n, where a_n = W_n φ_n(n) is the commands' part, computed for
+    all stage times of a sample at once. The heading is carried as (cos ψ, sin ψ), with
+    d/dt (cos ψ, sin ψ) = r (-sin ψ, cos ψ), so a stage evaluates no transcendental
+    function (its two sines and two cosines were most of its arithmetic).
+
+    Shapes: W_nu (3, 18, ...), y (8, ...), accel_cmd (3, ...), with trailing batch axes.
+    """
+    u, v, r, cp, sp = y[0], y[1], y[2], y[6], y[7]
+    phi = velocity_features(y[:3])
+    # W φ unrolled into element-wise FMAs on contiguous rows: one vectorised loop kernel
+    nu_dot = accel_cmd + sum(W_nu[:, f] * phi[f] for f in range(phi.shape[0]))
+    return jnp.stack([nu_dot[0], nu_dot[1], nu_dot[2], cp * u - sp * v, sp * u + cp * v, r, -r * sp, r * cp])
 
 
-def _fixed_step_context(W, amplitude, omega, phase0, y0, *, samples_per_segment: int,
-                        dt: float, substeps: int, method: str, unroll: int):
-    """Fixed-step explicit RK over whole period segments of one context.
+def _fixed_step_batch(W, W_tau, amplitude, omega, phase0, y0, *, samples_per_segment: int,
+                      dt: float, substeps: int, method: str, unroll: int):
+    """Fixed-step explicit RK over whole period segments, contexts along the last axis.
+
+    Contexts are the minor (last) axis, so each RK stage is one element-wise kernel
+    over contiguous rows of C values, which XLA:CPU vectorises. (A vmap over a leading
+    context axis gave (C, 6) blocks with a six-way branch per element: 2.5× slower.)
 
     The commands a sin(φ0 + ω t) have constant ω within a segment, so (sin φ, cos φ) is
     carried from sample to sample and advanced by exact precomputed rotations: no
-    transcendental function is evaluated for the commands at the RK stages.
+    transcendental function is evaluated for the commands at the RK stages. The heading
+    (cos ψ, sin ψ) is integrated with the state within a sample and reset to the exact
+    values at every sample, so its error does not accumulate.
 
     Args:
-        W: (3, f) regressor weights (:func:`~auvjax.dynamics.planar_feature_weights`).
-        amplitude: (n,); omega, phase0: (S, n) angular frequency (rad/s) and start phase.
-        y0: (6,) state at the first segment's start.
+        W: (3, f, C) regressor weights (:func:`~auvjax.dynamics.planar_feature_weights`).
+        W_tau: (3, 2n, C) thrust weights (:func:`~auvjax.dynamics.thrust_feature_weights`).
+        amplitude: (n, C); omega, phase0: (S, n, C) angular frequency (rad/s) and start phase.
+        y0: (6, C) state (u, v, r, x, y, ψ) at the first segment's start.
     Returns:
-        (S·L, 6) states at every sample and the (6,) state after the last one.
+        (S·L, 12 + n, C) rows (u, v, r, x, y, ψ, u̇, v̇, ṙ, X, Y, N, n_1..n_n) at every
+        sample (ν̇, τ and n at the sample time), and the (6, C) state after the last one.
     """
     a, b, c = tableau(method)
     h = dt / substeps
+    n_cmd = amplitude.shape[0]
+    W_cmd, W_nu = W[:, : 2 * n_cmd], W[:, 2 * n_cmd:]
     stage_offsets = [j * h + ci * h for j in range(substeps) for ci in c]
     # stage times within a sample, then its end
-    offsets = jnp.asarray(stage_offsets + [dt], dtype=W.dtype)
+    offsets = jnp.asarray(stage_offsets + [dt], dtype=W.dtype)[:, None, None]
 
     def segment(y, seg):
         w, ph = seg
-        rc, rs = jnp.cos(w * offsets[:, None]), jnp.sin(w * offsets[:, None])  # (K, n)
+        rc, rs = jnp.cos(w * offsets), jnp.sin(w * offsets)  # (K, n, C)
 
         def sample(carry, _):
             y, s, co = carry
-            cmds = amplitude * (s * rc + co * rs)  # commands at every stage time
-            yn = y
+            cmds = amplitude * (s * rc + co * rs)  # (K, n, C) commands at every stage time
+            phi_cmd = command_features(cmds.swapaxes(0, 1))  # (2n, K, C)
+            accel_cmd = sum(W_cmd[None, :, f] * phi_cmd[f, :, None] for f in range(2 * n_cmd))  # (K, 3, C)
+            # the barriers materialise these and each stage below: XLA would fuse them into
+            # each consumer and recompute them there (it forms no multi-output fusion here)
+            yn, accel_cmd = jax.lax.optimization_barrier(
+                (jnp.concatenate([y, jnp.cos(y[5:6]), jnp.sin(y[5:6])]), accel_cmd))
             for j in range(substeps):
                 ks = []
                 for i in range(len(b)):
                     yi = yn if i == 0 else yn + h * sum(aij * kj for aij, kj in zip(a[i - 1], ks) if aij)
-                    ks.append(_features_rhs(W, yi, cmds[j * len(c) + i]))
+                    ks.append(jax.lax.optimization_barrier(_stage_rhs(W_nu, yi, accel_cmd[j * len(c) + i])))
+                if j == 0:  # the first stage is ν̇ at the sample
+                    tau = sum(W_tau[:, f] * phi_cmd[f, 0] for f in range(2 * n_cmd))
+                    row = jnp.concatenate([y, ks[0][:3], tau, cmds[0]])
                 yn = yn + h * sum(bi * ki for bi, ki in zip(b, ks) if bi)
             s_next = s * rc[-1] + co * rs[-1]
             c_next = co * rc[-1] - s * rs[-1]
-            return (yn, s_next, c_next), y
+            return (yn[:6], s_next, c_next), row
 
-        (y, _, _), ys = jax.lax.scan(sample, (y, jnp.sin(ph), jnp.cos(ph)), None,
-                                     length=samples_per_segment, unroll=unroll)
-        return y, ys
+        (y, _, _), rows = jax.lax.scan(sample, (y, jnp.sin(ph), jnp.cos(ph)), None,
+                                       length=samples_per_segment, unroll=unroll)
+        return y, rows
 
-    y_end, ys = jax.lax.scan(segment, y0, (omega, phase0))
-    return ys.reshape(-1, ys.shape[-1]), y_end
+    y_end, rows = jax.lax.scan(segment, y0, (omega, phase0))
+    return rows.reshape(-1, *rows.shape[2:]), y_end
+
+
+def _diverged(states):
+    """(C, T) mask of the samples whose state is non-finite or implausibly fast."""
+    return ~jnp.isfinite(states).all(-1) | (jnp.abs(states[..., :3]) > MAX_SPEED).any(-1)
+
+
+@partial(jax.jit, static_argnames=("samples_per_segment", "dt", "substeps", "method", "unroll"))
+def _fixed_step_chunk(W, W_tau, amplitude, omega, phase0, y0, **kw):
+    """:func:`_fixed_step_batch`, then (C, T, 12 + n) rows and their divergence mask (C, T)."""
+    rows, y_end = _fixed_step_batch(W, W_tau, amplitude, omega, phase0, y0, **kw)
+    rows = jnp.transpose(rows, (2, 0, 1))  # a tiled transpose here beats NumPy's strided copy
+    return rows, y_end, _diverged(rows[..., :6])
+
+
+_feature_weights = jax.jit(jax.vmap(planar_feature_weights))
+_thrust_weights = jax.jit(jax.vmap(thrust_feature_weights))
 
 
 def _diffrax_context(params, exc, y0, k0, num_samples: int, dt: float, solver: str,
@@ -186,16 +230,6 @@ def _diffrax_context(params, exc, y0, k0, num_samples: int, dt: float, solver: s
         saveat=diffrax.SaveAt(ts=ts), stepsize_controller=controller, max_steps=max_steps,
     )
     return sol.ys[:-1], sol.ys[-1]
-
-
-@partial(jax.jit, static_argnames=("samples_per_segment", "dt", "substeps", "method", "unroll"))
-def _fixed_step_chunk(params, amplitude, omega, phase0, y0, *, samples_per_segment, dt,
-                      substeps, method, unroll):
-    W = jax.vmap(planar_feature_weights)(params)
-    one = partial(_fixed_step_context, samples_per_segment=samples_per_segment, dt=dt,
-                  substeps=substeps, method=method, unroll=unroll)
-    # per-field axes: everything is per context (axis 0)
-    return jax.vmap(one)(W, amplitude, omega, phase0, y0)
 
 
 @partial(jax.jit, static_argnames=("num_samples", "dt", "solver", "rtol", "atol", "max_steps"))
@@ -221,8 +255,8 @@ def outputs(params: PlanarVehicle, exc: SineExcitation, t: Float[Array, " T"],
     return jax.vmap(per_context)(params, exc, states)
 
 
-def _check_chunk(states: np.ndarray, t: np.ndarray, descriptions: Sequence[str] | None):
-    bad = ~np.isfinite(states).all(-1) | (np.abs(states[..., :3]) > MAX_SPEED).any(-1)
+def _check_chunk(bad: np.ndarray, t: np.ndarray, descriptions: Sequence[str] | None):
+    """Raise for the first diverged sample of a (C, T) mask (see :func:`_diverged`)."""
     if bad.any():
         c, k = np.argwhere(bad)[0]
         what = f" ({descriptions[c]})" if descriptions is not None else ""
@@ -235,11 +269,11 @@ def _check_chunk(states: np.ndarray, t: np.ndarray, descriptions: Sequence[str] 
         )
 
 
-def context_sharding(num_contexts: int):
-    """A NamedSharding of the leading (context) axis over all devices, or None for one device.
+def context_sharding(num_contexts: int, ndim: int = 1, axis: int = 0):
+    """A NamedSharding of the context axis ``axis`` of ``ndim``-d arrays over all devices.
 
-    With several devices (GPUs, or CPU cores exposed by
-    ``XLA_FLAGS=--xla_force_host_platform_device_count=N``) the vmapped integration is
+    None for one device. With several devices (GPUs, or CPU cores exposed by
+    ``XLA_FLAGS=--xla_force_host_platform_device_count=N``) the integration is
     partitioned along contexts; each device integrates its share. Used when the number
     of contexts divides evenly; the result equals the single-device one up to float
     reduction order.
@@ -249,7 +283,16 @@ def context_sharding(num_contexts: int):
         return None
     from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-    return NamedSharding(Mesh(np.asarray(devices), ("contexts",)), PartitionSpec("contexts"))
+    spec = [None] * ndim
+    spec[axis] = "contexts"
+    return NamedSharding(Mesh(np.asarray(devices), ("contexts",)), PartitionSpec(*spec))
+
+
+def _lanes(x, sharded: bool):
+    """A copy of ``x`` with its leading (context) axis moved last, contiguous, on the devices."""
+    x = np.ascontiguousarray(np.moveaxis(np.asarray(x), 0, -1))
+    sharding = context_sharding(x.shape[-1], x.ndim, x.ndim - 1) if sharded else None
+    return jax.device_put(x, sharding) if sharding is not None else jnp.asarray(x)
 
 
 def simulate(
@@ -264,7 +307,7 @@ def simulate(
     rtol: float = 1e-8,
     atol: float = 1e-10,
     y0: Float[Array, "C 6"] | None = None,
-    chunk_samples: int = 10_000,
+    chunk_samples: int = 2_000,
     unroll: int = 1,
     descriptions: Sequence[str] | None = None,
     progress: bool = False,
@@ -281,7 +324,8 @@ def simulate(
         adaptive: integrate with diffrax's PID step-size control instead of fixed steps.
         rtol, atol: tolerances of the adaptive solve.
         y0: (C, 6) initial (u, v, r, x, y, ψ); at rest at the origin by default.
-        chunk_samples: samples per compiled call (progress and early divergence stop).
+        chunk_samples: samples per compiled call (progress and early divergence stop;
+            small enough that the allocator reuses each chunk's buffers).
         unroll: ``lax.scan`` unroll factor of the fixed-step loop.
         descriptions: context descriptions, used in divergence errors.
         progress: show a progress bar.
@@ -313,18 +357,18 @@ def simulate(
             )
         L = int(round(L))
         chunk = max(1, min(int(chunk_samples), T) // L) * L
-        omega_all = 2.0 * np.pi / np.asarray(excitation.period)
+        # the hot loop takes contexts along the last axis; with several devices the
+        # contexts are spread over them (cores, GPUs)
+        sharded = context_sharding(C) is not None
+        W = _lanes(_feature_weights(params), sharded)  # (3, f, C)
+        W_tau = _lanes(_thrust_weights(params.thrusters), sharded)  # (3, 2n, C)
+        amplitude = _lanes(excitation.amplitude, sharded)  # (n, C)
+        omega_all = 2.0 * np.pi / np.asarray(excitation.period)  # (C, S, n)
         phase_all = np.asarray(excitation.phase0)
+        y = _lanes(y, sharded)  # (6, C)
     else:
         chunk = max(1, min(int(chunk_samples), T))
-    sharding = context_sharding(C)
-    if sharding is not None and not adaptive:  # contexts spread over all devices (cores, GPUs)
-        params, y = jax.device_put((params, y), sharding)
-        omega_all, phase_all = jax.device_put((jnp.asarray(omega_all), jnp.asarray(phase_all)), sharding)
-        amplitude = jax.device_put(jnp.asarray(excitation.amplitude), sharding)
-    else:
-        amplitude = jnp.asarray(excitation.amplitude)
-    pieces = []
+    rows = None  # (C, T, columns), filled chunk by chunk
     bar = tqdm(total=T, unit="sample", desc=f"simulating {C} contexts", disable=not progress,
                leave=False)
     # every chunk has the same length (the last is padded, its extra samples dropped), so
@@ -332,23 +376,28 @@ def simulate(
     for k0 in range(0, T, chunk):
         if not adaptive:
             segs = np.minimum(np.arange(k0 // L, (k0 + chunk) // L), omega_all.shape[1] - 1)
-            ys, y = _fixed_step_chunk(
-                params, amplitude, omega_all[:, segs], phase_all[:, segs], y, samples_per_segment=L, dt=dt,
-                substeps=int(substeps), method=solver, unroll=int(unroll),
-            )
+            ys, y, bad = _fixed_step_chunk(
+                W, W_tau, amplitude, _lanes(omega_all[:, segs], sharded), _lanes(phase_all[:, segs], sharded), y,
+                samples_per_segment=L, dt=dt, substeps=int(substeps), method=solver, unroll=int(unroll),
+            )  # (C, chunk, 12 + n) rows
         else:
             ys, y = _diffrax_chunk(
                 params, excitation, y, jnp.asarray(k0), num_samples=chunk, dt=dt,
                 solver=solver, rtol=float(rtol), atol=float(atol),
                 max_steps=int(64 * chunk * max(1.0, dt)) + 4096,
             )
+            bad = _diverged(ys)
         n = min(chunk, T - k0)
-        ys = np.asarray(ys[:, :n])
-        _check_chunk(ys, t[k0:k0 + n], descriptions)
-        pieces.append(ys)
+        _check_chunk(np.asarray(bad[:, :n]), t[k0:k0 + n], descriptions)
+        if rows is None:
+            rows = np.empty((C, T, ys.shape[-1]), dtype=ys.dtype)
+        rows[:, k0:k0 + n] = np.asarray(ys)[:, :n]  # a copy: the chunk's buffers are freed, reused
         bar.update(n)
     bar.close()
-    states = np.concatenate(pieces, axis=1)
-    cmd, tau, nu_dot = outputs(params, excitation, jnp.asarray(t), jnp.asarray(states))
+    states = rows[..., :6]
+    if adaptive:
+        cmd, tau, nu_dot = outputs(params, excitation, jnp.asarray(t), jnp.asarray(states))
+    else:  # the loop emitted ν̇, τ and the commands at every sample
+        nu_dot, tau, cmd = rows[..., 6:9], rows[..., 9:12], rows[..., 12:]
     return Simulation(t=t, nu=states[..., :3], eta=states[..., 3:], nu_dot=np.asarray(nu_dot),
                       cmd=np.asarray(cmd), tau=np.asarray(tau))

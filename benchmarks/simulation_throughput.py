@@ -5,7 +5,8 @@
 
 Implementations (same planar model, same parameters, same excitation):
 
-* ``auvjax``: the default fixed-step Tsit5 (3 steps per sample), one vmapped, jitted call.
+* ``auvjax``: the default fixed-step Tsit5 (3 steps per sample), one jitted call per chunk
+  over all contexts (contexts along the vector lanes); median of ``--repeats`` runs.
 * ``auvjax_rk4``: the same path with classic RK4, 5 steps per sample (similar error).
 * ``numpy_rk4``: RK4 (5 steps per sample) vectorised across contexts with NumPy.
 * ``scipy_solve_ivp``: a per-context loop of ``scipy.integrate.solve_ivp`` (RK45) over
@@ -119,6 +120,8 @@ def main() -> None:
     ap.add_argument("--vehicle", default="dagon_provisional")
     ap.add_argument("--devices", type=int, default=1,
                     help="host devices (one per core); contexts are sharded over them")
+    ap.add_argument("--repeats", type=int, default=3,
+                    help="timed auvjax runs per case; run_s is their median (this machine is noisy)")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
 
@@ -136,11 +139,13 @@ def main() -> None:
 
     cases = []
 
-    def record(impl, contexts, seconds, compile_s, run_s, err):
+    def record(impl, contexts, seconds, compile_s, run_s, err, runs=None):
         samples = contexts * seconds
         case = {"impl": impl, "contexts": contexts, "sim_seconds": seconds, "samples": samples,
                 "compile_s": round(compile_s, 4), "run_s": round(run_s, 4),
                 "samples_per_s": samples / run_s, "rel_err": err}
+        if runs is not None:  # run_s is their median
+            case["runs_s"] = [round(x, 4) for x in runs]
         cases.append(case)
         print(f"{impl:16s} C={contexts:5d} T={seconds:6d}  compile {compile_s:7.2f} s  run {run_s:8.3f} s  "
               f"{case['samples_per_s']:12.4g} samples/s  rel_err {err:.2e}", flush=True)
@@ -151,12 +156,16 @@ def main() -> None:
             t0 = time.perf_counter()
             simulate(p, e, args.sim_seconds, 1.0, solver=solver, substeps=sub)  # compile + run
             first = time.perf_counter() - t0
-            t0 = time.perf_counter()
-            sim = simulate(p, e, args.sim_seconds, 1.0, solver=solver, substeps=sub)
-            run = time.perf_counter() - t0
+            runs = []
+            for _ in range(args.repeats):
+                sim = None  # free the previous result first, as a user's next call would
+                t0 = time.perf_counter()
+                sim = simulate(p, e, args.sim_seconds, 1.0, solver=solver, substeps=sub)
+                runs.append(time.perf_counter() - t0)
+            run = float(np.median(runs))
             r = min(R, C)
             err = rel_err(sim.nu[:r, :args.ref_seconds], ref[:r])
-            record(impl, C, args.sim_seconds, max(first - run, 0.0), run, err)
+            record(impl, C, args.sim_seconds, max(first - run, 0.0), run, err, runs)
 
     Tp = min(args.peer_seconds, args.sim_seconds)
     for C in args.contexts:

@@ -42,6 +42,32 @@ def test_rk4_convergence_and_agreement_with_tsit5(setup):
     assert rel_err(tsit, ref) < 1e-7
 
 
+def test_pose_and_loop_outputs_match_the_model(setup):
+    """The hot loop's heading trick keeps the pose as accurate as the velocities, and the
+    ν̇, τ it emits are the model's own functions at the sampled states and commands."""
+    import jax
+
+    from auvjax.dynamics import planar_accel
+    from auvjax.thrusters import thruster_tau
+
+    params, exc, ref = setup
+    sim = S.simulate(params, exc, 1500.0, 1.0)
+    def rel(k):
+        return np.sqrt(((sim.eta[..., k] - ref.eta[..., k]) ** 2).sum() / (ref.eta[..., k] ** 2).sum())
+
+    # relative RMS errors of (x, y) and ψ, like the velocities' (< 2e-5 above); measured
+    # 7.19e-5 and 1.01e-5, against 7.06e-5 and 1.01e-5 with sines at every stage
+    assert rel(slice(0, 2)) < 1e-4 and rel(2) < 2e-5, (rel(slice(0, 2)), rel(2))
+
+    def model(p, nu, cmd):
+        Minv = jnp.linalg.inv(p.M)
+        return jax.vmap(lambda n, c: planar_accel(Minv, p, n, c))(nu, cmd), thruster_tau(p.thrusters, cmd)
+
+    nu_dot, tau = jax.vmap(model)(params, jnp.asarray(sim.nu), jnp.asarray(sim.cmd))
+    np.testing.assert_allclose(sim.nu_dot, nu_dot, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(sim.tau, tau, rtol=1e-12, atol=1e-12)
+
+
 def test_vmap_equals_loop_over_contexts(setup):
     params, exc, _ = setup
     batched = S.simulate(params, exc, 300.0, 1.0)
