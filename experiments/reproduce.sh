@@ -10,6 +10,8 @@ mkdir -p "$out"
 
 # 1. The simulator's nominal vehicle, identified from the real Dagon logs (~2.5 min).
 python -m auvjax.identify hydra.run.dir="$out/sysid_run"
+#    and leave-one-run-out: fit on five runs, score on the sixth, for each run (~15 min).
+python experiments/sysid_cross_validation.py --out "$out/sysid_cv"
 
 if [ "$mode" = quick ]; then
   # 2. D10, series length 100, both noise conditions, the two LSTM gates (Table III, Figs. 3 and 5).
