@@ -69,7 +69,7 @@ if [ "$mode" = quick ]; then
   #    D100 baselines for the comparison table: MiniRocket, clean (~13 min). The forest (100 trees, each on a
   #    10% bootstrap sample, 100 classes) had not finished its first fit after 18 min and was stopped; the
   #    SVM's and MLP's D100 costs are out of reach here too.
-  python -m auvjax.run experiment=hundred_classes 'model=[minirocket]' hydra.run.dir="$out/hundred_classes_baselines"
+  python -m auvjax.run experiment=hundred_classes 'model=[minirocket]' noise=both hydra.run.dir="$out/hundred_classes_baselines"
   #    The big LSTM on D100: 3 epochs only, to time what the full run needs (kept out of $out)
   python -m auvjax.run experiment=hundred_classes model=lstm train.max_epochs=3 \
     hydra.run.dir=experiments/timing/hundred_classes_lstm_3epochs

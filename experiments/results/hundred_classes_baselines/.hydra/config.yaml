@@ -95,24 +95,6 @@ model:
   minirocket:
     name: minirocket
     n_kernels: 10000
-  rf:
-    name: rf
-    grid:
-      n_estimators:
-      - 100
-      max_depth:
-      - null
-      max_samples:
-      - 0.1
-  rf_window:
-    name: rf_window
-    grid:
-      n_estimators:
-      - 100
-      max_depth:
-      - null
-      max_samples:
-      - 0.1
 vehicle:
   name: dagon
   notes: 'Identified by auvjax.identify from logs; planar terms fitted, heave/roll/pitch

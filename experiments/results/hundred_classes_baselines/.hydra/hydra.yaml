@@ -114,18 +114,12 @@ hydra:
     - hydra.mode=RUN
     task:
     - experiment=hundred_classes
+    - model=[minirocket]
     - noise=both
-    - model=[minirocket,rf,rf_window]
-    - model.rf.grid.n_estimators=[100]
-    - model.rf.grid.max_depth=[null]
-    - +model.rf.grid.max_samples=[0.1]
-    - model.rf_window.grid.n_estimators=[100]
-    - model.rf_window.grid.max_depth=[null]
-    - +model.rf_window.grid.max_samples=[0.1]
   job:
     name: run
     chdir: false
-    override_dirname: +model.rf.grid.max_samples=[0.1],+model.rf_window.grid.max_samples=[0.1],experiment=hundred_classes,model.rf.grid.max_depth=[null],model.rf.grid.n_estimators=[100],model.rf_window.grid.max_depth=[null],model.rf_window.grid.n_estimators=[100],model=[minirocket,rf,rf_window],noise=both
+    override_dirname: experiment=hundred_classes,model=[minirocket],noise=both
     id: ???
     num: ???
     config_name: config

@@ -1,9 +1,3 @@
 - experiment=hundred_classes
+- model=[minirocket]
 - noise=both
-- model=[minirocket,rf,rf_window]
-- model.rf.grid.n_estimators=[100]
-- model.rf.grid.max_depth=[null]
-- +model.rf.grid.max_samples=[0.1]
-- model.rf_window.grid.n_estimators=[100]
-- model.rf_window.grid.max_depth=[null]
-- +model.rf_window.grid.max_samples=[0.1]
