@@ -20,13 +20,7 @@ float64 diffrax Dopri8 solve at rtol = atol = 1e-12, over the first
 
 from __future__ import annotations
 
-import os
-import sys
-
-if "--devices" in sys.argv:  # must be set before JAX starts: N host devices = N cores
-    _n = sys.argv[sys.argv.index("--devices") + 1]
-    os.environ["XLA_FLAGS"] = os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={_n}"
-
+import _host_devices  # noqa: F401  (before jax: --devices N host devices)
 import argparse
 import json
 import platform

@@ -14,18 +14,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import platform
-import sys
 import time
 from pathlib import Path
 
-if "--devices" in " ".join(sys.argv):  # host devices must be set before jax starts (--devices N or =N)
-    _pre = argparse.ArgumentParser(add_help=False)
-    _pre.add_argument("--devices", type=int, default=1)
-    _n = _pre.parse_known_args()[0].devices
-    os.environ["XLA_FLAGS"] = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count={_n}"
-
+import _host_devices  # noqa: F401  (before jax: --devices N host devices)
 import jax
 import jax.numpy as jnp
 import numpy as np
