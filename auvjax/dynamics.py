@@ -199,12 +199,21 @@ def command_features(cmd: Float[Array, "m ..."]) -> Float[Array, "2m ..."]:
     return jnp.concatenate([cmd * jnp.abs(cmd), cmd])
 
 
+def velocity_feature_rows(nu: Float[Array, "3 ..."]) -> list[Float[Array, "..."]]:
+    """The rows of :func:`velocity_features`, as a list of element-wise expressions.
+
+    Built from the rows u, v, r rather than by broadcasting ν, so that inside a fused
+    kernel (the simulator's RK stages) every feature is a product of the stage's own
+    rows and nothing is sliced out and computed a second time.
+    """
+    rows = [nu[0], nu[1], nu[2]]
+    speed = [jnp.abs(x) for x in rows]
+    return rows + [speed[i] * rows[k] for i in range(3) for k in range(3)] + [rows[i] * rows[k] for i, k in _PAIRS]
+
+
 def velocity_features(nu: Float[Array, "3 ..."]) -> Float[Array, "18 ..."]:
     """The velocity part of φ: [ν, |ν_i| ν_k (9), ν_i ν_k for i ≤ k (6)]."""
-    speed = jnp.abs(nu)
-    return jnp.concatenate(
-        [nu, (speed[:, None] * nu[None, :]).reshape(9, *nu.shape[1:]), jnp.stack([nu[i] * nu[k] for i, k in _PAIRS])]
-    )
+    return jnp.stack(velocity_feature_rows(nu))
 
 
 def planar_features(nu: Float[Array, "3 ..."], cmd: Float[Array, "m ..."]) -> Float[Array, "f ..."]:

@@ -109,7 +109,8 @@ def main() -> None:
     ap.add_argument("--sim-seconds", type=int, default=40_000)
     ap.add_argument("--peer-seconds", type=int, default=1000, help="simulated seconds for the NumPy/SciPy peers")
     ap.add_argument("--scipy-contexts", type=int, default=2)
-    ap.add_argument("--ref-contexts", type=int, default=10)
+    ap.add_argument("--ref-contexts", type=int, default=100,
+                    help="contexts scored against the reference (all of a case up to this many)")
     ap.add_argument("--ref-seconds", type=int, default=1000)
     ap.add_argument("--vehicle", default="dagon_provisional")
     ap.add_argument("--devices", type=int, default=1,

@@ -131,11 +131,15 @@ def test_divergence_raises_clear_error(planar):
     bad_lin[2] *= -50.0
     params = params.replace(D=jnp.asarray(bad_D), D_lin=jnp.asarray(bad_lin))
     exc = draw_excitations(0, 3, 3, 2000.0, amplitude=12.0)
-    with pytest.raises(SimulationDivergedError) as info:
-        S.simulate(params, exc, 2000.0, 1.0, descriptions=[s.description for s in specs])
-    err = info.value
-    assert err.context == 2 and 0 < err.time_s < 2000
-    assert "context 2" in str(err) and "surge damping" in str(err)
+    times = []
+    for chunk in (2000, 1000):  # one chunk, or two with the second in flight when the first is checked
+        with pytest.raises(SimulationDivergedError) as info:
+            S.simulate(params, exc, 2000.0, 1.0, chunk_samples=chunk, descriptions=[s.description for s in specs])
+        err = info.value
+        assert err.context == 2 and 0 < err.time_s < 2000
+        assert "context 2" in str(err) and "surge damping" in str(err)
+        times.append(err.time_s)
+    assert times[0] == times[1]
 
 
 def test_bad_arguments_are_rejected(setup):
