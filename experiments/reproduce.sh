@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Reproduce the paper's Tables II-IV and Figs. 3-5 with auvjax. Run from the project root.
 #
-#   bash experiments/reproduce.sh quick   # the committed results (~7.5 h on this 2-core CPU, one step after another)
+#   bash experiments/reproduce.sh quick   # the committed results (~8.5 h on this 2-core CPU, one step after another)
 #   bash experiments/reproduce.sh full    # the paper's full protocol (hours here; see README)
 set -euo pipefail
 mode=${1:-quick}
@@ -66,10 +66,18 @@ if [ "$mode" = quick ]; then
   python -m auvjax.run experiment=ten_classes 'model=[residual]' noise=both hydra.run.dir="$out/ten_classes_residual"
   python -m auvjax.run experiment=hundred_classes 'model=[residual,light_lstm]' noise=both \
     train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=40 hydra.run.dir="$out/hundred_classes"
-  #    D100 baselines for the comparison table: MiniRocket, clean (~13 min). The forest (100 trees, each on a
-  #    10% bootstrap sample, 100 classes) had not finished its first fit after 18 min and was stopped; the
-  #    SVM's and MLP's D100 costs are out of reach here too.
+  #    D100 baselines for the comparison table: MiniRocket (~16 min per condition; with 10% bootstrap
+  #    samples a forest had not finished its first fit after 18 min, hence the 2% below) ...
   python -m auvjax.run experiment=hundred_classes 'model=[minirocket]' noise=both hydra.run.dir="$out/hundred_classes_baselines"
+  #    ... and the per-sample and pooled forest and MLP (session 7, ~1 h): forests on 2% bootstrap samples
+  #    (48,000 of the 2.4 M training samples a tree), the MLPs for at most 10 epochs at batch 1024. The
+  #    100-class SVM was stopped after 13 min in its grid search (it predicts 6.4 M samples through 4,950
+  #    pairwise classifiers for selection and evaluation), so the SVMs were left out.
+  python -m auvjax.run experiment=hundred_classes noise=both \
+    'model=[rf,rf_window,mlp,mlp_window]' train.max_epochs=10 train.batch_size=1024 train.learning_rate=2e-3 \
+    'model.rf.grid.n_estimators=[100]' '++model.rf.grid.max_samples=[0.02]' \
+    'model.rf_window.grid.n_estimators=[100]' '++model.rf_window.grid.max_samples=[0.02]' \
+    hydra.run.dir="$out/hundred_classes_sample_baselines"
   #    The big LSTM on D100: 3 epochs only, to time what the full run needs (kept out of $out)
   python -m auvjax.run experiment=hundred_classes model=lstm train.max_epochs=3 \
     hydra.run.dir=experiments/timing/hundred_classes_lstm_3epochs

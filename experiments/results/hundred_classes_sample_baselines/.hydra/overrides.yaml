@@ -1,0 +1,10 @@
+- experiment=hundred_classes
+- noise=both
+- model=[rf,rf_window,mlp,mlp_window]
+- train.max_epochs=10
+- train.batch_size=1024
+- train.learning_rate=2e-3
+- model.rf.grid.n_estimators=[100]
+- ++model.rf.grid.max_samples=[0.02]
+- model.rf_window.grid.n_estimators=[100]
+- ++model.rf_window.grid.max_samples=[0.02]
