@@ -4,7 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from auvjax import dynamics as dyn
@@ -39,6 +39,7 @@ def test_coriolis_is_skew_symmetric_and_does_no_work(seed, n):
 
 @settings(max_examples=25, deadline=None)
 @given(seeds, st.sampled_from([3, 6]))
+@example(seed=1000001, n=6)  # an element that cancels to 4e-4 from terms of order 10
 def test_damping_dissipates_energy_for_psd_matrices(seed, n):
     rng = np.random.default_rng(seed)
     D = jnp.asarray(random_psd_stack(rng, n))
@@ -48,7 +49,9 @@ def test_damping_dissipates_energy_for_psd_matrices(seed, n):
     assert power >= -1e-12
     # and d(ν) is exactly (Σ |ν_i| D_i) ν + D_lin ν
     expected = sum(abs(float(nu[i])) * np.asarray(D[i]) for i in range(n)) @ np.asarray(nu)
-    np.testing.assert_allclose(dyn.damping_force(D, nu), expected, rtol=1e-12)
+    # summation order differs, so an element that cancels is only exact to the terms' scale
+    scale = sum(abs(float(nu[i])) * np.abs(np.asarray(D[i])) for i in range(n)) @ np.abs(np.asarray(nu))
+    np.testing.assert_allclose(dyn.damping_force(D, nu), expected, rtol=1e-12, atol=1e-12 * scale.max())
 
 
 def test_mass_matrix_is_spd_and_rigid_body_form(vehicle):
