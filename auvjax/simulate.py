@@ -180,8 +180,9 @@ def _fixed_step_batch(W, W_tau, amplitude, omega, phase0, y0, *, samples_per_seg
             cmds = amplitude * (s * rc + co * rs)  # (K, n, C) commands at every stage time
             phi_cmd = command_features(cmds.swapaxes(0, 1))  # (2n, K, C)
             accel_cmd = sum(W_cmd[None, :, f] * phi_cmd[f, :, None] for f in range(2 * n_cmd))  # (K, 3, C)
-            # the barriers materialise these and each stage below: XLA would fuse them into
-            # each consumer and recompute them there (it forms no multi-output fusion here)
+            # the barrier on each stage below keeps XLA from fusing a whole step into every
+            # consumer; this one does not survive fusion: XLA recomputes the commands' part
+            # inside each stage, which measured faster than carrying it as loop state
             zn, accel_cmd = jax.lax.optimization_barrier(
                 (jnp.concatenate([y[:3], jnp.cos(y[5:6]), jnp.sin(y[5:6])]), accel_cmd))
             pose = y[3:]
@@ -383,10 +384,9 @@ def simulate(
     rows = None  # (C, T, columns), filled chunk by chunk
     bar = tqdm(total=T, unit="sample", desc=f"simulating {C} contexts", disable=not progress,
                leave=False)
-    # every chunk has the same length (the last is padded, its extra samples dropped), so
-    # the compiled program is reused
-
     def dispatch(k0, y):
+        # every chunk has the same length (the last is padded, its extra samples dropped),
+        # so the compiled program is reused
         if not adaptive:
             segs = np.minimum(np.arange(k0 // L, (k0 + chunk) // L), omega_all.shape[1] - 1)
             return _fixed_step_chunk(
@@ -405,10 +405,10 @@ def simulate(
         nonlocal rows
         n = min(chunk, T - k0)
         _check_chunk(np.asarray(bad[:, :n]), t[k0:k0 + n], descriptions)
+        part = np.asarray(ys)[:n].transpose(2, 0, 1) if host_transpose else np.asarray(ys)[:, :n]  # (C, n, F)
         if rows is None:
-            rows = np.empty((C, T, ys.shape[1] if host_transpose else ys.shape[-1]), dtype=ys.dtype)
-        # a copy: the chunk's buffers are freed, reused
-        rows[:, k0:k0 + n] = np.asarray(ys)[:n].transpose(2, 0, 1) if host_transpose else np.asarray(ys)[:, :n]
+            rows = np.empty((C, T, part.shape[-1]), dtype=part.dtype)
+        rows[:, k0:k0 + n] = part  # a copy: the chunk's buffers are freed, reused
         bar.update(n)
 
     # One chunk in flight: JAX dispatches asynchronously, so the next chunk integrates
