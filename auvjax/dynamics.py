@@ -189,14 +189,25 @@ def kinetic_energy(M: Float[Array, "n n"], nu: Float[Array, " n"]) -> Float[Arra
 #     ν̇ = W φ(ν, n),  φ = [n|n|, n, ν, |ν_i| ν_k (9), ν_i ν_k for i ≤ k (6)]
 # with W = M⁻¹ [A diag(g k_quad), A diag(g k_lin), -D_lin, -D_quad, -C_coef]. The
 # simulator uses this form: one contraction per RK stage instead of several small
-# reductions, i.e. one XLA kernel per stage.
+# reductions, i.e. one XLA kernel per stage. Asymmetric thrusters add the even part
+# [n², |n|] of the thrust curve after [n|n|, n] (4m command features instead of 2m).
 
 _PAIRS = tuple((i, k) for i in range(3) for k in range(i, 3))
 
 
-def command_features(cmd: Float[Array, "m ..."]) -> Float[Array, "2m ..."]:
-    """The command part of φ: [n|n|, n]."""
-    return jnp.concatenate([cmd * jnp.abs(cmd), cmd])
+def command_features(cmd: Float[Array, "m ..."], asymmetric: bool = False) -> Float[Array, "c ..."]:
+    """The command part of φ: [n|n|, n] (c = 2m), or [n|n|, n, n², |n|] (c = 4m) if ``asymmetric``."""
+    a = jnp.abs(cmd)
+    return jnp.concatenate([cmd * a, cmd, cmd * cmd, a] if asymmetric else [cmd * a, cmd])
+
+
+def is_asymmetric(W: Float[Array, "3 f ..."], num_thrusters: int) -> bool:
+    """Whether regressor weights W carry the asymmetric command features (f = 4m + 18)."""
+    f = W.shape[1]
+    if f not in (2 * num_thrusters + 18, 4 * num_thrusters + 18):
+        raise ValueError(f"W has {f} features; {num_thrusters} thrusters need {2 * num_thrusters + 18} "
+                         f"or {4 * num_thrusters + 18}")
+    return f == 4 * num_thrusters + 18
 
 
 def velocity_feature_rows(nu: Float[Array, "3 ..."]) -> list[Float[Array, "..."]]:
@@ -216,20 +227,30 @@ def velocity_features(nu: Float[Array, "3 ..."]) -> Float[Array, "18 ..."]:
     return jnp.stack(velocity_feature_rows(nu))
 
 
-def planar_features(nu: Float[Array, "3 ..."], cmd: Float[Array, "m ..."]) -> Float[Array, "f ..."]:
-    """φ(ν, n) = [command_features(n), velocity_features(ν)], length 2m + 18.
+def planar_features(nu: Float[Array, "3 ..."], cmd: Float[Array, "m ..."],
+                    asymmetric: bool = False) -> Float[Array, "f ..."]:
+    """φ(ν, n) = [command_features(n), velocity_features(ν)], length 2m + 18 (4m + 18 if ``asymmetric``).
 
     Trailing axes (...) are batch axes (the simulator puts contexts there, so every
     feature is a contiguous row that XLA:CPU vectorises).
     """
-    return jnp.concatenate([command_features(cmd), velocity_features(nu)])
+    return jnp.concatenate([command_features(cmd, asymmetric), velocity_features(nu)])
 
 
-def thrust_feature_weights(thrusters: Thrusters) -> Float[Array, "3 2m"]:
-    """T such that ``T @ command_features(n)`` is the generalised force τ (N, N·m)."""
+def thrust_feature_weights(thrusters: Thrusters) -> Float[Array, "dof c"]:
+    """T such that ``T @ command_features(n, thrusters.asymmetric)`` is τ (N, N·m).
+
+    For asymmetric thrusters the odd part of the thrust curve is the mean of the forward
+    and reverse coefficients and the even part half their difference: for n ≥ 0 the
+    two add up to the forward curve, for n < 0 to the reverse one.
+    """
     t = thrusters
-    return jnp.concatenate([t.allocation * (t.gain * t.k_quad)[None, :], t.allocation * (t.gain * t.k_lin)[None, :]],
-                           axis=1)
+    if t.asymmetric:
+        coef = [(t.k_quad + t.k_quad_reverse) / 2, (t.k_lin + t.k_lin_reverse) / 2,
+                (t.k_quad - t.k_quad_reverse) / 2, (t.k_lin - t.k_lin_reverse) / 2]
+    else:
+        coef = [t.k_quad, t.k_lin]
+    return jnp.concatenate([t.allocation * (t.gain * k)[..., None, :] for k in coef], axis=-1)
 
 
 def planar_feature_weights(params: PlanarVehicle) -> Float[Array, "3 f"]:
@@ -244,5 +265,5 @@ def planar_feature_weights(params: PlanarVehicle) -> Float[Array, "3 f"]:
 
 
 def planar_accel_features(W: Float[Array, "3 f"], nu: Float[Array, " 3"], cmd: Float[Array, " m"]):
-    """Planar ν̇ = W φ(ν, n)."""
-    return matvec(W, planar_features(nu, cmd))
+    """Planar ν̇ = W φ(ν, n), with φ's command part chosen by W's width (:func:`is_asymmetric`)."""
+    return matvec(W, planar_features(nu, cmd, is_asymmetric(W, cmd.shape[0])))

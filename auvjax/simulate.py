@@ -156,7 +156,8 @@ def _fixed_step_batch(W, W_tau, amplitude, omega, phase0, y0, *, samples_per_seg
 
     Args:
         W: (3, f, C) regressor weights (:func:`~auvjax.dynamics.planar_feature_weights`).
-        W_tau: (3, 2n, C) thrust weights (:func:`~auvjax.dynamics.thrust_feature_weights`).
+        W_tau: (3, c, C) thrust weights (:func:`~auvjax.dynamics.thrust_feature_weights`);
+            c = 2n, or 4n for asymmetric thrusters.
         amplitude: (n, C); omega, phase0: (S, n, C) angular frequency (rad/s) and start phase.
         y0: (6, C) state (u, v, r, x, y, ψ) at the first segment's start.
     Returns:
@@ -165,8 +166,9 @@ def _fixed_step_batch(W, W_tau, amplitude, omega, phase0, y0, *, samples_per_seg
     """
     a, b, c = tableau(method)
     h = dt / substeps
-    n_cmd = amplitude.shape[0]
-    W_cmd, W_nu = W[:, : 2 * n_cmd], W[:, 2 * n_cmd:]
+    n_cmd, n_phi = amplitude.shape[0], W_tau.shape[1]
+    asymmetric = n_phi == 4 * n_cmd
+    W_cmd, W_nu = W[:, :n_phi], W[:, n_phi:]
     stage_offsets = [j * h + ci * h for j in range(substeps) for ci in c]
     # stage times within a sample, then its end
     offsets = jnp.asarray(stage_offsets + [dt], dtype=W.dtype)[:, None, None]
@@ -178,8 +180,8 @@ def _fixed_step_batch(W, W_tau, amplitude, omega, phase0, y0, *, samples_per_seg
         def sample(carry, _):
             y, s, co = carry
             cmds = amplitude * (s * rc + co * rs)  # (K, n, C) commands at every stage time
-            phi_cmd = command_features(cmds.swapaxes(0, 1))  # (2n, K, C)
-            accel_cmd = sum(W_cmd[None, :, f] * phi_cmd[f, :, None] for f in range(2 * n_cmd))  # (K, 3, C)
+            phi_cmd = command_features(cmds.swapaxes(0, 1), asymmetric)  # (c, K, C)
+            accel_cmd = sum(W_cmd[None, :, f] * phi_cmd[f, :, None] for f in range(n_phi))  # (K, 3, C)
             # the barrier on each stage below keeps XLA from fusing a whole step into every
             # consumer; this one does not survive fusion: XLA recomputes the commands' part
             # inside each stage, which measured faster than carrying it as loop state
@@ -192,7 +194,7 @@ def _fixed_step_batch(W, W_tau, amplitude, omega, phase0, y0, *, samples_per_seg
                     zi = zn if i == 0 else zn + h * sum(aij * kj[:5] for aij, kj in zip(a[i - 1], ks) if aij)
                     ks.append(jax.lax.optimization_barrier(_stage_rhs(W_nu, zi, accel_cmd[j * len(c) + i])))
                 if j == 0:  # the first stage is ν̇ at the sample
-                    tau = sum(W_tau[:, f] * phi_cmd[f, 0] for f in range(2 * n_cmd))
+                    tau = sum(W_tau[:, f] * phi_cmd[f, 0] for f in range(n_phi))
                     row = jnp.concatenate([y, ks[0][:3], tau, cmds[0]])
                 step = h * sum(bi * ki for bi, ki in zip(b, ks) if bi)
                 zn, pose = zn + step[:5], pose + step[5:]
@@ -374,7 +376,7 @@ def simulate(
         # contexts are spread over them (cores, GPUs)
         sharded = context_sharding(C) is not None
         W = _lanes(_feature_weights(params), sharded)  # (3, f, C)
-        W_tau = _lanes(_thrust_weights(params.thrusters), sharded)  # (3, 2n, C)
+        W_tau = _lanes(_thrust_weights(params.thrusters), sharded)  # (3, c, C)
         amplitude = _lanes(excitation.amplitude, sharded)  # (n, C)
         omega_all = 2.0 * np.pi / np.asarray(excitation.period)  # (C, S, n)
         phase_all = np.asarray(excitation.phase0)

@@ -11,7 +11,9 @@ Parametrisation (unconstrained reals θ -> :class:`~auvjax.vehicle.PlanarVehicle
 * Linear damping ``"full"`` (L_d L_dᵀ), ``"diagonal"`` (softplus) or ``"none"``.
 * Thrusters: signed k_quad and/or k_lin per thruster (``thruster_terms``), lever arm
   ℓ_j (the N moment per N of thrust), and optionally the thrust direction angle α_j;
-  allocation column j = [cos α_j, sin α_j, ℓ_j].
+  allocation column j = [cos α_j, sin α_j, ℓ_j]. With ``thrust_asymmetry`` each
+  thruster also has reverse coefficients for negative commands (a propeller pushes
+  less backwards than forwards; :class:`~auvjax.vehicle.Thrusters`).
 
 Estimators:
 
@@ -48,7 +50,7 @@ import optax
 import optimistix as optx
 from tqdm.auto import tqdm
 
-from auvjax.dynamics import planar_feature_weights, planar_features
+from auvjax.dynamics import is_asymmetric, planar_feature_weights, planar_features
 from auvjax.errors import ConfigError, LogError
 from auvjax.logs import Log, Run
 from auvjax.vehicle import PLANAR_DOF, PlanarVehicle, Thrusters, Vehicle, to_planar
@@ -71,6 +73,7 @@ class SysIdConfig:
     damping: str = "coupled"  # coupled | diagonal
     linear_damping: str = "full"  # full | diagonal | none
     thruster_terms: str = "both"  # quad | lin | both
+    thrust_asymmetry: bool = True  # own coefficients for negative commands
     fit_directions: bool = True
     command_lead: Any = "auto"  # samples the logged commands lead the motion: an int, or "auto"
     max_command_lead: int = 8  # largest lead "auto" tries
@@ -78,6 +81,7 @@ class SysIdConfig:
     window_stride_s: float = 5.0
     substeps: int = 1  # RK steps per log sample in the windowed solves
     steps: int = 1500  # Adam steps of the simulation-error fit
+    eq_weight: float = 0.0  # weight of the equation-error loss added to the simulation-error loss
     learning_rate: float = 0.02
     refine: str = "lm"  # after Adam: lm (Levenberg–Marquardt) | lbfgs | none; kept only if val improves
     refine_steps: int = 20
@@ -96,6 +100,8 @@ class SysIdConfig:
         for key in ("sample_period_s", "window_s", "window_stride_s", "learning_rate"):
             if not getattr(self, key) > 0:
                 raise ConfigError(f"sysid.{key} must be positive, got {getattr(self, key)}")
+        if not self.eq_weight >= 0:
+            raise ConfigError(f"sysid.eq_weight must be >= 0, got {self.eq_weight}")
         if self.command_lead != "auto" and not (isinstance(self.command_lead, int) and self.command_lead >= 0):
             raise ConfigError(f"sysid.command_lead must be 'auto' or an integer >= 0, got {self.command_lead!r}")
         for key in ("substeps", "eval_every"):
@@ -140,6 +146,7 @@ class Parametrisation:
     damping: str
     linear_damping: str
     thruster_terms: str
+    asymmetric: bool
     fit_directions: bool
     directions: tuple[float, ...]  # fixed α_j when not fitted
     command_limit: tuple[float, ...]
@@ -167,6 +174,11 @@ class Parametrisation:
         if self.thruster_terms in ("lin", "both"):
             # a linear term of similar size to the quadratic at a third of full command
             th["k_lin"] = kl + (kq * np.asarray(self.command_limit) / 3.0 if self.thruster_terms == "lin" else 0.0)
+        if self.asymmetric:  # reverse curves start as the prior's (its forward one if symmetric)
+            t = prior.thrusters
+            for key, rev in (("k_quad", t.k_quad_reverse), ("k_lin", t.k_lin_reverse)):
+                if key in th:
+                    th[key + "_reverse"] = th[key] if rev is None else np.asarray(rev).copy()
         return jax.tree.map(jnp.asarray, th)
 
     def vehicle(self, th: dict[str, Any]) -> PlanarVehicle:
@@ -194,6 +206,9 @@ class Parametrisation:
             gain=jnp.ones(n),
             command_limit=jnp.asarray(self.command_limit),
         )
+        if self.asymmetric:
+            thrusters = thrusters.replace(k_quad_reverse=th.get("k_quad_reverse", jnp.zeros(n)),
+                                          k_lin_reverse=th.get("k_lin_reverse", jnp.zeros(n)))
         return PlanarVehicle(M=M, D=D, D_lin=D_lin, thrusters=thrusters)
 
 
@@ -201,7 +216,7 @@ def make_parametrisation(cfg: SysIdConfig, prior: PlanarVehicle) -> Parametrisat
     A = np.asarray(prior.thrusters.allocation)
     return Parametrisation(
         M00=float(prior.M[0, 0]), damping=cfg.damping, linear_damping=cfg.linear_damping,
-        thruster_terms=cfg.thruster_terms, fit_directions=cfg.fit_directions,
+        thruster_terms=cfg.thruster_terms, asymmetric=bool(cfg.thrust_asymmetry), fit_directions=cfg.fit_directions,
         directions=tuple(float(a) for a in np.arctan2(A[1], A[0])),
         command_limit=tuple(float(x) for x in np.asarray(prior.thrusters.command_limit)),
     )
@@ -231,12 +246,12 @@ def embed_planar(planar: PlanarVehicle, prior: Vehicle, name: str) -> Vehicle:
     A[P] = np.asarray(planar.thrusters.allocation)
     norm = np.linalg.norm(A[:2], axis=0)
     # keep the allocation exact: unit direction in the plane, moment N scaled with it
+    t = planar.thrusters
+    scaled = lambda k: None if k is None else jnp.asarray(np.asarray(k) * norm)  # noqa: E731
     thrusters = Thrusters(
-        allocation=jnp.asarray(A / norm),
-        k_quad=jnp.asarray(np.asarray(planar.thrusters.k_quad) * norm),
-        k_lin=jnp.asarray(np.asarray(planar.thrusters.k_lin) * norm),
-        gain=jnp.ones_like(planar.thrusters.gain),
-        command_limit=planar.thrusters.command_limit,
+        allocation=jnp.asarray(A / norm), k_quad=scaled(t.k_quad), k_lin=scaled(t.k_lin),
+        gain=jnp.ones_like(t.gain), command_limit=t.command_limit,
+        k_quad_reverse=scaled(t.k_quad_reverse), k_lin_reverse=scaled(t.k_lin_reverse),
     )
     return Vehicle(M=jnp.asarray(M), D=jnp.asarray(D), D_lin=jnp.asarray(D_lin), W=prior.W, B=prior.B,
                    r_g=prior.r_g, r_b=prior.r_b, thrusters=thrusters, name=name,
@@ -339,10 +354,11 @@ def simulate_windows(W_feat, nu0, cmd, dt: float, substeps: int = 1, forward_mod
     """
     K = cmd.shape[1]
     ts = jnp.arange(K) * dt
+    asymmetric = is_asymmetric(W_feat, cmd.shape[2])
 
     def one(nu_init, c):
         n_of_t = diffrax.LinearInterpolation(ts=ts, ys=c)
-        term = diffrax.ODETerm(lambda t, y, args: W_feat @ planar_features(y, n_of_t.evaluate(t)))
+        term = diffrax.ODETerm(lambda t, y, args: W_feat @ planar_features(y, n_of_t.evaluate(t), asymmetric))
         sol = diffrax.diffeqsolve(term, diffrax.Tsit5(), t0=0.0, t1=ts[-1], dt0=dt / substeps,
                                   y0=nu_init, saveat=diffrax.SaveAt(ts=ts),
                                   stepsize_controller=diffrax.ConstantStepSize(),
@@ -403,6 +419,14 @@ def _levenberg_marquardt(residuals, th0, args, steps: int):
     return sol.value if ok else th0
 
 
+def equation_error_residuals(log: Log, param: Parametrisation) -> Callable:
+    """θ -> the model's ν̇ minus the logged accelerations, over their std: (3 T,)."""
+    nu, cmd, acc = (jnp.asarray(x) for x in _accel_targets(log))
+    scale = jnp.asarray(np.std(np.asarray(acc), axis=0))
+    Phi = jax.vmap(lambda x, n: planar_features(x, n, param.asymmetric))(nu, cmd)
+    return lambda th: ((Phi @ planar_feature_weights(param.vehicle(th)).T - acc) / scale).reshape(-1)
+
+
 def fit_equation_error(log: Log, param: Parametrisation, th0, steps: int = 100):
     """Least squares of the model's ν̇ on the logged accelerations (Levenberg–Marquardt).
 
@@ -410,15 +434,9 @@ def fit_equation_error(log: Log, param: Parametrisation, th0, steps: int = 100):
     (thrust coefficients ~0.05 N, damping ~50 N s²/m²), where gradient methods crawl.
     Returns (θ, mean squared normalised residual).
     """
-    nu, cmd, acc = (jnp.asarray(x) for x in _accel_targets(log))
-    scale = jnp.asarray(np.std(np.asarray(acc), axis=0))
-    Phi = jax.vmap(planar_features)(nu, cmd)
-
-    def residuals(th, _):
-        return ((Phi @ planar_feature_weights(param.vehicle(th)).T - acc) / scale).reshape(-1)
-
-    th = _levenberg_marquardt(residuals, th0, None, steps)
-    return th, float(jnp.mean(residuals(th, None) ** 2))
+    residuals = equation_error_residuals(log, param)
+    th = _levenberg_marquardt(lambda t, _: residuals(t), th0, None, steps)
+    return th, float(jnp.mean(residuals(th) ** 2))
 
 
 def fit_linear_regression(log: Log) -> np.ndarray:
@@ -439,11 +457,22 @@ class FitHistory:
 
 
 def fit_simulation_error(train: Windows, val: Windows, param: Parametrisation, th0, cfg: SysIdConfig,
-                         scale) -> tuple[Any, FitHistory]:
-    """Adam (then L-BFGS) on the multiple-shooting loss, early-stopped on ``val``."""
+                         scale, eq_residuals: Callable | None = None) -> tuple[Any, FitHistory]:
+    """Adam (then Levenberg–Marquardt or L-BFGS) on the multiple-shooting loss, early-stopped on ``val``.
+
+    With ``cfg.eq_weight`` > 0 the training loss adds that weight times the mean squared
+    ``eq_residuals`` (:func:`equation_error_residuals` of the training log): the fit must
+    also explain the logged accelerations, which holds it near the equation-error
+    solution. Early stopping always uses the simulation error on ``val`` alone.
+    """
     wfn = _weights_fn(param)
     scale = jnp.asarray(scale)
-    loss = lambda th: sim_loss(th, wfn, train, scale, cfg.substeps)  # noqa: E731
+    lam = float(cfg.eq_weight) if eq_residuals is not None else 0.0
+
+    def loss(th):
+        value = sim_loss(th, wfn, train, scale, cfg.substeps)
+        return value + lam * jnp.mean(eq_residuals(th) ** 2) if lam else value
+
     val_loss = jax.jit(lambda th: sim_loss(th, wfn, val, scale, cfg.substeps))
     schedule = optax.warmup_cosine_decay_schedule(0.0, cfg.learning_rate, min(50, cfg.steps // 10 + 1),
                                                   max(cfg.steps, 2), cfg.learning_rate * 0.05)
@@ -483,7 +512,11 @@ def fit_simulation_error(train: Windows, val: Windows, param: Parametrisation, t
 
             def residuals(th, _):
                 sim = simulate_windows(wfn(th), nu[:, 0], cmd, train.dt, cfg.substeps, forward_mode=True)
-                return ((sim[:, 1:] - nu[:, 1:]) / scale).reshape(-1)
+                r = ((sim[:, 1:] - nu[:, 1:]) / scale).reshape(-1)
+                if lam:  # ‖r‖² is then the training loss
+                    e = eq_residuals(th)
+                    r = jnp.concatenate([r / np.sqrt(r.shape[0]), np.sqrt(lam / e.shape[0]) * e])
+                return r
 
             th_r = _levenberg_marquardt(residuals, best_th, None, cfg.refine_steps)
         else:
@@ -505,7 +538,9 @@ def fit_simulation_error(train: Windows, val: Windows, param: Parametrisation, t
 def nrmse_accel(W_feat, log: Log) -> dict[str, float]:
     """One-step acceleration NRMSE per DOF: RMSE(ν̇_model - ν̇_logged) / std(ν̇_logged)."""
     nu, cmd, acc = _accel_targets(log)
-    pred = np.asarray(jax.vmap(planar_features)(jnp.asarray(nu), jnp.asarray(cmd)) @ jnp.asarray(W_feat).T)
+    asymmetric = is_asymmetric(W_feat, cmd.shape[1])
+    phi = jax.vmap(lambda x, n: planar_features(x, n, asymmetric))(jnp.asarray(nu), jnp.asarray(cmd))
+    pred = np.asarray(phi @ jnp.asarray(W_feat).T)
     return {d: float(np.sqrt(np.mean((pred[:, i] - acc[:, i]) ** 2)) / np.std(acc[:, i]))
             for i, d in enumerate(DOF)}
 
@@ -600,7 +635,8 @@ def identify(log: Log, prior: Vehicle, cfg: SysIdConfig, eval_log: Log | None = 
     win_train = make_windows(train, cfg.window_s, cfg.window_stride_s)
     win_val = make_windows(val, cfg.window_s, cfg.window_stride_s)
     t0 = time.perf_counter()
-    th_sim, hist = fit_simulation_error(win_train, win_val, param, th_eq, cfg, scale)
+    th_sim, hist = fit_simulation_error(win_train, win_val, param, th_eq, cfg, scale,
+                                        equation_error_residuals(train, param) if cfg.eq_weight else None)
     t_sim = time.perf_counter() - t0
 
     planar = param.vehicle(th_sim)

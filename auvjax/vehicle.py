@@ -23,7 +23,8 @@ A vehicle YAML file (``conf/vehicle/*.yaml``) has this schema::
       quadratic: [6 numbers] | 6 x 6x6  # D_i; 6 numbers d_i mean D_i = d_i e_i e_i^T
     thrusters:
       - {name: th1, position: [x, y, z], direction: [1, 0, 0],
-         k_quad: 0.05, k_lin: 0.0, command_limit: 13.0}
+         k_quad: 0.05, k_lin: 0.0, command_limit: 13.0,
+         k_quad_reverse: 0.04, k_lin_reverse: 0.0}   # optional: thrust for n < 0
 
 Everything is SI. Loading rejects physically impossible vehicles (M not symmetric
 positive definite, non-dissipative damping, non-positive weight, ...) with a
@@ -52,12 +53,18 @@ DOF_NAMES = ("surge", "sway", "heave", "roll", "pitch", "yaw")
 class Thrusters:
     """Thruster model: thrust_j = gain_j (k_quad_j n_j|n_j| + k_lin_j n_j), τ = A thrust.
 
+    A propeller usually gives less thrust backwards than forwards. An asymmetric
+    thruster has its own coefficients for negative commands: for n_j < 0,
+    thrust_j = gain_j (k_quad_reverse_j n_j|n_j| + k_lin_reverse_j n_j).
+
     Attributes:
         allocation: (dof, n) allocation matrix A mapping thrusts (N) to τ.
         k_quad: (n,) quadratic coefficient, N per command unit squared.
         k_lin: (n,) linear coefficient, N per command unit.
         gain: (n,) efficiency multiplier, 1 for a healthy thruster, 0 for a broken one.
         command_limit: (n,) magnitude of the largest admissible command.
+        k_quad_reverse, k_lin_reverse: (n,) coefficients for negative commands, or None
+            (both) for symmetric thrusters.
     """
 
     allocation: Float[Array, "dof n"]
@@ -65,10 +72,17 @@ class Thrusters:
     k_lin: Float[Array, " n"]
     gain: Float[Array, " n"]
     command_limit: Float[Array, " n"]
+    k_quad_reverse: Float[Array, " n"] | None = None
+    k_lin_reverse: Float[Array, " n"] | None = None
 
     @property
     def num_thrusters(self) -> int:
         return self.k_quad.shape[-1]
+
+    @property
+    def asymmetric(self) -> bool:
+        """Whether negative commands have their own coefficients (a static property)."""
+        return self.k_quad_reverse is not None
 
 
 @struct.dataclass
@@ -271,7 +285,8 @@ def vehicle_from_dict(cfg: Mapping[str, Any]) -> Vehicle:
     thr = cfg.get("thrusters")
     if not thr:
         raise VehicleError("vehicle field 'thrusters': at least one thruster is required")
-    names, pos, dirs, kq, kl, lim = [], [], [], [], [], []
+    names, pos, dirs, kq, kl, lim, kqr, klr = [], [], [], [], [], [], [], []
+    asymmetric = any("k_quad_reverse" in t or "k_lin_reverse" in t for t in thr)
     for j, t in enumerate(thr):
         t = dict(t)
         label = f"thrusters[{j}]"
@@ -284,6 +299,9 @@ def vehicle_from_dict(cfg: Mapping[str, Any]) -> Vehicle:
         kq.append(float(_array(t.get("k_quad", 0.0), f"{label}.k_quad", [()])))
         kl.append(float(_array(t.get("k_lin", 0.0), f"{label}.k_lin", [()])))
         lim.append(float(_array(t.get("command_limit", 1.0), f"{label}.command_limit", [()])))
+        # one asymmetric thruster makes all asymmetric; a missing reverse value is the forward one
+        kqr.append(float(_array(t.get("k_quad_reverse", kq[-1]), f"{label}.k_quad_reverse", [()])))
+        klr.append(float(_array(t.get("k_lin_reverse", kl[-1]), f"{label}.k_lin_reverse", [()])))
         if lim[-1] <= 0:
             raise VehicleError(f"vehicle field '{label}.command_limit': must be positive")
         if kq[-1] == 0.0 and kl[-1] == 0.0:
@@ -295,6 +313,8 @@ def vehicle_from_dict(cfg: Mapping[str, Any]) -> Vehicle:
         k_lin=jnp.asarray(kl),
         gain=jnp.ones(n),
         command_limit=jnp.asarray(lim),
+        k_quad_reverse=jnp.asarray(kqr) if asymmetric else None,
+        k_lin_reverse=jnp.asarray(klr) if asymmetric else None,
     )
     return Vehicle(
         M=jnp.asarray(M),
@@ -355,6 +375,9 @@ def vehicle_to_dict(vehicle: Vehicle, notes: str | None = None) -> dict[str, Any
                 "command_limit": float(vehicle.thrusters.command_limit[j]),
             }
         )
+        if vehicle.thrusters.asymmetric:
+            thrusters[-1]["k_quad_reverse"] = float(vehicle.thrusters.k_quad_reverse[j])
+            thrusters[-1]["k_lin_reverse"] = float(vehicle.thrusters.k_lin_reverse[j])
     W = float(vehicle.W)
     out: dict[str, Any] = {"name": vehicle.name}
     if notes:

@@ -1,6 +1,6 @@
 """Leave-one-run-out identification on the Dagon logs: how the fit does on each unseen run.
 
-    python experiments/sysid_cross_validation.py [--data PATH] [--out DIR] [--steps N]
+    python experiments/sysid_cross_validation.py [--data PATH] [--out DIR] [--steps N] [--set KEY=VALUE ...]
 
 For every run k of the log, ``auvjax.sysid.identify`` fits on the other runs (the last
 of them held out for early stopping, as in the default identification) and is scored on
@@ -79,9 +79,12 @@ def main() -> None:
     ap.add_argument("--data", default=str(ROOT.parent / "shared/data/dagon/dagon_runs.csv"))
     ap.add_argument("--out", type=Path, default=ROOT / "experiments/results/sysid_cv")
     ap.add_argument("--steps", type=int, default=None, help="Adam steps (default: conf/sysid/default.yaml)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a sysid config key, e.g. --set eq_weight=0.3 (repeatable)")
     args = ap.parse_args()
 
-    base = SysIdConfig(**OmegaConf.to_container(OmegaConf.load(CONF_DIR / "sysid/default.yaml")))
+    conf = OmegaConf.merge(OmegaConf.load(CONF_DIR / "sysid/default.yaml"), OmegaConf.from_dotlist(args.set))
+    base = SysIdConfig(**OmegaConf.to_container(conf))
     base = dataclasses.replace(base, data=args.data, progress=False,
                                **({"steps": args.steps} if args.steps else {}))
     log = load_log(Path(args.data), sample_period_s=base.sample_period_s)

@@ -167,6 +167,50 @@ def test_thruster_model(planar):
     assert float(thruster_force(broken, cmd)[0]) == 0.0
 
 
+def asymmetric(thrusters, reverse_factor=0.6):
+    """The same thrusters giving ``reverse_factor`` of their thrust (and a changed slope) backwards."""
+    return thrusters.replace(k_quad_reverse=thrusters.k_quad * reverse_factor,
+                             k_lin_reverse=thrusters.k_lin * 0.5 + 0.02)
+
+
+def test_asymmetric_thruster_model(planar):
+    t = asymmetric(planar.thrusters)
+    assert t.asymmetric and not planar.thrusters.asymmetric
+    cmd = jnp.array([2.0, -3.0, -1.0])
+    kq, kl = np.asarray(t.k_quad), np.asarray(t.k_lin)
+    expected = [kq[0] * 4.0 + kl[0] * 2.0,  # forward: the forward curve
+                -0.6 * kq[1] * 9.0 - (0.5 * kl[1] + 0.02) * 3.0,  # backward: the reverse curve
+                -0.6 * kq[2] * 1.0 - (0.5 * kl[2] + 0.02) * 1.0]
+    np.testing.assert_allclose(thruster_force(t, cmd), expected, rtol=1e-12)
+    # reverse coefficients equal to the forward ones give the symmetric model
+    same = planar.thrusters.replace(k_quad_reverse=planar.thrusters.k_quad, k_lin_reverse=planar.thrusters.k_lin)
+    np.testing.assert_allclose(thruster_force(same, cmd), thruster_force(planar.thrusters, cmd), rtol=1e-12)
+
+
+def test_regressor_form_with_asymmetric_thrusters(planar, rng):
+    p = planar.replace(thrusters=asymmetric(planar.thrusters))
+    W = dyn.planar_feature_weights(p)
+    assert W.shape == (3, 4 * 3 + 18) and dyn.is_asymmetric(W, 3)
+    for _ in range(10):  # commands of both signs, zero included
+        nu, cmd = jnp.asarray(rng.normal(size=3)), jnp.asarray(rng.choice([-1.0, 0.0, 1.0], 3) * rng.uniform(0, 13, 3))
+        ref = dyn.forward_dynamics(p, jnp.zeros(3), nu, thruster_tau(p.thrusters, cmd))
+        np.testing.assert_allclose(dyn.planar_accel_features(W, nu, cmd), ref, rtol=1e-11, atol=1e-14)
+    with pytest.raises(ValueError, match="features"):
+        dyn.is_asymmetric(W[:, :-1], 3)
+
+
+def test_asymmetric_thrusters_round_trip_through_yaml(tmp_path):
+    from auvjax.vehicle import load_vehicle, save_vehicle
+
+    v = symmetric_vehicle()
+    v = v.replace(thrusters=asymmetric(v.thrusters))
+    back = load_vehicle(save_vehicle(v, tmp_path / "asym.yaml"))
+    assert back.thrusters.asymmetric
+    for name in ("k_quad", "k_lin", "k_quad_reverse", "k_lin_reverse"):
+        np.testing.assert_allclose(getattr(back.thrusters, name), getattr(v.thrusters, name), rtol=1e-12)
+    assert not load_vehicle(save_vehicle(symmetric_vehicle(), tmp_path / "sym.yaml")).thrusters.asymmetric
+
+
 def test_dynamics_work_under_jit_vmap_and_grad(vehicle):
     nu = jnp.array([0.3, 0.1, 0.0, 0.0, 0.0, 0.2])
     eta = jnp.zeros(6)

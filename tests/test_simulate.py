@@ -68,6 +68,20 @@ def test_pose_and_loop_outputs_match_the_model(setup):
     np.testing.assert_allclose(sim.tau, tau, rtol=1e-12, atol=1e-12)
 
 
+def test_asymmetric_thrusters_simulate_like_the_model(planar):
+    """The hot loop's 4n command features (asymmetric thrusters) agree with a tight diffrax
+    solve of the model's own functions, as the symmetric ones do."""
+    t = planar.thrusters
+    p = planar.replace(thrusters=t.replace(k_quad_reverse=0.6 * t.k_quad, k_lin_reverse=0.5 * t.k_lin + 0.02))
+    params = stack_contexts(p, context_table(4, 3, seed=0))
+    exc = draw_excitations(1, 4, 3, 600.0, amplitude=12.0)
+    ref = S.simulate(params, exc, 600.0, 1.0, solver="dopri8", adaptive=True, rtol=1e-12, atol=1e-12)
+    sim = S.simulate(params, exc, 600.0, 1.0)
+    assert rel_err(sim, ref) < 2e-5
+    sym = S.simulate(stack_contexts(planar, context_table(4, 3, seed=0)), exc, 600.0, 1.0)
+    assert rel_err(sim, sym) > 1e-2  # the reverse curve matters
+
+
 def test_vmap_equals_loop_over_contexts(setup):
     params, exc, _ = setup
     batched = S.simulate(params, exc, 300.0, 1.0)

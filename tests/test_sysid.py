@@ -30,7 +30,7 @@ from auvjax.vehicle import load_vehicle, to_planar, vehicle_from_dict, vehicle_t
 
 from .conftest import ROOT
 
-FAST = dict(damping="diagonal", linear_damping="diagonal", thruster_terms="quad",
+FAST = dict(damping="diagonal", linear_damping="diagonal", thruster_terms="quad", thrust_asymmetry=False,
             fit_directions=False, command_lead=0, progress=False)
 
 
@@ -80,6 +80,22 @@ def test_equation_error_recovers_parameters_exactly_without_noise(truth):
     np.testing.assert_allclose(got, identifiable(truth), rtol=1e-4)
 
 
+def test_equation_error_recovers_asymmetric_thrusters(truth):
+    """A vehicle whose thrusters push 40% less backwards: the reverse curves are recovered."""
+    t = truth.thrusters
+    asym = truth.replace(thrusters=t.replace(k_quad_reverse=0.6 * t.k_quad, k_lin_reverse=jnp.zeros(3)))
+    log = synthetic_log(asym, runs=2)
+    param = make_parametrisation(SysIdConfig(**{**FAST, "thrust_asymmetry": True}), truth)  # symmetric start
+    th, _ = fit_equation_error(log, param, param.init(perturbed(truth, 1.3)), steps=200)
+    got = param.vehicle(th)
+    np.testing.assert_allclose(identifiable(got), identifiable(asym), rtol=1e-4)
+    np.testing.assert_allclose(got.thrusters.k_quad_reverse, asym.thrusters.k_quad_reverse, rtol=1e-4)
+    # the symmetric model cannot represent it
+    sym = make_parametrisation(SysIdConfig(**FAST), truth)
+    _, loss_sym = fit_equation_error(log, sym, sym.init(truth), steps=200)
+    assert loss_sym > 1e-3
+
+
 def test_simulation_error_fit_recovers_parameters_within_5_percent(truth):
     """The diffrax multiple-shooting fit alone, started 25% off, recovers the truth."""
     log = synthetic_log(truth, runs=3)
@@ -107,7 +123,7 @@ def test_noise_degrades_gracefully(truth):
 def test_gradient_through_the_solve_matches_finite_differences(truth):
     log = synthetic_log(truth, runs=1, seconds=60.0)
     cfg = SysIdConfig(**{**FAST, "damping": "coupled", "linear_damping": "full",
-                         "thruster_terms": "both", "fit_directions": True})
+                         "thruster_terms": "both", "thrust_asymmetry": True, "fit_directions": True})
     param = make_parametrisation(cfg, truth)
     th = param.init(perturbed(truth, 1.2))
     win = make_windows(log, 10.0, 10.0)

@@ -10,6 +10,7 @@ name: dagon
 damping: coupled         # coupled (D_i = B_i B_i^T) | diagonal (d_i e_i e_i^T)
 linear_damping: full     # full | diagonal | none
 thruster_terms: both     # quad | lin | both
+thrust_asymmetry: true   # own thrust coefficients for negative commands (reverse curve)
 fit_directions: true     # fit each thruster's direction angle as well as its lever arm
 command_lead: auto       # samples the logged commands lead the motion (auto: chosen on val)
 max_command_lead: 8
@@ -17,6 +18,7 @@ window_s: 20.0           # multiple-shooting window
 window_stride_s: 5.0
 substeps: 1              # RK steps per log sample
 steps: 1500              # Adam steps
+eq_weight: 0.0           # weight of the equation-error loss added to the simulation-error loss
 learning_rate: 0.02
 refine: lm               # after Adam: lm | lbfgs | none; kept only if the held-out loss improves
 refine_steps: 20
