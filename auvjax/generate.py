@@ -66,7 +66,7 @@ def build_dataset(data: DataConfig, vehicle: Vehicle, *, config_yaml: str = "",
         sample_rate_hz=data.sample_rate_hz,
         seed=data.seed,
         config=config_yaml,
-        params=serialization.to_state_dict(params),
+        params=_without_none(serialization.to_state_dict(params)),
         contexts={
             "kind": np.asarray([s.kind for s in specs], dtype=object),
             "damping_scale": np.asarray([s.damping_scale for s in specs]),
@@ -75,6 +75,11 @@ def build_dataset(data: DataConfig, vehicle: Vehicle, *, config_yaml: str = "",
         excitation={"amplitude": np.asarray(exc.amplitude), "period": np.asarray(exc.period),
                     "phase0": np.asarray(exc.phase0)},
     )
+
+
+def _without_none(tree: dict[str, Any]) -> dict[str, Any]:
+    """The state dict without absent optional fields (symmetric thrusters' reverse coefficients)."""
+    return {k: _without_none(v) if isinstance(v, dict) else v for k, v in tree.items() if v is not None}
 
 
 def _jsonable(x: Any) -> Any:

@@ -35,10 +35,11 @@ from auvjax.sysid import (SysIdConfig, _levenberg_marquardt, _weights_fn, make_p
 from auvjax.vehicle import load_vehicle, to_planar
 
 
-def numpy_features(nu, cmd):
-    s = np.abs(nu)
+def numpy_features(nu, cmd, asymmetric=False):
+    s, a = np.abs(nu), np.abs(cmd)
     pairs = [(i, k) for i in range(3) for k in range(i, 3)]
-    return np.concatenate([cmd * np.abs(cmd), cmd, nu, (s[:, :, None] * nu[:, None, :]).reshape(len(nu), 9),
+    command = [cmd * a, cmd, cmd * cmd, a] if asymmetric else [cmd * a, cmd]
+    return np.concatenate([*command, nu, (s[:, :, None] * nu[:, None, :]).reshape(len(nu), 9),
                            np.stack([nu[:, i] * nu[:, k] for i, k in pairs], -1)], -1)
 
 
@@ -52,7 +53,7 @@ def numpy_windows_sim(W, nu0, cmd, dt):
         for i in range(len(b)):
             yi = y + dt * sum(aij * kj for aij, kj in zip(a[i - 1], ks)) if i else y
             n = cmd[:, k] + c[i] * (cmd[:, k + 1] - cmd[:, k])
-            ks.append(numpy_features(yi, n) @ W.T)
+            ks.append(numpy_features(yi, n, W.shape[1] == 4 * cmd.shape[2] + 18) @ W.T)
         y = y + dt * sum(bi * ki for bi, ki in zip(b, ks))
         out.append(y)
     return np.stack(out, 1)

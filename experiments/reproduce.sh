@@ -8,10 +8,17 @@ mode=${1:-quick}
 out=experiments/results
 mkdir -p "$out"
 
-# 1. The simulator's nominal vehicle, identified from the real Dagon logs (~2.5 min).
-python -m auvjax.identify hydra.run.dir="$out/sysid_run"
-#    and leave-one-run-out: fit on five runs, score on the sixth, for each run (~15 min).
+# 1. Identification from the real Dagon logs (~3 min): the default model (asymmetric thrusters,
+#    conf/vehicle/dagon_asymmetric.yaml) and the symmetric one (the model class of conf/vehicle/dagon.yaml,
+#    the nominal context of the datasets below).
+python -m auvjax.identify sysid.name=dagon_asymmetric hydra.run.dir="$out/sysid_run"
+python -m auvjax.identify sysid.thrust_asymmetry=false hydra.run.dir="$out/sysid_symmetric_run"
+#    Leave-one-run-out: fit on five runs, score on the sixth, for each run (~15 min each),
+#    with the equation-error term as well, and the in-sample ceiling of the free regressor (~4 min).
 python experiments/sysid_cross_validation.py --out "$out/sysid_cv"
+python experiments/sysid_cross_validation.py --set eq_weight=0.1 --out "$out/sysid_cv_eq_weight_0.1"
+python experiments/sysid_cross_validation.py --set thrust_asymmetry=false --out "$out/sysid_cv_symmetric"
+python experiments/sysid_ceiling.py --out "$out/sysid_ceiling"
 
 if [ "$mode" = quick ]; then
   # 2. D10, series length 100, both noise conditions, the two LSTM gates (Table III, Figs. 3 and 5).

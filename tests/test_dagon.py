@@ -23,11 +23,12 @@ def test_loader_splits_the_six_runs():
     assert all(r.nu_dot is not None for r in log.runs)
 
 
-def test_shipped_dagon_model_reproduces_its_report_on_the_unseen_run():
-    report = json.load(open(os.path.join(ROOT, "experiments", "results", "sysid", "report.json")))
+@pytest.mark.parametrize("vehicle, results", [("dagon", "sysid_dagon_symmetric"), ("dagon_asymmetric", "sysid")])
+def test_shipped_dagon_model_reproduces_its_report_on_the_unseen_run(vehicle, results):
+    report = json.load(open(os.path.join(ROOT, "experiments", "results", results, "report.json")))
     lead = report["command_lead"]["samples"]
     log = shift_commands(load_log(DAGON_CSV).select(report["runs"]["eval"]), lead)
-    W = np.asarray(planar_feature_weights(to_planar(load_vehicle("dagon"))))
+    W = np.asarray(planar_feature_weights(to_planar(load_vehicle(vehicle))))
     nrmse, _, _ = free_simulation(W, log)
     for d in "uvr":
         assert nrmse[d] == pytest.approx(report["eval"]["nrmse_sim_30s"][d], rel=1e-3)

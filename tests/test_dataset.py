@@ -45,6 +45,18 @@ def test_layout_and_round_trip(small, tmp_path):
     assert sub.labels.tolist() == [1, 3] and sub.features(["u", "th1"]).shape == (2, 1200, 2)
 
 
+def test_asymmetric_vehicle_dataset_round_trip(vehicle, tmp_path):
+    """Reverse thrust coefficients are generated, written and read back; symmetric files have none."""
+    t = vehicle.thrusters
+    asym = vehicle.replace(thrusters=t.replace(k_quad_reverse=0.5 * t.k_quad, k_lin_reverse=t.k_lin))
+    cfg = DataConfig(num_contexts=2, duration_s=600.0, seed=3)
+    back = dsm.read_dataset(dsm.write_dataset(tmp_path / "a.h5", build_dataset(cfg, asym, progress=False)))
+    np.testing.assert_allclose(back.params["thrusters"]["k_quad_reverse"][0], 0.5 * np.asarray(t.k_quad))
+    sym = dsm.read_dataset(dsm.write_dataset(tmp_path / "s.h5", build_dataset(cfg, vehicle, progress=False)))
+    assert "k_quad_reverse" not in sym.params["thrusters"]
+    assert not np.allclose(back.states, sym.states)
+
+
 def test_generation_is_deterministic(small, vehicle):
     again = build_dataset(DataConfig(**SMALL), vehicle, progress=False)
     np.testing.assert_array_equal(again.states, small.states)

@@ -111,6 +111,25 @@ def test_simulation_error_fit_recovers_parameters_within_5_percent(truth):
     assert hist.val_loss[-1] < 1e-3 * hist.val_loss[0]  # and the trajectories are reproduced
 
 
+def test_equation_error_term_holds_the_fit_to_the_accelerations(truth):
+    """``eq_weight`` adds the equation-error loss: noise-free, the truth still minimises both, and the
+    combined Levenberg–Marquardt refinement recovers it from 25% off."""
+    from auvjax.sysid import equation_error_residuals
+
+    log = synthetic_log(truth, runs=3)
+    cfg = SysIdConfig(**FAST, steps=20, learning_rate=0.03, window_s=20.0, window_stride_s=10.0,
+                      refine_steps=30, eq_weight=1.0)
+    param = make_parametrisation(cfg, truth)
+    eq = equation_error_residuals(log.select([1, 2]), param)
+    assert float(jnp.mean(eq(param.init(truth)) ** 2)) < 1e-12
+    train, val = make_windows(log.select([1, 2]), 20.0, 10.0), make_windows(log.select([3]), 20.0, 10.0)
+    th, hist = fit_simulation_error(train, val, param, param.init(perturbed(truth, 1.25)), cfg,
+                                    log.concat("nu").std(0), eq)
+    assert hist.refined["accepted"]
+    rel = np.abs(identifiable(param.vehicle(th)) / identifiable(truth) - 1)
+    assert rel.max() < 0.01, rel
+
+
 def test_noise_degrades_gracefully(truth):
     """With 5% sensor noise the equation-error fit stays within 25% (reported in the README)."""
     log = synthetic_log(truth, runs=2, noise=0.05, seed=3)
@@ -199,4 +218,6 @@ def test_identify_cli_writes_its_outputs(truth, tmp_path):
 def test_config_validation():
     with pytest.raises(Exception, match="damping"):
         SysIdConfig(damping="magic").validate()
+    with pytest.raises(Exception, match="eq_weight"):
+        SysIdConfig(eq_weight=-1.0).validate()
     assert dataclasses.asdict(SysIdConfig())["window_s"] == 20.0

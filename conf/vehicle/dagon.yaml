@@ -1,4 +1,6 @@
-# Dagon, identified from the real logs by `python -m auvjax.identify` (defaults).
+# Dagon, identified from the real logs by `python -m auvjax.identify` (the session-3 defaults:
+# symmetric thrusters, now sysid.thrust_asymmetry=false; the current code's fit of that model
+# differs in the last bits and so stops elsewhere, see README).
 # Planar (surge, sway, yaw) terms are fitted; heave/roll/pitch come from dagon_provisional.
 # The nominal context (class 0) of every generated dataset.
 name: dagon
@@ -347,4 +349,4 @@ thrusters:
   k_lin: 0.006410525422997964
   command_limit: 13.0
 source: 'auvjax.identify (defaults) on ../shared/data/dagon/dagon_runs.csv: fit runs 1-4, early stopping on run 5, evaluated
-  on run 6 (experiments/results/sysid/)'
+  on run 6 (experiments/results/sysid_dagon_symmetric/)'
