@@ -44,6 +44,7 @@ from tqdm.auto import tqdm
 
 from auvjax.dynamics import (
     command_features,
+    is_asymmetric,
     planar_accel,
     planar_feature_weights,
     planar_kinematics,
@@ -167,7 +168,7 @@ def _fixed_step_batch(W, W_tau, amplitude, omega, phase0, y0, *, samples_per_seg
     a, b, c = tableau(method)
     h = dt / substeps
     n_cmd, n_phi = amplitude.shape[0], W_tau.shape[1]
-    asymmetric = n_phi == 4 * n_cmd
+    asymmetric = is_asymmetric(W, n_cmd)
     W_cmd, W_nu = W[:, :n_phi], W[:, n_phi:]
     stage_offsets = [j * h + ci * h for j in range(substeps) for ci in c]
     # stage times within a sample, then its end

@@ -309,6 +309,12 @@ def _accel_targets(log: Log) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.concatenate(nus), np.concatenate(cmds), np.concatenate(accs)
 
 
+def _feature_targets(log: Log, asymmetric: bool) -> tuple[jax.Array, np.ndarray]:
+    """φ(ν, n) at every sample (T, f) and the acceleration targets (T, 3) of :func:`_accel_targets`."""
+    nu, cmd, acc = _accel_targets(log)
+    return jax.vmap(lambda x, n: planar_features(x, n, asymmetric))(jnp.asarray(nu), jnp.asarray(cmd)), acc
+
+
 def shift_commands(log: Log, lead: int) -> Log:
     """The log with each run's commands advanced by ``lead`` samples (run ends trimmed).
 
@@ -421,9 +427,8 @@ def _levenberg_marquardt(residuals, th0, args, steps: int):
 
 def equation_error_residuals(log: Log, param: Parametrisation) -> Callable:
     """θ -> the model's ν̇ minus the logged accelerations, over their std: (3 T,)."""
-    nu, cmd, acc = (jnp.asarray(x) for x in _accel_targets(log))
-    scale = jnp.asarray(np.std(np.asarray(acc), axis=0))
-    Phi = jax.vmap(lambda x, n: planar_features(x, n, param.asymmetric))(nu, cmd)
+    Phi, acc = _feature_targets(log, param.asymmetric)
+    scale, acc = jnp.asarray(np.std(acc, axis=0)), jnp.asarray(acc)
     return lambda th: ((Phi @ planar_feature_weights(param.vehicle(th)).T - acc) / scale).reshape(-1)
 
 
@@ -439,11 +444,10 @@ def fit_equation_error(log: Log, param: Parametrisation, th0, steps: int = 100):
     return th, float(jnp.mean(residuals(th) ** 2))
 
 
-def fit_linear_regression(log: Log) -> np.ndarray:
-    """Unconstrained OLS of ν̇ on φ(ν, n): returns W (3, f)."""
-    nu, cmd, acc = _accel_targets(log)
-    Phi = np.asarray(jax.vmap(planar_features)(jnp.asarray(nu), jnp.asarray(cmd)))
-    W, *_ = np.linalg.lstsq(Phi, acc, rcond=None)
+def fit_linear_regression(log: Log, asymmetric: bool = False) -> np.ndarray:
+    """Unconstrained OLS of ν̇ on φ(ν, n) (asymmetric command features if asked): returns W (3, f)."""
+    Phi, acc = _feature_targets(log, asymmetric)
+    W, *_ = np.linalg.lstsq(np.asarray(Phi), acc, rcond=None)
     return W.T
 
 
@@ -537,9 +541,7 @@ def fit_simulation_error(train: Windows, val: Windows, param: Parametrisation, t
 
 def nrmse_accel(W_feat, log: Log) -> dict[str, float]:
     """One-step acceleration NRMSE per DOF: RMSE(ν̇_model - ν̇_logged) / std(ν̇_logged)."""
-    nu, cmd, acc = _accel_targets(log)
-    asymmetric = is_asymmetric(W_feat, cmd.shape[1])
-    phi = jax.vmap(lambda x, n: planar_features(x, n, asymmetric))(jnp.asarray(nu), jnp.asarray(cmd))
+    phi, acc = _feature_targets(log, is_asymmetric(W_feat, len(log.command_columns)))
     pred = np.asarray(phi @ jnp.asarray(W_feat).T)
     return {d: float(np.sqrt(np.mean((pred[:, i] - acc[:, i]) ** 2)) / np.std(acc[:, i]))
             for i, d in enumerate(DOF)}

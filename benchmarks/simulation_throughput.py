@@ -43,17 +43,18 @@ def numpy_model(params, exc):
     Minv = np.linalg.inv(M)
     D, D_lin = np.asarray(params.D), np.asarray(params.D_lin)
     A = np.asarray(params.thrusters.allocation)
-    t = params.thrusters
-    kq, kl, g = (np.asarray(x) for x in (t.k_quad, t.k_lin, t.gain))
-    if t.asymmetric:
-        kqr, klr = np.asarray(t.k_quad_reverse), np.asarray(t.k_lin_reverse)
+    thr = params.thrusters
+    kq, kl, g = (np.asarray(x) for x in (thr.k_quad, thr.k_lin, thr.gain))
+    asymmetric = thr.asymmetric
+    if asymmetric:
+        kqr, klr = np.asarray(thr.k_quad_reverse), np.asarray(thr.k_lin_reverse)
     amp, period, phase0 = (np.asarray(x) for x in (exc.amplitude, exc.period, exc.phase0))
     seg_len = exc.segment_s
 
     def f(t, y):
         seg = np.minimum(int(t // seg_len), period.shape[1] - 1)
         n = amp * np.sin(phase0[:, seg] + 2 * np.pi * (t - seg * seg_len) / period[:, seg])
-        if t.asymmetric:  # (no np.where for symmetric thrusters: the peer stays as fast as it was)
+        if asymmetric:  # (no np.where for symmetric thrusters: the peer stays as fast as it was)
             fwd = n >= 0
             thrust = g * (np.where(fwd, kq, kqr) * n * np.abs(n) + np.where(fwd, kl, klr) * n)
         else:

@@ -26,7 +26,7 @@ import optax
 from jax.flatten_util import ravel_pytree
 
 import auvjax  # noqa: F401
-from auvjax.dynamics import planar_feature_weights
+from auvjax.dynamics import is_asymmetric, planar_feature_weights
 from auvjax.identify import resolve_path
 from auvjax.logs import load_log
 from auvjax.simulate import tableau
@@ -53,7 +53,7 @@ def numpy_windows_sim(W, nu0, cmd, dt):
         for i in range(len(b)):
             yi = y + dt * sum(aij * kj for aij, kj in zip(a[i - 1], ks)) if i else y
             n = cmd[:, k] + c[i] * (cmd[:, k + 1] - cmd[:, k])
-            ks.append(numpy_features(yi, n, W.shape[1] == 4 * cmd.shape[2] + 18) @ W.T)
+            ks.append(numpy_features(yi, n, is_asymmetric(W, cmd.shape[2])) @ W.T)
         y = y + dt * sum(bi * ki for bi, ki in zip(b, ks))
         out.append(y)
     return np.stack(out, 1)

@@ -7,7 +7,7 @@ a run the fit never saw. This script asks the easier question: with *every* run 
 the scored run included, how low can the error of ν̇ = W φ(ν, n) go? W is left free (no
 mass, damping or thruster structure; the asymmetric features [n|n|, n, n², |n|] of
 ``auvjax.dynamics.planar_features``), started from least squares on the logged
-accelerations, and fitted by Adam through the same vmapped diffrax solve as
+accelerations (``auvjax.sysid.fit_linear_regression``), and fitted by Adam through the same vmapped diffrax solve as
 ``auvjax.sysid`` on 20-s windows, with the same command lead. A run whose in-sample error
 stays above the target cannot reach it out of sample with any model of this form: what is
 left is in the logs (forces the log does not record), not in the fit.
@@ -28,20 +28,12 @@ import numpy as np
 import optax
 from tqdm.auto import tqdm
 
-from auvjax.dynamics import planar_features
 from auvjax.logs import load_log
-from auvjax.sysid import DOF, _accel_targets, free_simulation, make_windows, shift_commands, simulate_windows
+from auvjax.sysid import DOF, fit_linear_regression, free_simulation, make_windows, shift_commands, simulate_windows
 from auvjax.vehicle import CONF_DIR
 
 ROOT = CONF_DIR.parent
 TARGET = 0.25
-
-
-def least_squares_W(log) -> np.ndarray:
-    nu, cmd, acc = _accel_targets(log)
-    Phi = np.asarray(jax.vmap(lambda x, n: planar_features(x, n, True))(jnp.asarray(nu), jnp.asarray(cmd)))
-    W, *_ = np.linalg.lstsq(Phi, acc, rcond=None)
-    return W.T
 
 
 def fit_free_W(log, W0: np.ndarray, steps: int, lr: float) -> tuple[np.ndarray, list[float]]:
@@ -83,7 +75,7 @@ def main() -> None:
     jax.config.update("jax_enable_x64", True)
     log = shift_commands(load_log(Path(args.data)), args.command_lead)
     t0 = time.perf_counter()
-    W0 = least_squares_W(log)
+    W0 = fit_linear_regression(log, asymmetric=True)
     W, history = fit_free_W(log, W0, args.steps, args.lr)
     runs = {}
     for k in log.run_ids:
