@@ -170,6 +170,9 @@ def _fixed_step_batch(W, W_tau, amplitude, omega, phase0, y0, *, samples_per_seg
     n_cmd, n_phi = amplitude.shape[0], W_tau.shape[1]
     asymmetric = is_asymmetric(W, n_cmd)
     W_cmd, W_nu = W[:, :n_phi], W[:, n_phi:]
+    if asymmetric:  # forward / reverse columns of [n|n|, n]: for n ≥ 0, n² = n|n| and |n| = n
+        q, l, e2, e1 = (W_cmd[:, k * n_cmd:(k + 1) * n_cmd] for k in range(4))
+        W_fwd, W_rev = jnp.concatenate([q + e2, l + e1], 1), jnp.concatenate([q - e2, l - e1], 1)
     stage_offsets = [j * h + ci * h for j in range(substeps) for ci in c]
     # stage times within a sample, then its end
     offsets = jnp.asarray(stage_offsets + [dt], dtype=W.dtype)[:, None, None]
@@ -182,7 +185,12 @@ def _fixed_step_batch(W, W_tau, amplitude, omega, phase0, y0, *, samples_per_seg
             y, s, co = carry
             cmds = amplitude * (s * rc + co * rs)  # (K, n, C) commands at every stage time
             phi_cmd = command_features(cmds.swapaxes(0, 1), asymmetric)  # (c, K, C)
-            accel_cmd = sum(W_cmd[None, :, f] * phi_cmd[f, :, None] for f in range(n_phi))  # (K, 3, C)
+            if asymmetric:
+                fwd = cmds.swapaxes(0, 1) >= 0  # (n, K, C)
+                accel_cmd = sum(jnp.where(fwd[f % n_cmd][:, None], W_fwd[None, :, f], W_rev[None, :, f])
+                                * phi_cmd[f, :, None] for f in range(2 * n_cmd))
+            else:
+                accel_cmd = sum(W_cmd[None, :, f] * phi_cmd[f, :, None] for f in range(n_phi))  # (K, 3, C)
             # the barrier on each stage below keeps XLA from fusing a whole step into every
             # consumer; this one does not survive fusion: XLA recomputes the commands' part
             # inside each stage, which measured faster than carrying it as loop state

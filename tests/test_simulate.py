@@ -78,6 +78,19 @@ def test_asymmetric_thrusters_simulate_like_the_model(planar):
     ref = S.simulate(params, exc, 600.0, 1.0, solver="dopri8", adaptive=True, rtol=1e-12, atol=1e-12)
     sim = S.simulate(params, exc, 600.0, 1.0)
     assert rel_err(sim, ref) < 2e-5
+    # the loop's forward / reverse weight columns give the model's own ν̇ and τ at the samples
+    import jax
+
+    from auvjax.dynamics import planar_accel
+    from auvjax.thrusters import thruster_tau
+
+    def model(q, nu, cmd):
+        Minv = jnp.linalg.inv(q.M)
+        return jax.vmap(lambda n, c: planar_accel(Minv, q, n, c))(nu, cmd), thruster_tau(q.thrusters, cmd)
+
+    nu_dot, tau = jax.vmap(model)(params, jnp.asarray(sim.nu), jnp.asarray(sim.cmd))
+    np.testing.assert_allclose(sim.nu_dot, nu_dot, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(sim.tau, tau, rtol=1e-12, atol=1e-12)
     sym = S.simulate(stack_contexts(planar, context_table(4, 3, seed=0)), exc, 600.0, 1.0)
     assert rel_err(sim, sym) > 1e-2  # the reverse curve matters
 
