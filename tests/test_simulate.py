@@ -45,11 +45,6 @@ def test_rk4_convergence_and_agreement_with_tsit5(setup):
 def test_pose_and_loop_outputs_match_the_model(setup):
     """The hot loop's heading trick keeps the pose as accurate as the velocities, and the
     ν̇, τ it emits are the model's own functions at the sampled states and commands."""
-    import jax
-
-    from auvjax.dynamics import planar_accel
-    from auvjax.thrusters import thruster_tau
-
     params, exc, ref = setup
     sim = S.simulate(params, exc, 1500.0, 1.0)
     def rel(k):
@@ -58,6 +53,16 @@ def test_pose_and_loop_outputs_match_the_model(setup):
     # relative RMS errors of (x, y) and ψ, like the velocities' (< 2e-5 above); measured
     # 7.19e-5 and 1.01e-5, against 7.06e-5 and 1.01e-5 with sines at every stage
     assert rel(slice(0, 2)) < 1e-4 and rel(2) < 2e-5, (rel(slice(0, 2)), rel(2))
+
+    assert_outputs_match_the_model(params, sim)
+
+
+def assert_outputs_match_the_model(params, sim):
+    """The ν̇ and τ rows the loop emits equal the model's own functions at the sampled ν and n."""
+    import jax
+
+    from auvjax.dynamics import planar_accel
+    from auvjax.thrusters import thruster_tau
 
     def model(p, nu, cmd):
         Minv = jnp.linalg.inv(p.M)
@@ -69,8 +74,8 @@ def test_pose_and_loop_outputs_match_the_model(setup):
 
 
 def test_asymmetric_thrusters_simulate_like_the_model(planar):
-    """The hot loop's 4n command features (asymmetric thrusters) agree with a tight diffrax
-    solve of the model's own functions, as the symmetric ones do."""
+    """The hot loop's asymmetric thrusters (forward / reverse weight columns chosen by the
+    command's sign) agree with a tight diffrax solve of the model's own functions."""
     t = planar.thrusters
     p = planar.replace(thrusters=t.replace(k_quad_reverse=0.6 * t.k_quad, k_lin_reverse=0.5 * t.k_lin + 0.02))
     params = stack_contexts(p, context_table(4, 3, seed=0))
@@ -78,19 +83,7 @@ def test_asymmetric_thrusters_simulate_like_the_model(planar):
     ref = S.simulate(params, exc, 600.0, 1.0, solver="dopri8", adaptive=True, rtol=1e-12, atol=1e-12)
     sim = S.simulate(params, exc, 600.0, 1.0)
     assert rel_err(sim, ref) < 2e-5
-    # the loop's forward / reverse weight columns give the model's own ν̇ and τ at the samples
-    import jax
-
-    from auvjax.dynamics import planar_accel
-    from auvjax.thrusters import thruster_tau
-
-    def model(q, nu, cmd):
-        Minv = jnp.linalg.inv(q.M)
-        return jax.vmap(lambda n, c: planar_accel(Minv, q, n, c))(nu, cmd), thruster_tau(q.thrusters, cmd)
-
-    nu_dot, tau = jax.vmap(model)(params, jnp.asarray(sim.nu), jnp.asarray(sim.cmd))
-    np.testing.assert_allclose(sim.nu_dot, nu_dot, rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(sim.tau, tau, rtol=1e-12, atol=1e-12)
+    assert_outputs_match_the_model(params, sim)  # the forward / reverse weight columns
     sym = S.simulate(stack_contexts(planar, context_table(4, 3, seed=0)), exc, 600.0, 1.0)
     assert rel_err(sim, sym) > 1e-2  # the reverse curve matters
 
