@@ -62,7 +62,8 @@ def load_rows(sweep: Path) -> list[dict[str, Any]]:
                          "stride": _train_stride(path, res), "noisy": noisy, "model": model, **{k: r.get(k) for k in
                          ("train_acc", "val_acc", "test_acc", "epochs", "train_time_s",
                           "predict_time_per_window_s", "num_params")},
-                         "level": "sample" if r.get("per_sample", model in ("mlp", "svm", "rf")) else "window"})
+                         "level": "sample" if r.get("per_sample", model in ("mlp", "svm", "rf")) else "window",
+                         "eval_windows_per_class": (r.get("eval_windows") or {}).get("per_class")})
     return rows
 
 
@@ -192,10 +193,17 @@ def comparison_table(rows: list[dict[str, Any]], out: Path) -> Path:
               + ["fit time (s)", "predict (ms/window)", "parameters", "timed on"])
     overlapping = sorted(f"{m} D{k}{' noise' if n else ''} (l = {r['series_length']}, stride {r['stride']})"
                          for (m, k, n), r in best.items() if r["stride"] != r["series_length"])
+    capped = sorted(f"{m} D{k}{' noise' if n else ''} ({r['eval_windows_per_class']} a class)"
+                    for (m, k, n), r in best.items() if r.get("eval_windows_per_class"))
+    note = []
+    if overlapping:
+        note.append(f"Trained on overlapping windows (stride < series length): {', '.join(overlapping)}.")
+    if capped:
+        note.append("Selected and scored on evenly spaced windows of each class only "
+                    f"(eval_windows_per_class): {', '.join(capped)}.")
     _write(out, "comparison", header, table,
            "Per-sample and window-level methods: test accuracy (best validation series length)",
-           note="Trained on overlapping windows (stride < series length): " + ", ".join(overlapping) + "."
-           if overlapping else "")
+           note="\n\n".join(note))
     return out / "comparison.md"
 
 

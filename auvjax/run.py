@@ -14,6 +14,11 @@ writes to the Hydra output directory:
 With ``noise=both`` the clean and the noisy conditions run one after the other in the
 subfolders ``clean/`` and ``noise/``.
 
+A model's ``eval_windows_per_class: N`` (for example ``model.svm.eval_windows_per_class=5``)
+selects its hyperparameters and scores every split on N evenly spaced windows of each
+class (``auvjax.windows.spread_windows``), for predictors too slow to score them all
+(the 100-class SVM); ``results.json`` records it under ``eval_windows``.
+
 Rerunning a job into the same folder (``hydra.run.dir=``, or a sweep with the same
 ``hydra.sweep.dir=``) skips it when its ``results.json`` says it completed with the
 same config, and says so; a job killed partway reuses the gates it had finished and
@@ -50,7 +55,7 @@ from auvjax.gate import MODELS, NEURAL, fit, load
 from auvjax.gate.train import TrainConfig
 from auvjax.generate import cached_dataset, dataset_path, resolved_yaml
 from auvjax.vehicle import load_vehicle
-from auvjax.windows import make_splits, resolve_strides
+from auvjax.windows import make_splits, resolve_strides, spread_windows
 
 NOISE_CONDITIONS = ("clean", "noise")
 
@@ -94,12 +99,18 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
             continue
         opts = OmegaConf.to_container(cfg.model[name], resolve=True) or {}
         opts.pop("name", None)
+        per_class = opts.pop("eval_windows_per_class", None)
         if name in NEURAL:
             opts = {**dataclasses.asdict(train_cfg), **opts}
         if name == "residual":
             opts["features"] = list(data.features)
         log.info("training %s", name)
         tr, va, te = splits["train"], splits["val"], splits["test"]
+        tr_eval = tr
+        if per_class is not None:  # selection and scores on a spread subset (slow predictors)
+            tr_eval, va, te = (spread_windows(x, int(per_class)) for x in (tr, va, te))
+            log.info("%s: scored on %d windows per class (train %d, val %d, test %d)", name, per_class,
+                     len(tr_eval.y), len(va.y), len(te.y))
         gate = fit(tr.X, tr.y, va.X, va.y, model=name,
                    workdir=workdir / "checkpoints" / name if name in NEURAL else None, **opts)
         gates[name] = gate
@@ -108,7 +119,7 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
         gate.predict(te.X)
         predict_s = (time.perf_counter() - t0) / len(te.y)
         row = {
-            "train_acc": gate.evaluate(tr.X, tr.y)["accuracy"],
+            "train_acc": gate.evaluate(tr_eval.X, tr_eval.y)["accuracy"],
             "val_acc": gate.evaluate(va.X, va.y)["accuracy"],
             "test_acc": test["accuracy"],
             "epochs": len(gate.history.epoch) if gate.history else None,
@@ -121,6 +132,9 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
         }
         if gate.info.get("best") is not None:
             row["selected"] = gate.info["best"]
+        if per_class is not None:
+            row["eval_windows"] = {"per_class": int(per_class), "train": len(tr_eval.y), "val": len(va.y),
+                                   "test": len(te.y)}
         if "train_samples_used" in gate.info:
             row["train_samples_used"] = gate.info["train_samples_used"]
         results["models"][name] = row

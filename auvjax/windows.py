@@ -14,6 +14,9 @@ Protocol (the paper's, made explicit):
 * **Noise**: optional Gaussian sensor noise, per-feature standard deviation in
   physical units, applied to all splits with its own seed.
 * **Scaling**: standardisation fitted on the training windows only (:class:`Scaler`).
+* **Evaluation cap** (:func:`spread_windows`): for a model too slow to score every window
+  (the 100-class SVM), evenly spaced windows of each class, so the subset still spans the
+  whole block in time.
 """
 
 from __future__ import annotations
@@ -67,6 +70,19 @@ def add_noise(x: np.ndarray, std: float | Sequence[float], seed: int) -> np.ndar
     if not np.any(std > 0):
         return x
     return x + np.random.default_rng(seed).normal(size=x.shape) * std
+
+
+def spread_windows(split: Split, per_class: int) -> Split:
+    """At most ``per_class`` windows of each class, evenly spaced in that class's order
+    (deterministic: no seed; in time order, as :func:`make_splits` emits them)."""
+    if per_class < 1:
+        raise ConfigError(f"eval_windows_per_class must be >= 1, got {per_class}")
+    keep = []
+    for c in np.unique(split.y):
+        idx = np.flatnonzero(split.y == c)
+        keep.append(idx[np.unique(np.linspace(0, len(idx) - 1, min(per_class, len(idx))).round().astype(int))])
+    keep = np.sort(np.concatenate(keep))
+    return Split(split.X[keep], split.y[keep])
 
 
 def _windows(series: np.ndarray, length: int, stride: int) -> np.ndarray:

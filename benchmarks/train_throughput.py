@@ -5,8 +5,8 @@
 Windows per second of a full training step (forward, backward, Adam update) for the
 paper's LSTM and Light LSTM at batch 256 and series length 100 (9 features, 10 classes),
 on the CPU, both frameworks in this one process. The PyTorch models use ``nn.LSTM`` and
-``nn.Linear`` with the same layer sizes and dropout. ``--devices N`` also times auvjax's
-data-parallel step over N forced host devices (``--xla_force_host_platform_device_count``),
+``nn.Linear`` with the same layer sizes and dropout. ``--devices N [M ...]`` also times auvjax's
+data-parallel step over N (and M ...) forced host devices (``--xla_force_host_platform_device_count``),
 which split the same cores that PyTorch's intra-op threads use.
 """
 
@@ -110,12 +110,13 @@ def main() -> None:
     ap.add_argument("--length", type=int, default=100)
     ap.add_argument("--steps", type=int, default=10, help="training steps per timed run")
     ap.add_argument("--repeats", type=int, default=3, help="timed runs of each, interleaved; the median counts")
-    ap.add_argument("--devices", type=int, default=1,
-                    help="also time data-parallel training over this many (forced host) devices")
+    ap.add_argument("--devices", type=int, nargs="+", default=[1],
+                    help="also time data-parallel training over this many (forced host) devices (one or more counts)")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
-    if jax.local_device_count() < args.devices:
-        ap.error(f"--devices {args.devices}: jax sees {jax.local_device_count()} device(s) (XLA_FLAGS set elsewhere?)")
+    counts = sorted({1, *args.devices})
+    if jax.local_device_count() < counts[-1]:
+        ap.error(f"--devices {counts[-1]}: jax sees {jax.local_device_count()} device(s) (XLA_FLAGS set elsewhere?)")
     import torch
 
     rng = np.random.default_rng(0)
@@ -124,7 +125,7 @@ def main() -> None:
     cases = []
     for name in ("light_lstm", "lstm"):
         runners = {"torch": torch_runner(name, X, y)}
-        for ndev in sorted({1, args.devices}):
+        for ndev in counts:
             runners[ndev] = jax_runner(name, jnp.asarray(X), jnp.asarray(y), ndev)
         # interleaved repeats, median of each: the machine is shared and its speed drifts
         rates = {k: [] for k in runners}
@@ -132,7 +133,7 @@ def main() -> None:
             for k, (run, _) in runners.items():
                 rates[k].append(run(args.steps))
         t = float(np.median(rates["torch"]))
-        for ndev in sorted({1, args.devices}):
+        for ndev in counts:
             j = float(np.median(rates[ndev]))
             cases.append({"model": name, "batch": args.batch, "length": args.length, "auvjax_devices": ndev,
                           "auvjax_windows_per_s": j, "torch_windows_per_s": t, "ratio": j / t,

@@ -79,12 +79,21 @@ if [ "$mode" = quick ]; then
   #    ... and the per-sample and pooled forest and MLP (session 7, ~1 h): forests on 2% bootstrap samples
   #    (48,000 of the 2.4 M training samples a tree), the MLPs for at most 10 epochs at batch 1024. The
   #    100-class SVM was stopped after 13 min in its grid search (it predicts 6.4 M samples through 4,950
-  #    pairwise classifiers for selection and evaluation), so the SVMs were left out.
+  #    pairwise classifiers for selection and evaluation), so the SVMs run below on fewer windows.
   python -m auvjax.run experiment=hundred_classes noise=both \
     'model=[rf,rf_window,mlp,mlp_window]' train.max_epochs=10 train.batch_size=1024 train.learning_rate=2e-3 \
     'model.rf.grid.n_estimators=[100]' '++model.rf.grid.max_samples=[0.02]' \
     'model.rf_window.grid.n_estimators=[100]' '++model.rf_window.grid.max_samples=[0.02]' \
     hydra.run.dir="$out/hundred_classes_sample_baselines"
+  #    ... and the SVMs (session 9), selected and scored on 5 evenly spaced windows of each class
+  #    (500 per split: every 100-class prediction runs through 4,950 pairwise classifiers).
+  for cond in clean noise; do
+    if [ $cond = clean ]; then ns=0.0; else ns='[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]'; fi
+    python -m auvjax.run experiment=hundred_classes 'model=[svm,svm_window]' "data.noise_std=$ns" \
+      'model.svm.grid={C:[10.0,100.0],gamma:[scale,0.1]}' 'model.svm_window.grid={C:[10.0,100.0],gamma:[scale,0.1]}' \
+      model.svm.eval_windows_per_class=5 model.svm_window.eval_windows_per_class=5 \
+      hydra.run.dir="$out/hundred_classes_svm/$cond"
+  done
   #    The big LSTM on D100: 3 epochs only, to time what the full run needs (kept out of $out)
   python -m auvjax.run experiment=hundred_classes model=lstm train.max_epochs=3 \
     hydra.run.dir=experiments/timing/hundred_classes_lstm_3epochs

@@ -12,6 +12,10 @@ accelerations (``auvjax.sysid.fit_linear_regression``), and fitted by Adam throu
 stays above the target cannot reach it out of sample with any model of this form: what is
 left is in the logs (forces the log does not record), not in the fit.
 
+``--command-lag-s TAU`` asks whether the thrusters' own dynamics are what is missing: the
+features then see each command through a first-order lag (time constant TAU, a motor
+reaching its set speed), filtered causally along each run from its first sample.
+
 Writes ``ceiling.json`` (default ``experiments/results/sysid_ceiling/``).
 """
 
@@ -28,12 +32,28 @@ import numpy as np
 import optax
 from tqdm.auto import tqdm
 
-from auvjax.logs import load_log
+from auvjax.logs import Log, Run, load_log
 from auvjax.sysid import DOF, fit_linear_regression, free_simulation, make_windows, shift_commands, simulate_windows
 from auvjax.vehicle import CONF_DIR
 
 ROOT = CONF_DIR.parent
 TARGET = 0.25
+
+
+def lag_commands(log: Log, tau_s: float) -> Log:
+    """Each run's commands through a first-order lag of time constant ``tau_s`` (exact for
+    a command held over each sample interval), started at the run's first command; 0 returns the log."""
+    if tau_s <= 0:
+        return log
+    a = 1.0 - np.exp(-log.sample_period_s / tau_s)
+    runs = []
+    for r in log.runs:
+        y = np.empty_like(r.cmd)
+        y[0] = r.cmd[0]
+        for k in range(1, len(y)):
+            y[k] = y[k - 1] + a * (r.cmd[k] - y[k - 1])
+        runs.append(Run(r.run_id, r.t, r.nu, y, r.nu_dot))
+    return Log(tuple(runs), log.source, log.sample_period_s, log.command_columns)
 
 
 def fit_free_W(log, W0: np.ndarray, steps: int, lr: float) -> tuple[np.ndarray, list[float]]:
@@ -70,10 +90,11 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=1500)
     ap.add_argument("--lr", type=float, default=3e-3)
     ap.add_argument("--command-lead", type=int, default=2, help="samples (the identification's choice)")
+    ap.add_argument("--command-lag-s", type=float, default=0.0, help="first-order lag of the commands, s")
     args = ap.parse_args()
 
     jax.config.update("jax_enable_x64", True)
-    log = shift_commands(load_log(Path(args.data)), args.command_lead)
+    log = lag_commands(shift_commands(load_log(Path(args.data)), args.command_lead), args.command_lag_s)
     t0 = time.perf_counter()
     W0 = fit_linear_regression(log, asymmetric=True)
     W, history = fit_free_W(log, W0, args.steps, args.lr)
@@ -87,6 +108,7 @@ def main() -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "ceiling.json").write_text(json.dumps({
         "data": str(args.data), "target": TARGET, "command_lead_samples": args.command_lead,
+        "command_lag_s": args.command_lag_s,
         "features": "planar_features(asymmetric=True), W free (3 x 30)", "fit_runs": log.run_ids,
         "steps": args.steps, "lr": args.lr, "final_train_loss": history[-1],
         "seconds": time.perf_counter() - t0, "runs": runs, "all_dof_within_target": below,

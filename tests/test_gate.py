@@ -13,7 +13,7 @@ from auvjax.errors import ConfigError, GateError
 from auvjax.gate import fit, load
 from auvjax.gate.models import build_model, count_params
 from auvjax.generate import build_dataset
-from auvjax.windows import add_noise, make_splits
+from auvjax.windows import add_noise, make_splits, spread_windows
 
 from .conftest import ROOT
 
@@ -72,6 +72,18 @@ def test_splits_are_consecutive_per_class_and_never_straddle(small_ds):
     np.testing.assert_array_equal(mixed["val"].y, s["val"].y)
     with pytest.raises(ConfigError, match="longer than the shortest split"):
         make_splits(small_ds, 3, series_length=400)
+
+
+def test_spread_windows_keeps_evenly_spaced_windows_of_every_class(small_ds):
+    test = make_splits(small_ds, 3, series_length=50)["test"]  # 6 windows a class, in time order
+    sub = spread_windows(test, 3)
+    np.testing.assert_array_equal(sub.y, np.repeat([0, 1, 2], 3))
+    # windows 0, 2 (2.5 rounds to even), 5 of each class: the first, the middle and the last
+    for c in range(3):
+        np.testing.assert_array_equal(sub.X[3 * c:3 * c + 3], test.X[6 * c + np.array([0, 2, 5])])
+    assert spread_windows(test, 100).X.shape == test.X.shape  # a cap above the count keeps all
+    with pytest.raises(ConfigError, match="eval_windows_per_class"):
+        spread_windows(test, 0)
 
 
 def test_noise_is_per_feature_in_physical_units_and_seeded(small_ds):

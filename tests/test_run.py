@@ -40,9 +40,13 @@ def test_smoke_runs_the_whole_pipeline(tmp_path, cache):
     assert "| lstm |" in (out / "results.md").read_text()
     assert (out / "history_light_lstm.json").exists()
     # the second run reuses the cached dataset (same generating config)
-    again = run(["auvjax.run", "experiment=smoke", "model=rf", f"hydra.run.dir={tmp_path / 'again'}",
-                 f"data.cache_dir={cache}"])
+    # (and a model can be selected and scored on a few spread windows a class)
+    again = run(["auvjax.run", "experiment=smoke", "model=rf", "++model.rf.eval_windows_per_class=2",
+                 f"hydra.run.dir={tmp_path / 'again'}", f"data.cache_dir={cache}"])
     assert again.returncode == 0 and "reusing cached dataset" in again.stderr + again.stdout
+    rf = json.loads((tmp_path / "again" / "results.json").read_text())["models"]["rf"]
+    assert rf["eval_windows"] == {"per_class": 2, "train": 6, "val": 6, "test": 6}
+    assert sum(map(sum, rf["test_confusion_matrix"])) == 6 * 20  # per-sample: 6 windows of 20
 
 
 def test_multirun_sweep_and_collect(tmp_path, cache):
@@ -80,12 +84,20 @@ def test_collect_reports_the_training_stride(tmp_path):
     job(tmp_path / "paper", None, "null", 0.9)  # stride = series length
     job(tmp_path / "overlap", None, 10, 0.95)  # an older results.json: the stride from .hydra
     job(tmp_path / "new", 25, "null", 0.8)  # results.json says it
+    capped = {"experiment": "hundred_classes", "num_classes": 100, "series_length": 100, "noise_std": 0.0,
+              "models": {"svm": {"train_acc": 0.5, "val_acc": 0.4, "test_acc": 0.4, "per_sample": True,
+                                 "eval_windows": {"per_class": 5, "train": 500, "val": 500, "test": 500}}}}
+    (tmp_path / "capped").mkdir()
+    (tmp_path / "capped" / "results.json").write_text(json.dumps(capped))
     collect(tmp_path, tmp_path / "out")
     with (tmp_path / "out" / "all_runs.csv").open() as fh:
         strides = {r["job"].split("/")[0]: int(r["stride"]) for r in csv.DictReader(fh)}
-    assert strides == {"paper": 100, "overlap": 10, "new": 25}
+    assert strides == {"paper": 100, "overlap": 10, "new": 25, "capped": 100}
     assert "100 s10" in (tmp_path / "out" / "table3.md").read_text()
-    assert "light_lstm D10 (l = 100, stride 10)" in (tmp_path / "out" / "comparison.md").read_text()
+    comparison = (tmp_path / "out" / "comparison.md").read_text()
+    assert "light_lstm D10 (l = 100, stride 10)" in comparison
+    assert "scored on evenly spaced windows of each class only (eval_windows_per_class): svm D100 (5 a class)" \
+        in comparison
 
 
 @pytest.mark.parametrize("override,message", [

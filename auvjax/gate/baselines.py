@@ -3,7 +3,9 @@
 * SVM: ``SVC(kernel="rbf", decision_function_shape="ovo")`` over a grid of C and γ.
   Its O(N²) cost needs a cap: it is fitted on a stratified subsample of at most
   ``svm_max_samples`` training samples (default 5,000); the subsample size is
-  recorded in the gate's ``info``.
+  recorded in the gate's ``info``. Prediction costs O(N_sv · K) a sample (K(K-1)/2
+  pairwise classifiers); for many classes, ``auvjax.run`` can select and score on a
+  subset of windows (``eval_windows_per_class``).
 * Random forest: ``RandomForestClassifier`` over a grid of ``n_estimators`` and
   ``max_depth``.
 
@@ -21,6 +23,7 @@ labels, and the SVM's probabilities come from sigmoid (Platt) calibration,
 from __future__ import annotations
 
 import itertools
+import logging
 import time
 from typing import Any
 
@@ -30,6 +33,8 @@ from sklearn.ensemble import RandomForestClassifier
 from sklearn.svm import SVC
 
 from auvjax.errors import GateError
+
+log = logging.getLogger("auvjax")
 
 GRIDS: dict[str, dict[str, list[Any]]] = {
     "svm": {"C": [1.0, 10.0, 100.0], "gamma": ["scale", 0.1, 1.0]},
@@ -87,8 +92,11 @@ def fit_baseline(kind: str, X: np.ndarray, y: np.ndarray, X_val: np.ndarray, y_v
                 est = CalibratedClassifierCV(SVC(kernel="rbf", random_state=seed, **hp), ensemble=False)
         else:
             est = RandomForestClassifier(random_state=seed, n_jobs=n_jobs, **hp)
+        t_point = time.perf_counter()
         est.fit(X, y)
         val_acc = score(est)
+        log.info("%s%s %s: val %.3f (%.0f s)", kind, "" if pool_length is None else " (pooled)", hp, val_acc,
+                 time.perf_counter() - t_point)
         info["scores"].append({"params": hp, "val_acc": val_acc})
         if val_acc > best_score:
             best, best_score, info["best"] = est, val_acc, hp

@@ -6,3 +6,4 @@ grid:
   C: [1.0, 10.0, 100.0]
   gamma: [scale, 0.1, 1.0]
 svm_max_samples: 5000
+eval_windows_per_class: null  # select and score on this many evenly spaced windows a class (null: all; see auvjax.run)

@@ -1,0 +1,6 @@
+- experiment=hundred_classes
+- model=[svm,svm_window]
+- model.svm.grid={C:[10.0,100.0],gamma:[scale,0.1]}
+- model.svm_window.grid={C:[10.0,100.0],gamma:[scale,0.1]}
+- model.svm.eval_windows_per_class=5
+- model.svm_window.eval_windows_per_class=5

@@ -1,0 +1,7 @@
+- experiment=hundred_classes
+- model=[svm,svm_window]
+- data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]
+- model.svm.grid={C:[10.0,100.0],gamma:[scale,0.1]}
+- model.svm_window.grid={C:[10.0,100.0],gamma:[scale,0.1]}
+- model.svm.eval_windows_per_class=5
+- model.svm_window.eval_windows_per_class=5
