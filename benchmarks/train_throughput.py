@@ -112,6 +112,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3, help="timed runs of each, interleaved; the median counts")
     ap.add_argument("--devices", type=int, nargs="+", default=[1],
                     help="also time data-parallel training over this many (forced host) devices (one or more counts)")
+    ap.add_argument("--models", nargs="+", choices=tuple(SIZES), default=["light_lstm", "lstm"])
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
     counts = sorted({1, *args.devices})
@@ -123,7 +124,7 @@ def main() -> None:
     X = rng.normal(size=(args.batch, args.length, 9)).astype(np.float32)
     y = rng.integers(0, 10, args.batch).astype(np.int64)
     cases = []
-    for name in ("light_lstm", "lstm"):
+    for name in args.models:
         runners = {"torch": torch_runner(name, X, y)}
         for ndev in counts:
             runners[ndev] = jax_runner(name, jnp.asarray(X), jnp.asarray(y), ndev)
