@@ -75,6 +75,16 @@ def precheck_output_dirs(argv: list[str]) -> None:
 
 
 def entry(main) -> None:
-    """Run a Hydra ``main`` after :func:`precheck_output_dirs`."""
+    """Run a Hydra ``main`` after :func:`precheck_output_dirs`, with JAX's persistent
+    compilation cache on (:func:`auvjax.enable_compilation_cache`)."""
+    from auvjax import enable_compilation_cache
+
+    import os
+
     precheck_output_dirs(sys.argv[1:])
+    cache = enable_compilation_cache()
+    if cache is not None:  # worker processes of a sweep's launcher inherit it
+        os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", cache)
+        os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
+        os.environ.setdefault("JAX_COMPILATION_CACHE_MAX_SIZE", str(2 << 30))
     main()

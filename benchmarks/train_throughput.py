@@ -51,7 +51,7 @@ def jax_runner(name, X, y, devices=1):
         params, opt_state, i = state
         t0 = time.perf_counter()
         for i in range(i, i + steps):
-            params, opt_state, *_ = step(params, opt_state, X, y, jax.random.fold_in(key, i))
+            params, opt_state, *_ = step(params, opt_state, X, y, key, i)
         jax.block_until_ready(params)
         state[:] = params, opt_state, i + 1
         return steps * X.shape[0] / (time.perf_counter() - t0)

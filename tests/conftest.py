@@ -1,10 +1,17 @@
 import os
+import tempfile
 
-import numpy as np
-import pytest
+# One fresh persistent XLA cache for the whole session, shared with the CLI subprocesses
+# (they inherit the variable): the suite still starts cold, but compiles each program once.
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", tempfile.mkdtemp(prefix="auvjax-xla-"))
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
+os.environ.setdefault("JAX_COMPILATION_CACHE_MAX_SIZE", str(2 << 30))  # with eviction: a file lock
 
-import auvjax  # noqa: F401  (enables float64)
-from auvjax.vehicle import load_vehicle, to_planar
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+import auvjax  # noqa: F401, E402  (enables float64)
+from auvjax.vehicle import load_vehicle, to_planar  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DAGON_CSV = os.path.join(os.path.dirname(ROOT), "shared", "data", "dagon", "dagon_runs.csv")

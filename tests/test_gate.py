@@ -204,6 +204,21 @@ def test_training_is_deterministic_and_keeps_best_weights():
     assert set(h.as_dict()) >= {"train_loss", "train_acc", "val_loss", "val_acc", "lr", "epoch_s"}
 
 
+def test_validation_loss_is_the_mean_cross_entropy_per_window_and_per_step():
+    import optax
+
+    from auvjax.gate.train import _metrics
+
+    rng = np.random.default_rng(0)
+    for shape in ((50,), (6, 20)):  # window labels, and per-step labels of stream training
+        logits = rng.normal(size=(*shape, 4)).astype(np.float32)
+        y = rng.integers(0, 4, shape)
+        loss, acc = _metrics(lambda p, X: logits, None, None, y)
+        assert loss == pytest.approx(float(optax.softmax_cross_entropy_with_integer_labels(logits, y).mean()),
+                                     rel=1e-6)
+        assert acc == float((logits.argmax(-1) == y).mean())
+
+
 def test_lr_is_reduced_on_plateau_and_training_stops_early():
     X, y = toy(n_per_class=10)
     rng = np.random.default_rng(0)

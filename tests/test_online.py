@@ -202,7 +202,14 @@ SMALL = ["data.num_contexts=4", "data.duration_s=2000", "data.series_length=40",
          "stream_training.switch_range_s=[50,150]", "calibration.missions=4"]
 
 
-def test_monitor_cli_missions_saved_gate_and_log_replay(tmp_path):
+def compose_monitor(*overrides):
+    from hydra import compose, initialize_config_dir
+
+    with initialize_config_dir(config_dir=f"{ROOT}/conf", version_base="1.3"):
+        return compose("monitor", overrides=[*SMALL, *overrides])
+
+
+def test_monitor_cli_missions_and_cached_gates(tmp_path, caplog):
     out, cache = tmp_path / "mon", tmp_path / "cache"
     r = run(["auvjax.monitor", *SMALL, f"hydra.run.dir={out}", f"data.cache_dir={cache}"])
     assert r.returncode == 0, r.stderr[-3000:]
@@ -222,10 +229,32 @@ def test_monitor_cli_missions_saved_gate_and_log_replay(tmp_path):
     cached = list(cache.glob("gate-light_lstm-*"))
     assert len(cached) == 2 and all((c / "gate.json").exists() for c in cached)
     assert not list(cache.glob("*.ckpt")) and not list(cache.glob(".gate-*"))  # no leftovers
-    again = run(["auvjax.monitor", *SMALL, f"hydra.run.dir={tmp_path / 'again'}", f"data.cache_dir={cache}"])
-    assert again.returncode == 0 and "reusing cached light_lstm gate" in again.stderr + again.stdout
 
-    # a saved residual gate, streamed on a mission written as a log file
+    # a second job with the same config finds both trained gates in the cache (in process)
+    from omegaconf import OmegaConf
+
+    from auvjax.config import load_data_config
+    from auvjax.monitor import monitor, prepare_gates
+    from auvjax.vehicle import load_vehicle
+
+    cfg = compose_monitor(f"data.cache_dir={cache}")
+    with caplog.at_level("INFO", logger="auvjax"):
+        gates = prepare_gates(cfg, load_data_config(cfg.data),
+                              load_vehicle(OmegaConf.to_container(cfg.vehicle, resolve=True)), 0.0)
+    assert caplog.text.count("reusing cached light_lstm gate") == 2
+    assert set(gates) == {"light_lstm_stream", "light_lstm_windows", "residual"}
+
+    bad = run(["auvjax.monitor", *SMALL, "k=0", f"hydra.run.dir={tmp_path / 'bad'}", f"data.cache_dir={cache}"])
+    assert bad.returncode == 2 and "k must be >= 1" in bad.stderr and "Traceback" not in bad.stderr
+    # the other checks, in process (the CLI turns each ConfigError into one line, as above)
+    for override, message in (("calibration.seed=0", "calibration.seed must differ"),
+                              ("missions=0", "missions must be >= 1")):
+        with pytest.raises(ConfigError, match=message):
+            monitor(compose_monitor(override, f"data.cache_dir={cache}"), tmp_path / "bad2")
+
+
+def test_monitor_replays_a_log_through_a_saved_gate(tmp_path):
+    """A saved residual gate, streamed on a mission written as a log file."""
     from auvjax.vehicle import load_vehicle
 
     veh = load_vehicle("dagon")
@@ -244,19 +273,13 @@ def test_monitor_cli_missions_saved_gate_and_log_replay(tmp_path):
         ",".join([f"{ms.t[i]:.1f}", "1", *(f"{x[i, j]:.10g}" for j in order)]) for i in range(len(x))) + "\n")
     out2 = tmp_path / "replay"
     r = run(["auvjax.monitor", *SMALL, f"gate={tmp_path / 'residual_gate'}", f"log={csv}",
-             f"hydra.run.dir={out2}", f"data.cache_dir={cache}"])
+             f"hydra.run.dir={out2}", f"data.cache_dir={tmp_path / 'cache'}"])
     assert r.returncode == 0, r.stderr[-3000:]
     rep = json.loads((out2 / "log_replay.json").read_text())
     changes = rep["runs"]["1"]["residual"]["declared_changes"]
     assert changes and changes[-1]["context"] == int(ms.after[0])
     assert 0 <= changes[-1]["t_s"] - ms.switch[0] <= 30
     assert (out2 / "log_replay.png").exists()
-
-    bad = run(["auvjax.monitor", *SMALL, "k=0", f"hydra.run.dir={tmp_path / 'bad'}", f"data.cache_dir={cache}"])
-    assert bad.returncode == 2 and "k must be >= 1" in bad.stderr and "Traceback" not in bad.stderr
-    bad = run(["auvjax.monitor", *SMALL, "calibration.seed=0", f"hydra.run.dir={tmp_path / 'bad2'}",
-               f"data.cache_dir={cache}"])
-    assert bad.returncode == 2 and "calibration.seed must differ" in bad.stderr and "Traceback" not in bad.stderr
 
 
 def test_streaming_training_fine_tunes_a_window_gate(vehicle, splits):

@@ -2,6 +2,7 @@
 
 import csv
 import json
+import os
 import subprocess
 import sys
 
@@ -18,12 +19,22 @@ def run(args, timeout=600):
                           timeout=timeout)
 
 
+def compose_run(*overrides, experiment="smoke"):
+    """The main job's config, composed as ``python -m auvjax.run experiment=... OVERRIDES`` would."""
+    from hydra import compose, initialize_config_dir
+
+    with initialize_config_dir(config_dir=os.path.join(ROOT, "conf"), version_base="1.3"):
+        return compose("config", overrides=[f"experiment={experiment}", *overrides])
+
+
 @pytest.fixture(scope="module")
 def cache(tmp_path_factory):
     return tmp_path_factory.mktemp("cache")
 
 
-def test_smoke_runs_the_whole_pipeline(tmp_path, cache):
+def test_smoke_runs_the_whole_pipeline(tmp_path, cache, caplog):
+    from auvjax.run import train_and_evaluate
+
     out = tmp_path / "smoke"
     r = run(["auvjax.run", "experiment=smoke", f"hydra.run.dir={out}", f"data.cache_dir={cache}"])
     assert r.returncode == 0, r.stderr[-3000:]
@@ -39,11 +50,12 @@ def test_smoke_runs_the_whole_pipeline(tmp_path, cache):
         assert (out / fig).stat().st_size > 5_000, fig
     assert "| lstm |" in (out / "results.md").read_text()
     assert (out / "history_light_lstm.json").exists()
-    # the second run reuses the cached dataset (same generating config)
-    # (and a model can be selected and scored on a few spread windows a class)
-    again = run(["auvjax.run", "experiment=smoke", "model=rf", "++model.rf.eval_windows_per_class=2",
-                 f"hydra.run.dir={tmp_path / 'again'}", f"data.cache_dir={cache}"])
-    assert again.returncode == 0 and "reusing cached dataset" in again.stderr + again.stdout
+    # a second job (in process) reuses the cached dataset (same generating config),
+    # and a model can be selected and scored on a few spread windows a class
+    with caplog.at_level("INFO", logger="auvjax"):
+        train_and_evaluate(compose_run("model=rf", "++model.rf.eval_windows_per_class=2",
+                                       f"data.cache_dir={cache}"), tmp_path / "again")
+    assert "reusing cached dataset" in caplog.text
     rf = json.loads((tmp_path / "again" / "results.json").read_text())["models"]["rf"]
     assert rf["eval_windows"] == {"per_class": 2, "train": 6, "val": 6, "test": 6}
     assert sum(map(sum, rf["test_confusion_matrix"])) == 6 * 20  # per-sample: 6 windows of 20
@@ -101,12 +113,8 @@ def test_collect_reports_the_training_stride(tmp_path):
 
 
 @pytest.mark.parametrize("override,message", [
-    ("model=transformer", "transformer"),
-    ("data.series_length=5000", "longer than the shortest split"),
-    ("data.noise_std=-1", "noise_std must be >= 0"),
-    ("data.duration_s=-10", "duration_s must be positive"),
-    ("data.sample_rate_hz=0", "sample_rate_hz must be positive"),
-    ("train.batch_size=0", "batch_size must be >= 1"),
+    ("model=transformer", "transformer"),  # Hydra's own composition error
+    ("data.noise_std=-1", "noise_std must be >= 0"),  # ours: one line, exit code 2
 ])
 def test_bad_config_is_rejected_with_a_clear_message(tmp_path, override, message):
     r = run(["auvjax.run", "experiment=smoke", override, f"hydra.run.dir={tmp_path}",
@@ -116,8 +124,40 @@ def test_bad_config_is_rejected_with_a_clear_message(tmp_path, override, message
     assert "Traceback" not in r.stderr
 
 
+@pytest.mark.parametrize("override,message", [
+    ("data.series_length=5000", "longer than the shortest split"),
+    ("data.duration_s=-10", "duration_s must be positive"),
+    ("data.sample_rate_hz=0", "sample_rate_hz must be positive"),
+    ("train.batch_size=0", "batch_size must be >= 1"),
+])
+def test_bad_config_values_raise_config_errors(tmp_path, cache, override, message):
+    """The job's checks, in process (the CLI turns a ConfigError into one line, above)."""
+    from auvjax.errors import ConfigError
+    from auvjax.run import train_and_evaluate
+
+    with pytest.raises(ConfigError, match=message):
+        train_and_evaluate(compose_run(override, f"data.cache_dir={cache}"), tmp_path / "out")
+    assert not (tmp_path / "out" / "results.json").exists()
+
+
 def test_help_lists_the_experiments():
     r = run(["auvjax.run", "--help"])
     assert r.returncode == 0
     for name in ("smoke", "ten_classes", "hundred_classes"):
         assert name in r.stdout
+
+
+def test_compilation_cache_keeps_compiled_programs(tmp_path):
+    script = ("import sys, jax, jax.numpy as jnp\n"
+              "from auvjax import enable_compilation_cache\n"
+              "print(enable_compilation_cache(min_compile_time_s=0.0))\n"
+              "jax.jit(lambda x: jnp.sin(x) @ x)(jnp.ones((8, 8))).block_until_ready()\n")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_COMPILATION_CACHE")}
+    folder = tmp_path / "xla"
+    r = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True, timeout=300,
+                       env={**env, "AUVJAX_COMPILATION_CACHE": str(folder)})
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.strip() == str(folder) and any(folder.iterdir())  # the program was written
+    off = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True, timeout=300,
+                         env={**env, "AUVJAX_COMPILATION_CACHE": "off"})
+    assert off.returncode == 0 and off.stdout.strip() == "None"

@@ -28,9 +28,6 @@ import time
 from typing import Any
 
 import numpy as np
-from sklearn.calibration import CalibratedClassifierCV
-from sklearn.ensemble import RandomForestClassifier
-from sklearn.svm import SVC
 
 from auvjax.errors import GateError
 
@@ -74,6 +71,11 @@ def fit_baseline(kind: str, X: np.ndarray, y: np.ndarray, X_val: np.ndarray, y_v
             return float((est.predict(X_val) == y_val).mean())
         p = est.predict_proba(X_val).reshape(-1, pool_length, len(est.classes_))
         return float((pool_log_proba(p).argmax(1) == y_val[::pool_length]).mean())
+
+    # imported here: scikit-learn takes seconds to import, and most jobs train no baseline
+    from sklearn.calibration import CalibratedClassifierCV
+    from sklearn.ensemble import RandomForestClassifier
+    from sklearn.svm import SVC
 
     grid = dict(GRIDS[kind] if grid is None else grid)
     info: dict[str, Any] = {"grid": grid, "scores": []}

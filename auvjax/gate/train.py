@@ -14,6 +14,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import time
@@ -89,9 +90,22 @@ def _cross_entropy(logits, y):
     return optax.softmax_cross_entropy_with_integer_labels(logits, y).mean()
 
 
+@functools.lru_cache(maxsize=64)
+def _jitted_apply(model: nn.Module):
+    """One jitted inference function per model (flax modules hash by their fields), so
+    the training loop's validation and every later ``Gate.predict`` share compilations."""
+    return jax.jit(lambda p, x: model.apply({"params": p}, x, train=False))
+
+
+@functools.lru_cache(maxsize=64)
+def _jitted_init(model: nn.Module):
+    # jitted: eager init dispatches (and compiles) every initializer's ops one by one
+    return jax.jit(model.init)
+
+
 def make_predict(model: nn.Module, batch_size: int = 1024):
     """A function (params, X) -> logits, evaluated in fixed-size jitted batches."""
-    apply = jax.jit(lambda p, x: model.apply({"params": p}, x, train=False))
+    apply = _jitted_apply(model)
 
     def predict(params, X: np.ndarray) -> np.ndarray:
         out = []
@@ -107,8 +121,12 @@ def make_predict(model: nn.Module, batch_size: int = 1024):
 
 
 def _metrics(predict, params, X, y) -> tuple[float, float]:
-    logits = predict(params, X)
-    loss = float(_cross_entropy(jnp.asarray(logits), jnp.asarray(y)))
+    """Mean cross-entropy and accuracy of (X, y); the loss in NumPy (float64), so that no
+    eager JAX op is compiled for each new validation-set size."""
+    logits = predict(params, X).astype(np.float64)
+    z = logits - logits.max(-1, keepdims=True)
+    logp = z - np.log(np.exp(z).sum(-1, keepdims=True))
+    loss = float(-np.take_along_axis(logp, np.asarray(y)[..., None], -1).mean())  # y: (n,) or (n, T)
     return loss, float((logits.argmax(-1) == y).mean())
 
 
@@ -135,7 +153,10 @@ def data_shardings(mesh):
 
 
 def make_train_step(model: nn.Module, tx: optax.GradientTransformation, mesh=None):
-    """The jitted step ``(params, opt_state, xb, yb, rng) -> (params, opt_state, loss, acc)``.
+    """The jitted step ``(params, opt_state, xb, yb, key, i) -> (params, opt_state, loss, acc)``.
+
+    Its dropout key is ``fold_in(key, i)``, derived inside the step (eager, the fold
+    would cost a dispatch per step).
 
     With a ``data`` mesh the step is data-parallel through ``shard_map``: every device
     takes its slice of the batch, the gradients are averaged once (one all-reduce after
@@ -144,27 +165,42 @@ def make_train_step(model: nn.Module, tx: optax.GradientTransformation, mesh=Non
     recurrence, once per time step, and two CPU devices trained slower than one.) The
     model's dropout draws the whole batch's mask (``batch_axis``), so the step equals the
     one-device step up to the order of float reductions."""
-    if mesh is not None:
-        model = model.clone(batch_axis="data")
+    if mesh is None:
+        return jax.jit(_step_fn(model, tx, None))
+    from jax.sharding import PartitionSpec as P
 
-    def step(params, opt_state, xb, yb, rng):
+    return jax.jit(jax.shard_map(_step_fn(model.clone(batch_axis="data"), tx, "data"), mesh=mesh,
+                                 in_specs=(P(), P(), P("data"), P("data"), P(), P()),
+                                 out_specs=(P(), P(), P(), P()), check_vma=False))
+
+
+def make_gather_step(model: nn.Module, tx: optax.GradientTransformation):
+    """The one-device step on device-resident data: ``(params, opt_state, X, y, order, key,
+    i)`` trains on the batch ``X[order[i]]`` (``order``: (steps, batch) indices), so a
+    step transfers nothing from the host."""
+    step = _step_fn(model, tx, None)
+
+    def gather_step(params, opt_state, X, y, order, key, i):
+        idx = order[i]
+        return step(params, opt_state, X[idx], y[idx], key, i)
+
+    return jax.jit(gather_step)
+
+
+def _step_fn(model: nn.Module, tx: optax.GradientTransformation, axis: str | None):
+    def step(params, opt_state, xb, yb, key, i):
         def loss_fn(p):
-            logits = model.apply({"params": p}, xb, train=True, rngs={"dropout": rng})
+            logits = model.apply({"params": p}, xb, train=True, rngs={"dropout": jax.random.fold_in(key, i)})
             return _cross_entropy(logits, yb), logits
 
         (loss, logits), grads = jax.value_and_grad(loss_fn, has_aux=True)(params)
         acc = (logits.argmax(-1) == yb).mean()
-        if mesh is not None:  # equal shards: the mean of the shard means is the batch mean
-            grads, loss, acc = jax.lax.pmean((grads, loss, acc), "data")
+        if axis is not None:  # equal shards: the mean of the shard means is the batch mean
+            grads, loss, acc = jax.lax.pmean((grads, loss, acc), axis)
         updates, opt_state = tx.update(grads, opt_state, params)
         return optax.apply_updates(params, updates), opt_state, loss, acc
 
-    if mesh is None:
-        return jax.jit(step)
-    from jax.sharding import PartitionSpec as P
-
-    return jax.jit(jax.shard_map(step, mesh=mesh, in_specs=(P(), P(), P("data"), P("data"), P()),
-                                 out_specs=(P(), P(), P(), P()), check_vma=False))
+    return step
 
 
 def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_val: np.ndarray,
@@ -183,7 +219,7 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
     X_val = np.asarray(X_val, np.float32)
     key = jax.random.key(cfg.seed)
     init_key, key = jax.random.split(key)
-    params = model.init(init_key, jnp.asarray(X_train[:1]))["params"]
+    params = _jitted_init(model)(init_key, jnp.asarray(X_train[:1]))["params"]
     if init_params is not None:
         if jax.tree.structure(init_params) != jax.tree.structure(params) or any(
                 a.shape != b.shape for a, b in zip(jax.tree.leaves(init_params), jax.tree.leaves(params))):
@@ -192,7 +228,8 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
     tx = optax.inject_hyperparams(optax.adam)(learning_rate=cfg.learning_rate)
     plateau = optax.contrib.reduce_on_plateau(factor=cfg.lr_factor, patience=cfg.lr_patience,
                                               rtol=0.0, atol=cfg.min_delta, accumulation_size=1)
-    state = {"params": params, "opt_state": tx.init(params), "plateau": plateau.init(params),
+    plateau_update = jax.jit(plateau.update)  # eager, each of its ops would compile on its own
+    state = {"params": params, "opt_state": jax.jit(tx.init)(params), "plateau": plateau.init(params),
              "best_params": params, "epoch": jnp.asarray(0), "best_val": jnp.asarray(np.inf),
              "since_best": jnp.asarray(0)}
     hist = History()
@@ -226,10 +263,10 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
                               f"training (or set train.devices)")
         replicated, batched = data_shardings(mesh)
         state = jax.device_put(state, replicated)
-        to_batch = lambda a: jax.device_put(a, batched)  # noqa: E731
-    else:
-        to_batch = jnp.asarray
-    train_step = make_train_step(model, tx, mesh)
+        train_step = make_train_step(model, tx, mesh)
+    else:  # the training set lives on the device; each step gathers its batch there
+        X_dev, y_dev = jnp.asarray(X_train), jnp.asarray(y_train)
+        train_step = make_gather_step(model, tx)
     steps = max(1, n // bs)  # full batches only: one compiled shape
     start = int(state["epoch"])
     bar = tqdm(range(start, cfg.max_epochs), desc=desc, disable=not cfg.progress, leave=False,
@@ -240,18 +277,23 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
             hist.stopped = f"early stopping: no val improvement for {cfg.patience} epochs"
             break
         t0 = time.perf_counter()
-        order = np.random.default_rng([cfg.seed, epoch]).permutation(n)
+        order = np.random.default_rng([cfg.seed, epoch]).permutation(n)[:steps * bs].reshape(steps, bs)
         ekey = jax.random.fold_in(key, epoch)
         losses, accs = [], []
+        if mesh is None:
+            order_dev = jnp.asarray(order)
         for s in range(steps):
-            idx = order[s * bs:(s + 1) * bs]
-            params, opt_state, loss, acc = train_step(params, opt_state, to_batch(X_train[idx]),
-                                                      to_batch(y_train[idx]), jax.random.fold_in(ekey, s))
+            if mesh is None:
+                params, opt_state, loss, acc = train_step(params, opt_state, X_dev, y_dev, order_dev, ekey, s)
+            else:
+                idx = order[s]
+                params, opt_state, loss, acc = train_step(params, opt_state, jax.device_put(X_train[idx], batched),
+                                                          jax.device_put(y_train[idx], batched), ekey, s)
             losses.append(loss), accs.append(acc)
-        train_loss, train_acc = float(np.mean(losses)), float(np.mean(accs))
+        train_loss, train_acc = (float(np.mean(v)) for v in jax.device_get((losses, accs)))
         val_loss, val_acc = _metrics(predict, params, X_val, y_val)
         # reduce-on-plateau of the validation loss: one optax plateau step per epoch
-        _, pstate = plateau.update(updates=params, state=state["plateau"], value=val_loss)
+        _, pstate = plateau_update(updates=params, state=state["plateau"], value=val_loss)
         lr = float(opt_state.hyperparams["learning_rate"])
         opt_state.hyperparams["learning_rate"] = jnp.asarray(cfg.learning_rate * pstate.scale)
         improved = val_loss < float(state["best_val"]) - cfg.min_delta
