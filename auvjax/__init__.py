@@ -17,7 +17,7 @@ jax.config.update("jax_enable_x64", True)
 
 
 def enable_compilation_cache(path: str | os.PathLike | None = None, min_compile_time_s: float = 0.2,
-                             max_size_bytes: int = 2 << 30) -> str | None:
+                             max_size_bytes: int = 2 << 30, export: bool = False) -> str | None:
     """Turn on JAX's persistent compilation cache; returns its folder (None: left off).
 
     The folder is ``path``, else ``$AUVJAX_COMPILATION_CACHE``, else
@@ -26,7 +26,8 @@ def enable_compilation_cache(path: str | os.PathLike | None = None, min_compile_
     than ``min_compile_time_s`` are not stored; beyond ``max_size_bytes`` the least
     recently used are evicted (under a file lock, so parallel jobs can share the
     folder). A cached program is the same program, so results do not change; only the
-    compile time goes."""
+    compile time goes. ``export`` also sets the ``JAX_*`` variables (where unset), so
+    that worker processes started later (a sweep's launcher) use the same cache."""
     if path is None:
         if os.environ.get("JAX_COMPILATION_CACHE_DIR"):
             return os.environ["JAX_COMPILATION_CACHE_DIR"]
@@ -37,6 +38,11 @@ def enable_compilation_cache(path: str | os.PathLike | None = None, min_compile_
     jax.config.update("jax_compilation_cache_dir", path)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", min_compile_time_s)
     jax.config.update("jax_compilation_cache_max_size", int(max_size_bytes))
+    if export:
+        for name, value in (("JAX_COMPILATION_CACHE_DIR", path),
+                            ("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", min_compile_time_s),
+                            ("JAX_COMPILATION_CACHE_MAX_SIZE", int(max_size_bytes))):
+            os.environ.setdefault(name, str(value))
     return path
 
 

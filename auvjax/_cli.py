@@ -79,12 +79,6 @@ def entry(main) -> None:
     compilation cache on (:func:`auvjax.enable_compilation_cache`)."""
     from auvjax import enable_compilation_cache
 
-    import os
-
     precheck_output_dirs(sys.argv[1:])
-    cache = enable_compilation_cache()
-    if cache is not None:  # worker processes of a sweep's launcher inherit it
-        os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", cache)
-        os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
-        os.environ.setdefault("JAX_COMPILATION_CACHE_MAX_SIZE", str(2 << 30))
+    enable_compilation_cache(export=True)  # a sweep's worker processes inherit it
     main()
