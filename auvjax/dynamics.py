@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
 from auvjax.thrusters import thruster_tau
@@ -195,10 +196,15 @@ def kinetic_energy(M: Float[Array, "n n"], nu: Float[Array, " n"]) -> Float[Arra
 _PAIRS = tuple((i, k) for i in range(3) for k in range(i, 3))
 
 
+def _xp(*arrays):
+    """NumPy for NumPy inputs (no dispatch or compilation, for the fits' big sample tables), else jax.numpy."""
+    return np if all(isinstance(a, np.ndarray) for a in arrays) else jnp
+
+
 def command_features(cmd: Float[Array, "m ..."], asymmetric: bool = False) -> Float[Array, "c ..."]:
     """The command part of φ: [n|n|, n] (c = 2m), or [n|n|, n, n², |n|] (c = 4m) if ``asymmetric``."""
-    a = jnp.abs(cmd)
-    return jnp.concatenate([cmd * a, cmd, cmd * cmd, a] if asymmetric else [cmd * a, cmd])
+    a = abs(cmd)
+    return _xp(cmd).concatenate([cmd * a, cmd, cmd * cmd, a] if asymmetric else [cmd * a, cmd])
 
 
 def is_asymmetric(W: Float[Array, "3 f ..."], num_thrusters: int) -> bool:
@@ -218,13 +224,13 @@ def velocity_feature_rows(nu: Float[Array, "3 ..."]) -> list[Float[Array, "..."]
     rows and nothing is sliced out and computed a second time.
     """
     rows = [nu[0], nu[1], nu[2]]
-    speed = [jnp.abs(x) for x in rows]
+    speed = [abs(x) for x in rows]
     return rows + [speed[i] * rows[k] for i in range(3) for k in range(3)] + [rows[i] * rows[k] for i, k in _PAIRS]
 
 
 def velocity_features(nu: Float[Array, "3 ..."]) -> Float[Array, "18 ..."]:
     """The velocity part of φ: [ν, |ν_i| ν_k (9), ν_i ν_k for i ≤ k (6)]."""
-    return jnp.stack(velocity_feature_rows(nu))
+    return _xp(nu).stack(velocity_feature_rows(nu))
 
 
 def planar_features(nu: Float[Array, "3 ..."], cmd: Float[Array, "m ..."],
@@ -232,9 +238,9 @@ def planar_features(nu: Float[Array, "3 ..."], cmd: Float[Array, "m ..."],
     """φ(ν, n) = [command_features(n), velocity_features(ν)], length 2m + 18 (4m + 18 if ``asymmetric``).
 
     Trailing axes (...) are batch axes (the simulator puts contexts there, so every
-    feature is a contiguous row that XLA:CPU vectorises).
+    feature is a contiguous row that XLA:CPU vectorises). NumPy arrays in, NumPy out.
     """
-    return jnp.concatenate([command_features(cmd, asymmetric), velocity_features(nu)])
+    return _xp(nu, cmd).concatenate([command_features(cmd, asymmetric), velocity_features(nu)])
 
 
 def thrust_feature_weights(thrusters: Thrusters) -> Float[Array, "dof c"]:

@@ -18,7 +18,7 @@ from omegaconf import DictConfig, OmegaConf
 from auvjax._cli import check_writable, clean_errors, entry, log, output_dir
 from auvjax.config import structured
 from auvjax.logs import load_log
-from auvjax.sysid import DOF, Identification, SysIdConfig, free_simulation, identify
+from auvjax.sysid import DOF, Identification, SysIdConfig, identify
 from auvjax.vehicle import CONF_DIR, load_vehicle, save_vehicle
 
 PROJECT_ROOT = CONF_DIR.parent
@@ -32,7 +32,7 @@ def resolve_path(path: str) -> Path:
     return PROJECT_ROOT / p if (PROJECT_ROOT / p).exists() else p
 
 
-def write_outputs(result: Identification, out: Path, substeps: int = 1) -> None:
+def write_outputs(result: Identification, out: Path) -> None:
     """vehicle.yaml, report.json, history.json, eval_predictions.csv and fit.png in ``out``."""
     notes = ("Identified by auvjax.identify from logs; planar terms fitted, heave/roll/pitch "
              "from the prior. Eval NRMSE (30 s free simulation): "
@@ -42,7 +42,7 @@ def write_outputs(result: Identification, out: Path, substeps: int = 1) -> None:
     h = result.history
     (out / "history.json").write_text(json.dumps(
         {"step": h.step, "train_loss": h.train_loss, "val_loss": h.val_loss, "seconds": h.seconds}, indent=1))
-    _, win, sim = free_simulation(result.W, result.eval_log, substeps=substeps)
+    win, sim = result.eval_windows, result.eval_sim
     with (out / "eval_predictions.csv").open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["run", "window", "step", "u", "v", "r", "u_sim", "v_sim", "r_sim"])
@@ -96,7 +96,7 @@ def main(cfg: DictConfig) -> None:
     log.info("identifying %s from %s: runs %s (%d samples)", scfg.name, data.source, data.run_ids,
              sum(len(r) for r in data.runs))
     result = identify(data, prior, scfg, eval_log)
-    write_outputs(result, out, scfg.substeps)
+    write_outputs(result, out)
     r = result.report
     for split in ("train", "eval"):
         log.info("%s NRMSE 30 s sim: %s | accel: %s", split,

@@ -111,7 +111,8 @@ def simulate_missions(vehicle: Vehicle, data: DataConfig, *, num_missions: int =
     shift = lambda x: np.stack([np.concatenate([x[m, k:], np.repeat(x[m, -1:], k, 0)]) for m, k in enumerate(ks)])  # noqa: E731
     exc2 = SineExcitation(amplitude=exc1.amplitude, period=shift(exc1.period), phase0=shift(exc1.phase0),
                           segment_s=dt)
-    kw = dict(solver=data.solver, substeps=data.substeps, chunk_samples=1000, progress=progress)
+    # one chunk length for both legs and every mission length: one compiled program
+    kw = dict(solver=data.solver, substeps=data.substeps, chunk_samples=1000, fixed_chunk=True, progress=progress)
     leg1 = simulate(stack_contexts(planar, [specs[i] for i in a]), exc1, duration_s, data.sample_rate_hz,
                     descriptions=[f"mission {m}: {specs[i].description}" for m, i in enumerate(a)], **kw)
     y0 = np.concatenate([leg1.nu, leg1.eta], -1)[np.arange(num_missions), ks]

@@ -335,6 +335,7 @@ def simulate(
     unroll: int = 1,
     descriptions: Sequence[str] | None = None,
     progress: bool = False,
+    fixed_chunk: bool = False,
 ) -> Simulation:
     """Simulate every context of a batched parameter pytree, one vmapped call per chunk.
 
@@ -353,6 +354,9 @@ def simulate(
         unroll: ``lax.scan`` unroll factor of the fixed-step loop.
         descriptions: context descriptions, used in divergence errors.
         progress: show a progress bar.
+        fixed_chunk: integrate ``chunk_samples`` per call even when the simulation is
+            shorter (the rest is dropped), so that simulations of any length share one
+            compiled program (short, many: the switch missions).
     Raises:
         SimulationDivergedError: naming the first diverging context and time.
         ConfigError: for invalid arguments.
@@ -380,7 +384,7 @@ def simulate(
                 f"{excitation.segment_s} s at {sample_rate_hz} Hz gives {L:g}"
             )
         L = int(round(L))
-        chunk = max(1, min(int(chunk_samples), T) // L) * L
+        chunk = max(1, (int(chunk_samples) if fixed_chunk else min(int(chunk_samples), T)) // L) * L
         # the hot loop takes contexts along the last axis; with several devices the
         # contexts are spread over them (cores, GPUs)
         sharded = context_sharding(C) is not None
@@ -391,7 +395,7 @@ def simulate(
         phase_all = np.asarray(excitation.phase0)
         y = _lanes(y, sharded)  # (6, C)
     else:
-        chunk = max(1, min(int(chunk_samples), T))
+        chunk = max(1, int(chunk_samples) if fixed_chunk else min(int(chunk_samples), T))
     rows = None  # (C, T, columns), filled chunk by chunk
     bar = tqdm(total=T, unit="sample", desc=f"simulating {C} contexts", disable=not progress,
                leave=False)

@@ -309,10 +309,12 @@ def _accel_targets(log: Log) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.concatenate(nus), np.concatenate(cmds), np.concatenate(accs)
 
 
-def _feature_targets(log: Log, asymmetric: bool) -> tuple[jax.Array, np.ndarray]:
-    """φ(ν, n) at every sample (T, f) and the acceleration targets (T, 3) of :func:`_accel_targets`."""
+def _feature_targets(log: Log, asymmetric: bool) -> tuple[np.ndarray, np.ndarray]:
+    """φ(ν, n) at every sample (T, f) and the acceleration targets (T, 3) of :func:`_accel_targets`.
+
+    In NumPy: eager jax.numpy would compile every operation again for each new log length."""
     nu, cmd, acc = _accel_targets(log)
-    return jax.vmap(lambda x, n: planar_features(x, n, asymmetric))(jnp.asarray(nu), jnp.asarray(cmd)), acc
+    return np.ascontiguousarray(planar_features(nu.T, cmd.T, asymmetric).T), acc
 
 
 def shift_commands(log: Log, lead: int) -> Log:
@@ -542,7 +544,7 @@ def fit_simulation_error(train: Windows, val: Windows, param: Parametrisation, t
 def nrmse_accel(W_feat, log: Log) -> dict[str, float]:
     """One-step acceleration NRMSE per DOF: RMSE(ν̇_model - ν̇_logged) / std(ν̇_logged)."""
     phi, acc = _feature_targets(log, is_asymmetric(W_feat, len(log.command_columns)))
-    pred = np.asarray(phi @ jnp.asarray(W_feat).T)
+    pred = phi @ np.asarray(W_feat).T
     return {d: float(np.sqrt(np.mean((pred[:, i] - acc[:, i]) ** 2)) / np.std(acc[:, i]))
             for i, d in enumerate(DOF)}
 
@@ -554,22 +556,51 @@ def free_simulation(W_feat, log: Log, window_s: float = 30.0, restart_s: float =
     Returns the NRMSE per DOF (RMSE over all window samples / std of the measured
     velocity over the split), the windows and the simulated velocities.
     """
-    win = make_windows(log, window_s, restart_s)
-    sim = np.asarray(_simulate_windows_jit(jnp.asarray(W_feat), jnp.asarray(win.nu[:, 0]), jnp.asarray(win.cmd),
-                                           dt=win.dt, substeps=substeps))
-    std = log.concat("nu").std(axis=0)
-    err = sim[:, 1:] - win.nu[:, 1:]
-    nrmse = {d: float(np.sqrt(np.mean(err[..., i] ** 2)) / std[i]) for i, d in enumerate(DOF)}
-    if not np.isfinite(sim).all():
-        nrmse = {d: float("inf") for d in DOF}
-    return nrmse, win, sim
+    return free_simulations([W_feat], [log], window_s, restart_s, substeps)[0][0]
 
 
-def split_metrics(W_feat, log: Log, substeps: int = 1) -> dict[str, Any]:
-    out: dict[str, Any] = {"nrmse_sim_30s": free_simulation(W_feat, log, substeps=substeps)[0]}
-    if any(r.nu_dot is not None for r in log.runs):
-        out["nrmse_accel"] = nrmse_accel(W_feat, log)
+def free_simulations(Ws, logs, window_s: float = 30.0, restart_s: float = 15.0,
+                     substeps: int = 1) -> list[list[tuple[dict[str, float], Windows, np.ndarray]]]:
+    """:func:`free_simulation` of every model in ``Ws`` on every log in ``logs``: ``out[i][j]``.
+
+    The windows of all the logs go through one solve per model, so the solve compiles
+    once for all of them (a solve of another window count compiles again)."""
+    if len({log.sample_period_s for log in logs}) > 1:  # windows of another length: solved apart
+        cols = [free_simulations(Ws, [log], window_s, restart_s, substeps) for log in logs]
+        return [[c[i][0] for c in cols] for i in range(len(Ws))]
+    wins = [make_windows(log, window_s, restart_s) for log in logs]
+    nu0 = jnp.asarray(np.concatenate([w.nu[:, 0] for w in wins]))
+    cmd = jnp.asarray(np.concatenate([w.cmd for w in wins]))
+    bounds = np.cumsum([0] + [w.nu.shape[0] for w in wins])
+    stds = [log.concat("nu").std(axis=0) for log in logs]
+    out = []
+    for W_feat in Ws:
+        sim_all = np.asarray(_simulate_windows_jit(jnp.asarray(W_feat), nu0, cmd, dt=wins[0].dt, substeps=substeps))
+        row = []
+        for j, (win, std) in enumerate(zip(wins, stds)):
+            sim = sim_all[bounds[j]:bounds[j + 1]]
+            err = sim[:, 1:] - win.nu[:, 1:]
+            nrmse = {d: float(np.sqrt(np.mean(err[..., i] ** 2)) / std[i]) for i, d in enumerate(DOF)}
+            if not np.isfinite(sim).all():
+                nrmse = {d: float("inf") for d in DOF}
+            row.append((nrmse, win, sim))
+        out.append(row)
     return out
+
+
+def split_metrics(Ws, logs, substeps: int = 1):
+    """``{"nrmse_sim_30s", "nrmse_accel"}`` of every model on every log, ``metrics[i][j]``, and
+    the :func:`free_simulations` they come from (one solve per model)."""
+    sims = free_simulations(Ws, logs, substeps=substeps)
+    metrics = []
+    for W_feat, row in zip(Ws, sims):
+        metrics.append([])
+        for log, (nrmse, _, _) in zip(logs, row):
+            m: dict[str, Any] = {"nrmse_sim_30s": nrmse}
+            if any(r.nu_dot is not None for r in log.runs):
+                m["nrmse_accel"] = nrmse_accel(W_feat, log)
+            metrics[-1].append(m)
+    return metrics, sims
 
 
 @dataclass
@@ -582,6 +613,8 @@ class Identification:
     report: dict[str, Any]
     history: FitHistory
     eval_log: Log
+    eval_windows: Windows  # the 30-s free-simulation windows of the eval log
+    eval_sim: np.ndarray  # (N, K, 3) the identified model's simulation of them
 
 
 def split_logs(log: Log, eval_log: Log | None, cfg: SysIdConfig) -> tuple[Log, Log, Log]:
@@ -644,13 +677,13 @@ def identify(log: Log, prior: Vehicle, cfg: SysIdConfig, eval_log: Log | None = 
     planar = param.vehicle(th_sim)
     W = np.asarray(planar_feature_weights(planar))
     W_eq = np.asarray(planar_feature_weights(param.vehicle(th_eq)))
+    metrics, sims = split_metrics([W, W_eq, W_lr], [fit_log, ev], cfg.substeps)
+    (m_train, m_eval), (eq_train, eq_eval), (lr_train, lr_eval) = metrics
     report = {
-        "train": split_metrics(W, fit_log, cfg.substeps),
-        "eval": split_metrics(W, ev, cfg.substeps),
-        "equation_error": {"train": split_metrics(W_eq, fit_log, cfg.substeps),
-                           "eval": split_metrics(W_eq, ev, cfg.substeps)},
-        "linear_regression": {"train": split_metrics(W_lr, fit_log, cfg.substeps),
-                              "eval": split_metrics(W_lr, ev, cfg.substeps)},
+        "train": m_train,
+        "eval": m_eval,
+        "equation_error": {"train": eq_train, "eval": eq_eval},
+        "linear_regression": {"train": lr_train, "eval": lr_eval},
         "runs": {"train": train.run_ids, "val": val.run_ids, "eval": ev.run_ids, "eval_source": ev.source},
         "command_lead": {"samples": lead, "seconds": lead * log.sample_period_s,
                          "val_nrmse_accel_by_lead": lead_scores},
@@ -660,4 +693,6 @@ def identify(log: Log, prior: Vehicle, cfg: SysIdConfig, eval_log: Log | None = 
                    "windows": int(win_train.nu.shape[0])},
     }
     vehicle = embed_planar(planar, prior, cfg.name)
-    return Identification(vehicle=vehicle, planar=planar, W=W, report=report, history=hist, eval_log=ev)
+    _, eval_windows, eval_sim = sims[0][1]
+    return Identification(vehicle=vehicle, planar=planar, W=W, report=report, history=hist, eval_log=ev,
+                          eval_windows=eval_windows, eval_sim=eval_sim)

@@ -1,6 +1,6 @@
 """How far can a model of this form get on the Dagon logs? An in-sample ceiling.
 
-    python experiments/sysid_ceiling.py [--data PATH] [--out DIR] [--steps N]
+    python experiments/sysid_ceiling.py [--data PATH] [--out DIR] [--steps N] [--runs 6]
 
 The identification target (issue 3) is a 30-s free-simulation NRMSE ≤ 0.25 in u, v and r on
 a run the fit never saw. This script asks the easier question: with *every* run in the fit,
@@ -11,6 +11,10 @@ accelerations (``auvjax.sysid.fit_linear_regression``), and fitted by Adam throu
 ``auvjax.sysid`` on 20-s windows, with the same command lead. A run whose in-sample error
 stays above the target cannot reach it out of sample with any model of this form: what is
 left is in the logs (forces the log does not record), not in the fit.
+
+``--runs K [K ...]`` fits those runs only (and scores them): ``--runs 6`` is the best a W of
+this form reaches on run 6 when it is fitted to run 6 alone, where the other runs cannot pull it
+elsewhere.
 
 ``--command-lag-s TAU`` asks whether the thrusters' own dynamics are what is missing: the
 features then see each command through a first-order lag (time constant TAU, a motor
@@ -91,10 +95,13 @@ def main() -> None:
     ap.add_argument("--lr", type=float, default=3e-3)
     ap.add_argument("--command-lead", type=int, default=2, help="samples (the identification's choice)")
     ap.add_argument("--command-lag-s", type=float, default=0.0, help="first-order lag of the commands, s")
+    ap.add_argument("--runs", type=int, nargs="+", default=None, help="fit (and score) these runs only")
     args = ap.parse_args()
 
     jax.config.update("jax_enable_x64", True)
     log = lag_commands(shift_commands(load_log(Path(args.data)), args.command_lead), args.command_lag_s)
+    if args.runs:
+        log = log.select(args.runs)
     t0 = time.perf_counter()
     W0 = fit_linear_regression(log, asymmetric=True)
     W, history = fit_free_W(log, W0, args.steps, args.lr)

@@ -115,9 +115,13 @@ def test_fit_predict_evaluate_save_load(model, tmp_path):
     X, y = toy()
     Xv, yv = toy(seed=1)
     neural = model in ("light_lstm", "mlp", "mlp_window")
-    kw = dict(max_epochs=30, batch_size=16, learning_rate=3e-3, progress=False) if neural else {}
+    # per-sample MLPs see 20 samples a window: bigger batches, as many steps as the LSTM's
+    kw = dict(max_epochs=30, batch_size=16 if model == "light_lstm" else 128, learning_rate=3e-3,
+              progress=False) if neural else {}
     if model.startswith("svm"):
         kw = dict(grid={"C": [10.0], "gamma": ["scale"]})
+    if model.startswith("rf"):
+        kw = dict(grid={"n_estimators": [100], "max_depth": [None]})
     if model == "minirocket":
         pytest.importorskip("aeon")
         kw = dict(n_kernels=500)
@@ -276,7 +280,11 @@ def test_resume_after_kill_matches_uninterrupted_run(tmp_path):
     done_before = len(json.loads((killed_dir / "history.json").read_text())["epoch"])
     assert 3 <= done_before < 12
     subprocess.run([sys.executable, str(path), str(killed_dir), str(tmp_path / "k.npy")], cwd=ROOT, check=True)
-    subprocess.run([sys.executable, str(path), str(clean_dir), str(tmp_path / "c.npy")], cwd=ROOT, check=True)
-    np.testing.assert_array_equal(np.load(tmp_path / "k.npy"), np.load(tmp_path / "c.npy"))
+    # the uninterrupted run, in this process (the same seed gives the same gate in any process)
+    X, y = toy(n_per_class=30)
+    Xv, yv = toy(n_per_class=10, seed=1)
+    clean = fit(X, y, Xv, yv, model="light_lstm", max_epochs=12, batch_size=8, progress=False, patience=100,
+                workdir=clean_dir, seed=7)
+    np.testing.assert_array_equal(np.load(tmp_path / "k.npy"), clean.predict_proba(Xv))
     assert json.loads((killed_dir / "history.json").read_text())["val_loss"] == \
         json.loads((clean_dir / "history.json").read_text())["val_loss"]

@@ -196,9 +196,10 @@ def run(args, timeout=600):
     return subprocess.run([sys.executable, "-m", *args], cwd=ROOT, capture_output=True, text=True, timeout=timeout)
 
 
+# every mission set has 4 missions, as the ``missions`` fixture: one compiled simulation for all
 SMALL = ["data.num_contexts=4", "data.duration_s=2000", "data.series_length=40", "train.max_epochs=2",
-         "train.progress=false", "missions=3", "mission_s=400", "switch_range_s=[150,250]", "residual.fit_samples=200",
-         "stream_training.missions=16", "stream_training.val_missions=4", "stream_training.mission_s=200",
+         "train.progress=false", "missions=4", "mission_s=400", "switch_range_s=[150,250]", "residual.fit_samples=200",
+         "stream_training.missions=4", "stream_training.val_missions=4", "stream_training.mission_s=200",
          "stream_training.switch_range_s=[50,150]", "calibration.missions=4"]
 
 
@@ -289,7 +290,7 @@ def test_streaming_training_fine_tunes_a_window_gate(vehicle, splits):
     tr, va = splits["train"], splits["val"]
     window_gate = fit(tr.X, tr.y, va.X, va.y, model="light_lstm", max_epochs=1, batch_size=16, progress=False)
     tiny = TrainConfig(max_epochs=1, batch_size=4, learning_rate=1e-12, progress=False)
-    kw = dict(num_missions=4, val_missions=2, mission_s=200.0, switch_range_s=(50.0, 150.0))
+    kw = dict(num_missions=4, val_missions=4, mission_s=200.0, switch_range_s=(50.0, 150.0))
     tuned = train_streaming_gate(vehicle, DATA, "light_lstm", tiny, init_gate=window_gate, **kw)
     # it starts from the window gate's weights and keeps its scaler (a 1e-12 step barely moves them)
     for a, b in zip(jax.tree.leaves(tuned.params), jax.tree.leaves(window_gate.params)):

@@ -23,7 +23,11 @@ def logs(r):
     return r.stdout + r.stderr
 
 
-def test_rerun_skips_a_completed_job_and_resumes_an_interrupted_one(tmp_path):
+def test_rerun_skips_a_completed_job_and_resumes_an_interrupted_one(tmp_path, caplog):
+    from auvjax.run import train_and_evaluate
+
+    from .test_run import compose_run
+
     out, cache = tmp_path / "job", tmp_path / "cache"
     args = ["auvjax.run", "experiment=smoke", "model=[rf,light_lstm]", f"hydra.run.dir={out}",
             f"data.cache_dir={cache}"]
@@ -31,24 +35,31 @@ def test_rerun_skips_a_completed_job_and_resumes_an_interrupted_one(tmp_path):
     first = json.loads((out / "results.json").read_text())
     assert first["complete"] and set(first["models"]) == {"rf", "light_lstm"}
 
-    again = run(args)
-    assert again.returncode == 0 and "skipping" in logs(again) and "already completed" in logs(again)
+    def rerun(*overrides):
+        """The same job again, in process: the config composed from the same overrides
+        (the CLI's ``hydra.*`` ones are not part of it) into the same folder."""
+        caplog.clear()
+        with caplog.at_level("INFO", logger="auvjax"):
+            train_and_evaluate(compose_run("model=[rf,light_lstm]", f"data.cache_dir={cache}", *overrides), out)
+        return caplog.text
+
+    again = rerun()
+    assert "skipping" in again and "already completed" in again
     assert json.loads((out / "results.json").read_text()) == first
 
     # as if the job had been killed after the forest: results.json has rf only and no completion
     partial = dict(first, complete=False, models={"rf": first["models"]["rf"]})
     (out / "results.json").write_text(json.dumps(partial))
-    resumed = run(args)
-    assert resumed.returncode == 0 and "reusing rf from the interrupted run" in logs(resumed)
-    assert "training light_lstm" in logs(resumed)
+    resumed = rerun()
+    assert "reusing rf from the interrupted run" in resumed and "training light_lstm" in resumed
     final = json.loads((out / "results.json").read_text())
     assert final["complete"] and final["models"]["rf"] == first["models"]["rf"]
-    # the same seed gives the same gate again
+    # the same seed gives the same gate again (in this process as in the CLI's)
     assert final["models"]["light_lstm"]["test_acc"] == first["models"]["light_lstm"]["test_acc"]
 
     # a changed config is never served stale results
-    changed = run([*args[:-2], "train.seed=5", f"hydra.run.dir={out}", f"data.cache_dir={cache}"])
-    assert changed.returncode == 0 and "another config" in logs(changed) and "skipping" not in logs(changed)
+    changed = rerun("train.seed=5")
+    assert "another config" in changed and "skipping" not in changed
 
 
 def test_interrupted_sweep_reruns_only_the_missing_jobs(tmp_path):
@@ -118,9 +129,15 @@ def test_unwritable_output_path_is_refused(tmp_path):
     assert "cannot create the output folder" in r.stderr and "is not a directory" in r.stderr
 
 
-def test_data_parallel_training_on_two_devices_matches_one_device():
+def test_data_parallel_training_on_two_devices_matches_one_device(tmp_path):
+    import jax
+
+    from auvjax.gate import fit
+
+    from .test_gate import toy
+
     script = textwrap.dedent("""
-        import os
+        import os, sys
         os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=2"
         import jax, numpy as np
         from auvjax.errors import ConfigError
@@ -130,13 +147,8 @@ def test_data_parallel_training_on_two_devices_matches_one_device():
         X, y = toy(n_per_class=32)
         Xv, yv = toy(n_per_class=10, seed=1)
         kw = dict(model="light_lstm", max_epochs=3, batch_size=16, progress=False, seed=2)
-        one = fit(X, y, Xv, yv, devices=1, **kw)
         two = fit(X, y, Xv, yv, devices=2, **kw)
-        a, b = jax.tree.leaves(one.params), jax.tree.leaves(two.params)
-        err = max(float(np.abs(np.asarray(p) - np.asarray(q)).max()) for p, q in zip(a, b))
-        print("max param diff", err)
-        assert err < 1e-4, err
-        np.testing.assert_allclose(one.history.val_loss, two.history.val_loss, rtol=1e-4)
+        np.savez(sys.argv[1], val_loss=two.history.val_loss, *map(np.asarray, jax.tree.leaves(two.params)))
         try:
             fit(X, y, Xv, yv, devices=2, **{**kw, "batch_size": 15})
         except ConfigError as exc:
@@ -151,9 +163,19 @@ def test_data_parallel_training_on_two_devices_matches_one_device():
             raise AssertionError("3 devices accepted")
         print("ok")
     """)
-    r = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True, timeout=600)
+    r = subprocess.run([sys.executable, "-c", script, str(tmp_path / "two.npz")], cwd=ROOT, capture_output=True,
+                       text=True, timeout=600)
     assert r.returncode == 0 and "ok" in r.stdout, r.stdout + r.stderr[-3000:]
-    print(r.stdout)
+    # the one-device run, in this process (one device)
+    assert jax.device_count() == 1
+    X, y = toy(n_per_class=32)
+    Xv, yv = toy(n_per_class=10, seed=1)
+    one = fit(X, y, Xv, yv, model="light_lstm", max_epochs=3, batch_size=16, progress=False, seed=2)
+    two = np.load(tmp_path / "two.npz")
+    a = jax.tree.leaves(one.params)
+    err = max(float(np.abs(np.asarray(p) - two[f"arr_{i}"]).max()) for i, p in enumerate(a))
+    assert err < 1e-4, err
+    np.testing.assert_allclose(one.history.val_loss, two["val_loss"], rtol=1e-4)
 
 
 def test_dataset_cache_never_serves_a_partial_file(tmp_path):

@@ -192,11 +192,19 @@ def test_sharding_over_two_devices_matches_one(tmp_path):
         "from auvjax.inputs import draw_excitations\n"
         "from auvjax.simulate import simulate, context_sharding\n"
         "assert jax.device_count() == int(sys.argv[1])\n"
-        "assert (context_sharding(4) is None) == (jax.device_count() == 1)\n"
+        "assert context_sharding(4) is not None\n"
         "p = stack_contexts(to_planar(load_vehicle('dagon')), context_table(4, 3))\n"
         "sim = simulate(p, draw_excitations(0, 4, 3, 2000.0, amplitude=12.0), 2000.0, 1.0)\n"
         "np.save(sys.argv[2], sim.nu)\n")
-    for n in (1, 2):
-        subprocess.run([sys.executable, str(script), str(n), str(tmp_path / f"nu{n}.npy")], cwd=ROOT,
-                       check=True, timeout=300)
-    np.testing.assert_allclose(np.load(tmp_path / "nu2.npy"), np.load(tmp_path / "nu1.npy"), rtol=1e-9, atol=1e-12)
+    subprocess.run([sys.executable, str(script), "2", str(tmp_path / "nu2.npy")], cwd=ROOT, check=True, timeout=300)
+    # the one-device run, in this process
+    import jax
+
+    from auvjax.simulate import context_sharding
+
+    from auvjax.vehicle import load_vehicle, to_planar
+
+    assert jax.device_count() == 1 and context_sharding(4) is None
+    p = stack_contexts(to_planar(load_vehicle("dagon")), context_table(4, 3))
+    one = S.simulate(p, draw_excitations(0, 4, 3, 2000.0, amplitude=12.0), 2000.0, 1.0)
+    np.testing.assert_allclose(np.load(tmp_path / "nu2.npy"), one.nu, rtol=1e-9, atol=1e-12)

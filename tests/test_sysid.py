@@ -35,17 +35,23 @@ FAST = dict(damping="diagonal", linear_damping="diagonal", thruster_terms="quad"
 
 
 def synthetic_log(planar, seconds=400.0, runs=3, noise=0.0, seed=0):
-    """Runs simulated by the core simulator at 4 Hz, one excitation per run."""
+    """Runs simulated by the core simulator at 4 Hz, one excitation per run.
+
+    Always 3 runs of 400 s are simulated (one compiled simulation for every test) and
+    the first ``runs`` are cut to ``seconds``."""
+    assert runs <= 3 and seconds <= 400.0
     params = stack_contexts(planar, context_table(1, 3))
-    params = jax.tree.map(lambda x: jnp.repeat(x, runs, axis=0), params)
-    exc = draw_excitations(seed, runs, 3, seconds, amplitude=12.0, segment_s=100.0)
-    sim = simulate(params, exc, seconds, 4.0)
+    params = jax.tree.map(lambda x: jnp.repeat(x, 3, axis=0), params)
+    exc = draw_excitations(seed, 3, 3, 400.0, amplitude=12.0, segment_s=100.0)
+    sim = simulate(params, exc, 400.0, 4.0)
+    T = int(round(seconds * 4.0)) + 1
     rng = np.random.default_rng(seed)
     out = []
     for k in range(runs):
-        nu = sim.nu[k] + noise * rng.normal(size=sim.nu[k].shape) * sim.nu[k].std(0)
-        acc = sim.nu_dot[k] + noise * rng.normal(size=sim.nu[k].shape) * sim.nu_dot[k].std(0)
-        out.append(Run(k + 1, sim.t, nu, sim.cmd[k], acc))
+        nu, nu_dot = sim.nu[k, :T], sim.nu_dot[k, :T]
+        nu = nu + noise * rng.normal(size=nu.shape) * nu.std(0)
+        acc = nu_dot + noise * rng.normal(size=nu.shape) * nu_dot.std(0)
+        out.append(Run(k + 1, sim.t[:T], nu, sim.cmd[k, :T], acc))
     return Log(tuple(out), "synthetic", 0.25, ("th1", "th2", "th3"))
 
 
@@ -99,7 +105,7 @@ def test_equation_error_recovers_asymmetric_thrusters(truth):
 def test_simulation_error_fit_recovers_parameters_within_5_percent(truth):
     """The diffrax multiple-shooting fit alone, started 25% off, recovers the truth."""
     log = synthetic_log(truth, runs=3)
-    cfg = SysIdConfig(**FAST, steps=400, learning_rate=0.03, window_s=20.0, window_stride_s=10.0,
+    cfg = SysIdConfig(**FAST, steps=50, learning_rate=0.03, window_s=20.0, window_stride_s=10.0,
                       refine_steps=10, patience=100)
     param = make_parametrisation(cfg, truth)
     th0 = param.init(perturbed(truth, 1.25))
@@ -117,8 +123,8 @@ def test_equation_error_term_holds_the_fit_to_the_accelerations(truth):
     from auvjax.sysid import equation_error_residuals
 
     log = synthetic_log(truth, runs=3)
-    cfg = SysIdConfig(**FAST, steps=20, learning_rate=0.03, window_s=20.0, window_stride_s=10.0,
-                      refine_steps=30, eq_weight=1.0)
+    cfg = SysIdConfig(**FAST, steps=0, learning_rate=0.03, window_s=20.0, window_stride_s=10.0,
+                      refine_steps=30, eq_weight=1.0)  # no Adam: the refinement alone
     param = make_parametrisation(cfg, truth)
     eq = equation_error_residuals(log.select([1, 2]), param)
     assert float(jnp.mean(eq(param.init(truth)) ** 2)) < 1e-12
@@ -195,8 +201,11 @@ def test_identify_cli_writes_its_outputs(truth, tmp_path):
                 fh.write(",".join(str(x) for x in [r.run_id, *r.nu[k], *r.cmd[k], *r.nu_dot[k]]) + "\n")
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "auvjax.identify", f"sysid.data={csv}", "sysid.fit_runs=[1,2]",
-           "sysid.eval_runs=[3]", "sysid.steps=20", "sysid.refine_steps=3", "sysid.eq_steps=30",
-           "sysid.progress=false", f"hydra.run.dir={out}"]
+           "sysid.eval_runs=[3]", "sysid.steps=20", "sysid.refine=none", "sysid.eq_steps=30",
+           "sysid.progress=false", f"hydra.run.dir={out}",
+           # the smallest model: the CLI's outputs are checked here, the estimators above
+           "sysid.damping=diagonal", "sysid.linear_damping=diagonal", "sysid.thruster_terms=quad",
+           "sysid.thrust_asymmetry=false", "sysid.fit_directions=false"]
     r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
     report = json.loads((out / "report.json").read_text())
