@@ -184,6 +184,25 @@ def test_shift_commands_stays_inside_runs(truth):
     np.testing.assert_array_equal(shifted.runs[1].nu[0], log.runs[1].nu[0])
 
 
+def test_free_simulations_of_several_logs_equal_one_log_at_a_time(truth):
+    """One batched solve per model gives each log's own result; logs of another sample
+    period (other window lengths) are solved apart."""
+    from auvjax.sysid import free_simulation, free_simulations
+
+    log = synthetic_log(truth, runs=3, seconds=100.0)
+    r = log.runs[2]
+    slow = Log((Run(3, r.t[::2], r.nu[::2], r.cmd[::2], r.nu_dot[::2]),), "half rate", 0.5, log.command_columns)
+    W = np.asarray(planar_feature_weights(truth))
+    logs = [log.select([1, 2]), log.select([3]), slow]
+    got = free_simulations([W, 1.01 * W], logs)
+    for i, Wi in enumerate([W, 1.01 * W]):
+        for j, one in enumerate(logs):
+            nrmse, win, sim = free_simulation(Wi, one)
+            np.testing.assert_allclose(got[i][j][2], sim, rtol=1e-12, atol=1e-14)
+            np.testing.assert_array_equal(got[i][j][1].nu, win.nu)
+            assert got[i][j][0] == pytest.approx(nrmse, rel=1e-10)
+
+
 def test_identified_vehicle_round_trips_through_yaml(truth, vehicle):
     v = embed_planar(perturbed(truth, 1.1), vehicle, "fitted")
     again = vehicle_from_dict(vehicle_to_dict(v))
