@@ -26,21 +26,13 @@ import optax
 from jax.flatten_util import ravel_pytree
 
 import auvjax  # noqa: F401
-from auvjax.dynamics import is_asymmetric, planar_feature_weights
+from auvjax.dynamics import is_asymmetric, planar_feature_weights, planar_features
 from auvjax.identify import resolve_path
 from auvjax.logs import load_log
 from auvjax.simulate import tableau
 from auvjax.sysid import (SysIdConfig, _levenberg_marquardt, _weights_fn, make_parametrisation,
                           make_windows, shift_commands, sim_loss, simulate_windows, split_logs)
 from auvjax.vehicle import load_vehicle, to_planar
-
-
-def numpy_features(nu, cmd, asymmetric=False):
-    s, a = np.abs(nu), np.abs(cmd)
-    pairs = [(i, k) for i in range(3) for k in range(i, 3)]
-    command = [cmd * a, cmd, cmd * cmd, a] if asymmetric else [cmd * a, cmd]
-    return np.concatenate([*command, nu, (s[:, :, None] * nu[:, None, :]).reshape(len(nu), 9),
-                           np.stack([nu[:, i] * nu[:, k] for i, k in pairs], -1)], -1)
 
 
 def numpy_windows_sim(W, nu0, cmd, dt):
@@ -53,7 +45,7 @@ def numpy_windows_sim(W, nu0, cmd, dt):
         for i in range(len(b)):
             yi = y + dt * sum(aij * kj for aij, kj in zip(a[i - 1], ks)) if i else y
             n = cmd[:, k] + c[i] * (cmd[:, k + 1] - cmd[:, k])
-            ks.append(numpy_features(yi, n, is_asymmetric(W, cmd.shape[2])) @ W.T)
+            ks.append(planar_features(yi.T, n.T, is_asymmetric(W, cmd.shape[2])).T @ W.T)  # NumPy in, NumPy out
         y = y + dt * sum(bi * ki for bi, ki in zip(b, ks))
         out.append(y)
     return np.stack(out, 1)
