@@ -52,6 +52,7 @@ from auvjax._cli import (
 from auvjax.config import DataConfig, load_data_config, structured
 from auvjax.errors import ConfigError
 from auvjax.gate import MODELS, NEURAL, fit, load
+from auvjax.gate.baselines import warm_up_minirocket
 from auvjax.gate.train import TrainConfig
 from auvjax.generate import cached_dataset, dataset_path, resolved_yaml
 from auvjax.vehicle import load_vehicle
@@ -77,6 +78,8 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
     if prev is not None and prev.get("complete"):
         log.info("skipping %s: it already completed with this config (results.json)", workdir)
         return prev
+    if "minirocket" in models and not (prev is not None and "minirocket" in prev["models"]):
+        warm_up_minirocket(len(data.features))  # its numba kernels compile while the rest runs
     vehicle = load_vehicle(OmegaConf.to_container(cfg.vehicle, resolve=True))
     check_free_space(workdir, data, vehicle, len(models))
     ds, path, reused = cached_dataset(data, vehicle, config_yaml=resolved_yaml(cfg))

@@ -140,6 +140,25 @@ def test_fit_predict_evaluate_save_load(model, tmp_path):
     np.testing.assert_array_equal(again.predict(Xv), gate.predict(Xv))
 
 
+def test_minirocket_compiles_one_kernel_ahead_of_its_fit_whatever_the_memory_layout():
+    pytest.importorskip("aeon")
+    from aeon.transformations.collection.convolution_based import _minirocket as aeon_minirocket
+
+    from auvjax.gate import baselines
+
+    X, y = toy()
+    Xv, yv = toy(seed=1)
+    baselines.warm_up_minirocket(X.shape[2])
+    warm_up = baselines._warm_ups[True]
+    c_order = fit(X, y, Xv, yv, model="minirocket", n_kernels=200)
+    assert warm_up.returncode == 0  # the fit waited for the child, which compiled and exited cleanly
+    f_order = fit(np.asfortranarray(X), y, np.asfortranarray(Xv), yv, model="minirocket", n_kernels=200)
+    np.testing.assert_array_equal(f_order.predict(np.asfortranarray(Xv)), c_order.predict(Xv))
+    # every call reached numba as the same C-contiguous float32 array type: one specialisation
+    sigs = aeon_minirocket._static_transform_multi.signatures
+    assert len(sigs) == 1 and sigs[0][0].layout == "C" and str(sigs[0][0].dtype) == "float32", sigs
+
+
 def test_pooled_gate_is_the_mean_log_probability_of_its_samples():
     from auvjax.gate import pool_log_proba
 

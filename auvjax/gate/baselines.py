@@ -17,13 +17,19 @@ labels, and the SVM's probabilities come from sigmoid (Platt) calibration,
 
 * MiniRocket: ``aeon``'s ``MiniRocketClassifier`` (10,000 kernels and a
   ``RidgeClassifierCV`` by default) on the standardised windows; needs the ``tsc``
-  extra.
+  extra. Its kernels are numba functions that compile on their first call (about 30 s
+  on a 2-core CPU, then cached on disk by numba); :func:`warm_up_minirocket` compiles
+  them in a child process while other work runs.
 """
 
 from __future__ import annotations
 
+import atexit
+import importlib.util
 import itertools
 import logging
+import subprocess
+import sys
 import time
 from typing import Any
 
@@ -106,32 +112,74 @@ def fit_baseline(kind: str, X: np.ndarray, y: np.ndarray, X_val: np.ndarray, y_v
     return best, info
 
 
+_warm_ups: dict[bool, subprocess.Popen] = {}  # multivariate? -> the process compiling its kernels
+
+
+def warm_up_minirocket(num_features: int) -> None:
+    """Start compiling MiniRocket's numba kernels for windows of ``num_features`` channels.
+
+    A low-priority child process runs the classifier on a few random windows of the same
+    layout as :func:`fit_minirocket`'s, so that numba compiles the specialisations the
+    real fit will use and stores them in its on-disk cache, from which the fit then
+    loads them. It is a process, not a thread: numba's compiler holds the GIL most of the
+    time, and a thread starved the JAX training beside it. :func:`fit_minirocket` waits
+    for it. Without aeon this does nothing (the fit itself reports the missing extra)."""
+    multi = num_features > 1
+    if multi in _warm_ups or importlib.util.find_spec("aeon") is None:
+        return
+    code = f"from auvjax.gate.baselines import _compile_minirocket; _compile_minirocket({num_features})"
+    _warm_ups[multi] = proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.DEVNULL,
+                                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    atexit.register(proc.kill)
+
+
+def _compile_minirocket(num_features: int) -> None:
+    X = np.random.default_rng(0).standard_normal((4, 9, num_features))
+    _minirocket(84, 0, 1).fit(X, np.arange(4) % 2).predict(X)
+
+
+def _minirocket(n_kernels: int, seed: int, n_jobs: int) -> ChannelsLast:
+    from aeon.classification.convolution_based import MiniRocketClassifier
+
+    return ChannelsLast(MiniRocketClassifier(n_kernels=n_kernels, random_state=seed, n_jobs=n_jobs))
+
+
 def fit_minirocket(X: np.ndarray, y: np.ndarray, X_val: np.ndarray, y_val: np.ndarray, *,
                    n_kernels: int = 10_000, seed: int = 0, n_jobs: int = -1) -> tuple[Any, dict[str, Any]]:
     """MiniRocket on windows X (n, l, f) (standardised); returns (estimator, info)."""
     try:
-        from aeon.classification.convolution_based import MiniRocketClassifier
+        import aeon  # noqa: F401
     except ImportError:
         raise GateError("model 'minirocket' needs aeon: pip install 'auvjax[tsc]'") from None
     if X.shape[1] < 9:
         raise GateError(f"minirocket needs windows of at least 9 samples, got {X.shape[1]}")
-    est = ChannelsLast(MiniRocketClassifier(n_kernels=n_kernels, random_state=seed, n_jobs=n_jobs)).fit(X, y)
+    warm_up = _warm_ups.get(X.shape[2] > 1)
+    if warm_up is not None:  # it is ahead of this fit: wait, then load its kernels from numba's cache
+        warm_up.wait()
+    est = _minirocket(n_kernels, seed, n_jobs).fit(X, y)
     val_acc = float((est.predict(X_val) == y_val).mean())
     return est, {"n_kernels": n_kernels, "val_acc": val_acc}
 
 
 class ChannelsLast:
-    """An aeon classifier (which takes (n, channels, length)) on the gates' (n, length, f) windows."""
+    """An aeon classifier (which takes (n, channels, length)) on the gates' (n, length, f) windows.
+
+    The windows reach aeon as C-contiguous float32 whatever their memory layout was:
+    numba compiles one kernel per array layout (about 30 s each for MiniRocket)."""
 
     def __init__(self, estimator):
         self.estimator = estimator
 
+    @staticmethod
+    def _channels_first(X: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(np.asarray(X).transpose(0, 2, 1), dtype=np.float32)
+
     def fit(self, X: np.ndarray, y: np.ndarray) -> ChannelsLast:
-        self.estimator.fit(X.transpose(0, 2, 1), y)
+        self.estimator.fit(self._channels_first(X), y)
         return self
 
     def predict(self, X: np.ndarray) -> np.ndarray:
-        return self.estimator.predict(X.transpose(0, 2, 1))
+        return self.estimator.predict(self._channels_first(X))
 
     def predict_proba(self, X: np.ndarray) -> np.ndarray:
-        return self.estimator.predict_proba(X.transpose(0, 2, 1))
+        return self.estimator.predict_proba(self._channels_first(X))
