@@ -118,12 +118,14 @@ _warm_ups: dict[bool, subprocess.Popen] = {}  # multivariate? -> the process com
 def warm_up_minirocket(num_features: int) -> None:
     """Start compiling MiniRocket's numba kernels for windows of ``num_features`` channels.
 
-    A low-priority child process runs the classifier on a few random windows of the same
-    layout as :func:`fit_minirocket`'s, so that numba compiles the specialisations the
-    real fit will use and stores them in its on-disk cache, from which the fit then
-    loads them. It is a process, not a thread: numba's compiler holds the GIL most of the
-    time, and a thread starved the JAX training beside it. :func:`fit_minirocket` waits
-    for it. Without aeon this does nothing (the fit itself reports the missing extra)."""
+    A child process runs the classifier on a few random windows of the same layout as
+    :func:`fit_minirocket`'s, so that numba compiles the specialisations the real fit will
+    use and stores them in its on-disk cache, from which the fit then loads them. It is a
+    process, not a thread: numba's compiler holds the GIL most of the time, so a thread
+    gained nothing beside the JAX training. At normal priority, because a niced child
+    was starved by that training and finished later than the fit would have compiled.
+    :func:`fit_minirocket` waits for it. Without aeon this does nothing (the fit itself
+    reports the missing extra)."""
     multi = num_features > 1
     if multi in _warm_ups or importlib.util.find_spec("aeon") is None:
         return
