@@ -1,0 +1,8 @@
+- experiment=ten_classes
+- model=lstm
+- data.stride=10
+- data.eval_stride=100
+- train.batch_size=128
+- train.learning_rate=2e-3
+- train.max_epochs=40
+- train.progress=false
