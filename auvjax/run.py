@@ -78,7 +78,10 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
     if prev is not None and prev.get("complete"):
         log.info("skipping %s: it already completed with this config (results.json)", workdir)
         return prev
-    if "minirocket" in models and not (prev is not None and "minirocket" in prev["models"]):
+    # gates a killed run of this config finished and saved: reused, not trained again
+    reusable = {name for name in models if prev is not None and name in prev["models"]
+                and (workdir / "gates" / name / "gate.json").exists()}
+    if "minirocket" in models and "minirocket" not in reusable:
         warm_up_minirocket(len(data.features))  # its numba kernels compile while the rest runs
     vehicle = load_vehicle(OmegaConf.to_container(cfg.vehicle, resolve=True))
     check_free_space(workdir, data, vehicle, len(models))
@@ -95,10 +98,9 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
                                "dataset": str(path), "config_hash": config_hash, "complete": False, "models": {}}
     gates = {}
     for name in models:
-        saved = workdir / "gates" / name
-        if prev is not None and name in prev["models"] and (saved / "gate.json").exists():
+        if name in reusable:
             log.info("reusing %s from the interrupted run in %s", name, workdir)
-            gates[name], results["models"][name] = load(saved), prev["models"][name]
+            gates[name], results["models"][name] = load(workdir / "gates" / name), prev["models"][name]
             continue
         opts = OmegaConf.to_container(cfg.model[name], resolve=True) or {}
         opts.pop("name", None)

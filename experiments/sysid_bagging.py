@@ -46,21 +46,21 @@ def main() -> None:
     fit_runs = list(base.fit_runs)
     result = {"data": args.data, "fit_runs": fit_runs, "eval_runs": list(base.eval_runs), "command_lead": LEAD,
               "refine": "none", "members": {}}
-    Ws, eval_log = [], None
+    log = load_log(args.data, sample_period_s=float(base.sample_period_s))
+    prior = load_vehicle(base.prior)
+    Ws = []
     for k in args.val_runs:
         cfg = structured(SysIdConfig, OmegaConf.merge(base, {"val_runs": [k], "command_lead": LEAD, "refine": "none",
                                                              "progress": False}), "sysid")
-        log = load_log(args.data, sample_period_s=cfg.sample_period_s)
         t0 = time.perf_counter()
-        res = identify(log, load_vehicle(cfg.prior), cfg)
+        res = identify(log, prior, cfg)
         Ws.append(res.W)
-        eval_log = res.eval_log  # already shifted by the lead
-        result["members"][str(k)] = {"val_runs": [k], "eval": res.report["eval"]["nrmse_sim_30s"],
-                                     "train": res.report["train"]["nrmse_sim_30s"],
-                                     "steps": res.report["timing"]["steps"], "seconds": time.perf_counter() - t0}
-        print(f"early stopping on run {k}: run 6 {result['members'][str(k)]['eval']}", flush=True)
-    fit_log = shift_commands(load_log(args.data, sample_period_s=0.25).select(fit_runs), LEAD)
-    (m_fit, m_eval), = split_metrics([np.mean(Ws, axis=0)], [fit_log, eval_log])[0]
+        member = result["members"][str(k)] = {
+            "val_runs": [k], "eval": res.report["eval"]["nrmse_sim_30s"], "train": res.report["train"]["nrmse_sim_30s"],
+            "steps": res.report["timing"]["steps"], "seconds": time.perf_counter() - t0}
+        print(f"early stopping on run {k}: run 6 {member['eval']}", flush=True)
+    fit_log = shift_commands(log.select(fit_runs), LEAD)
+    (m_fit, m_eval), = split_metrics([np.mean(Ws, axis=0)], [fit_log, res.eval_log])[0]  # eval_log: shifted
     result["mean_W"] = {"fit_runs": m_fit["nrmse_sim_30s"], "eval": m_eval["nrmse_sim_30s"]}
     print(f"mean W: run 6 {result['mean_W']['eval']}")
     out = Path(args.out)
