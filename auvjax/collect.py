@@ -48,6 +48,16 @@ def _train_stride(path: Path, res: dict[str, Any]) -> int:
     return resolve_strides(res["series_length"])[0]
 
 
+def _train_noise(res: dict[str, Any], model: str, row: dict[str, Any]) -> str:
+    """How a model's training noise was drawn: its row says so; the first runs with
+    ``data.train_noise`` (session 13) recorded it for the whole job only, and it reached
+    the neural gates (``auvjax.gate.NEURAL``, not imported here: that would load JAX)."""
+    if "train_noise" in row:
+        return row["train_noise"]
+    neural = model in ("lstm", "light_lstm", "mlp", "mlp_window")
+    return res.get("train_noise", "fixed") if neural else "fixed"
+
+
 def load_rows(sweep: Path) -> list[dict[str, Any]]:
     rows = []
     for path in sorted(sweep.rglob("results.json")):
@@ -63,6 +73,7 @@ def load_rows(sweep: Path) -> list[dict[str, Any]]:
                          ("train_acc", "val_acc", "test_acc", "epochs", "train_time_s",
                           "predict_time_per_window_s", "num_params")},
                          "level": "sample" if r.get("per_sample", model in ("mlp", "svm", "rf")) else "window",
+                         "resampled_noise": noisy and _train_noise(res, model, r) == "resample",
                          "eval_windows_per_class": (r.get("eval_windows") or {}).get("per_class")})
     return rows
 
@@ -79,10 +90,12 @@ def _write(out: Path, name: str, header: list[str], table: list[list[Any]], titl
 
 
 def _length_label(r: dict[str, Any] | None) -> str:
-    """``100``, or ``100 s10`` for windows of 100 trained with stride 10."""
+    """``100``, or ``100 s10`` for windows of 100 trained with stride 10 (``100 s10 rn``: and
+    with a fresh noise draw every batch)."""
     if r is None:
         return "-"
-    return str(r["series_length"]) + (f" s{r['stride']}" if r["stride"] != r["series_length"] else "")
+    return (str(r["series_length"]) + (f" s{r['stride']}" if r["stride"] != r["series_length"] else "")
+            + (" rn" if r.get("resampled_noise") else ""))
 
 
 def best_by(rows, keys):
@@ -195,9 +208,13 @@ def comparison_table(rows: list[dict[str, Any]], out: Path) -> Path:
                          for (m, k, n), r in best.items() if r["stride"] != r["series_length"])
     capped = sorted(f"{m} D{k}{' noise' if n else ''} ({r['eval_windows_per_class']} a class)"
                     for (m, k, n), r in best.items() if r.get("eval_windows_per_class"))
+    resampled = sorted(f"{m} D{k} noise" for (m, k, n), r in best.items() if r.get("resampled_noise"))
     note = []
     if overlapping:
         note.append(f"Trained on overlapping windows (stride < series length): {', '.join(overlapping)}.")
+    if resampled:
+        note.append("Trained on clean windows with a fresh noise draw every batch (data.train_noise=resample; "
+                    f"val/test keep the fixed draw): {', '.join(resampled)}.")
     if capped:
         note.append("Selected and scored on evenly spaced windows of each class only "
                     f"(eval_windows_per_class): {', '.join(capped)}.")

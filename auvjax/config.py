@@ -18,6 +18,7 @@ from omegaconf.errors import OmegaConfBaseException
 from auvjax.errors import ConfigError
 
 DEFAULT_FEATURES = ["udot", "vdot", "rdot", "u", "v", "r", "th1", "th2", "th3"]
+TRAIN_NOISE = ("fixed", "resample")  # data.train_noise
 
 
 @dataclass
@@ -47,6 +48,9 @@ class DataConfig:
     eval_stride: int | None = None  # val/test windows; None: = stride
     noise_std: Any = 0.0  # one std for every feature, or one per feature (physical units)
     noise_seed: int = 1
+    # "fixed": one noise draw for every split (the paper); "resample": the neural gates train on
+    # clean windows with a fresh draw of the same noise every batch (val/test keep the fixed draw)
+    train_noise: str = "fixed"
     # per-feature std of the "noise" condition (noise=both), physical units of `features`
     noise_condition_std: list[float] = field(
         default_factory=lambda: [0.01, 0.01, 0.02, 0.01, 0.01, 0.02, 0.2, 0.2, 0.2])
@@ -95,6 +99,8 @@ class DataConfig:
             raise ConfigError(f"data.noise_std has {len(noise)} entries for {len(self.features)} features")
         if not self.features:
             raise ConfigError("data.features must name at least one column")
+        if self.train_noise not in TRAIN_NOISE:
+            raise ConfigError(f"data.train_noise must be one of {list(TRAIN_NOISE)}, got {self.train_noise!r}")
         return self
 
     def generation_dict(self) -> dict[str, Any]:

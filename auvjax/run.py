@@ -12,7 +12,10 @@ writes to the Hydra output directory:
   ``train_time.png`` (Fig. 5).
 
 With ``noise=both`` the clean and the noisy conditions run one after the other in the
-subfolders ``clean/`` and ``noise/``.
+subfolders ``clean/`` and ``noise/``. ``data.train_noise=resample`` trains the neural
+gates on clean windows with a fresh draw of the sensor noise every batch (val and test
+keep the fixed draw; the other models train on the fixed draw), recorded as
+``"train_noise"`` in ``results.json``.
 
 A model's ``eval_windows_per_class: N`` (for example ``model.svm.eval_windows_per_class=5``)
 selects its hyperparameters and scores every split on N evenly spaced windows of each
@@ -87,14 +90,21 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
     check_free_space(workdir, data, vehicle, len(models))
     ds, path, reused = cached_dataset(data, vehicle, config_yaml=resolved_yaml(cfg))
     log.info("%s dataset %s: %s", "reusing cached" if reused else "generated", path, ds.states.shape)
-    splits = make_splits(ds, num_classes, data.features, data.series_length, data.stride,
-                         eval_stride=data.eval_stride, noise_std=data.noise_std, noise_seed=data.noise_seed)
+    def windows(noisy_train: bool = True):
+        return make_splits(ds, num_classes, data.features, data.series_length, data.stride,
+                           eval_stride=data.eval_stride, noise_std=data.noise_std, noise_seed=data.noise_seed,
+                           noisy_train=noisy_train)
+
+    splits = windows()
+    # resampled noise: the neural gates train on clean windows plus a fresh draw every batch
+    resample = data.train_noise == "resample" and np.any(np.asarray(data.noise_std, float) > 0)
+    clean_train = windows(noisy_train=False)["train"] if resample else None
     log.info("windows of %d samples: train %d, val %d, test %d", data.series_length,
              *(len(splits[s].y) for s in ("train", "val", "test")))
     stride, eval_stride = resolve_strides(data.series_length, data.stride, data.eval_stride)
     results: dict[str, Any] = {"experiment": cfg.experiment_name, "num_classes": num_classes,
                                "series_length": data.series_length, "noise_std": data.noise_std,
-                               "stride": stride, "eval_stride": eval_stride,
+                               "stride": stride, "eval_stride": eval_stride, "train_noise": data.train_noise,
                                "dataset": str(path), "config_hash": config_hash, "complete": False, "models": {}}
     gates = {}
     for name in models:
@@ -105,13 +115,15 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
         opts = OmegaConf.to_container(cfg.model[name], resolve=True) or {}
         opts.pop("name", None)
         per_class = opts.pop("eval_windows_per_class", None)
+        tr, va, te = splits["train"], splits["val"], splits["test"]
         if name in NEURAL:
             opts = {**dataclasses.asdict(train_cfg), **opts}
+            if resample:
+                tr, opts["augment_noise_std"] = clean_train, data.noise_std
         if name == "residual":
             opts["features"] = list(data.features)
-        log.info("training %s", name)
-        tr, va, te = splits["train"], splits["val"], splits["test"]
-        tr_eval = tr
+        log.info("training %s%s", name, " (fresh training noise every batch)" if resample and name in NEURAL else "")
+        tr_eval = splits["train"]  # scored with the fixed noise draw, whatever the training drew
         if per_class is not None:  # selection and scores on a spread subset (slow predictors)
             tr_eval, va, te = (spread_windows(x, int(per_class)) for x in (tr, va, te))
             log.info("%s: scored on %d windows per class (train %d, val %d, test %d)", name, per_class,
@@ -132,6 +144,7 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
             "predict_time_per_window_s": predict_s,
             "num_params": gate.num_params,
             "per_sample": not gate.temporal,
+            "train_noise": "resample" if resample and name in NEURAL else "fixed",
             "test_confusion_matrix": test["confusion_matrix"],
             "test_per_class_recall": test["per_class_recall"],
         }
@@ -161,6 +174,8 @@ def _config_hash(cfg: DictConfig) -> str:
     for group, key in (("data", "cache_dir"), ("data", "path"), ("train", "progress"), ("train", "resume")):
         (c.get(group) or {}).pop(key, None)
     c.pop("skip_completed", None)
+    if (c.get("data") or {}).get("train_noise") == "fixed":  # what every run did before the key existed
+        c["data"].pop("train_noise")
     return hashlib.sha256(json.dumps(c, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 

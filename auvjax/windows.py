@@ -12,7 +12,9 @@ Protocol (the paper's, made explicit):
   (default: ``stride``), so overlapping training windows can be scored on the paper's
   non-overlapping test windows.
 * **Noise**: optional Gaussian sensor noise, per-feature standard deviation in
-  physical units, applied to all splits with its own seed.
+  physical units, applied to all splits with its own seed. (With ``noisy_train=False``
+  the training windows stay clean, for a training loop that draws fresh noise of the
+  same std every batch: ``data.train_noise=resample``.)
 * **Scaling**: standardisation fitted on the training windows only (:class:`Scaler`).
 * **Evaluation cap** (:func:`spread_windows`): for a model too slow to score every window
   (the 100-class SVM), evenly spaced windows of each class, so the subset still spans the
@@ -109,8 +111,12 @@ def make_splits(
     fractions: tuple[float, float, float] = (0.6, 0.2, 0.2),
     noise_std: float | Sequence[float] = 0.0,
     noise_seed: int = 1,
+    noisy_train: bool = True,
 ) -> dict[str, Split]:
-    """Train/val/test windows of the first ``num_classes`` contexts of ``ds``."""
+    """Train/val/test windows of the first ``num_classes`` contexts of ``ds``.
+
+    ``noisy_train=False`` leaves the training windows clean (for training that draws
+    its own noise each batch); val and test get the same noise either way."""
     K = ds.num_contexts if num_classes is None else int(num_classes)
     if not 1 <= K <= ds.num_contexts:
         raise ConfigError(f"num_classes = {K}, but the dataset has {ds.num_contexts} contexts")
@@ -123,13 +129,14 @@ def make_splits(
     if series_length > shortest:
         raise ConfigError(f"series_length = {series_length} is longer than the shortest split "
                           f"({shortest} samples of {T}): use a shorter window or a longer dataset")
-    X = ds.features(list(features))[:K]
-    X = add_noise(X, noise_std, noise_seed)
+    clean = ds.features(list(features))[:K]
+    X = add_noise(clean, noise_std, noise_seed)
     labels = ds.labels[:K]
     out = {}
     for i, name in enumerate(SPLITS):
         step = stride if name == "train" else eval_stride
-        parts = [_windows(X[c, bounds[i]:bounds[i + 1]], series_length, step) for c in range(K)]
+        src = clean if name == "train" and not noisy_train else X
+        parts = [_windows(src[c, bounds[i]:bounds[i + 1]], series_length, step) for c in range(K)]
         out[name] = Split(np.concatenate(parts), np.concatenate(
             [np.full(len(p), labels[c], dtype=np.int64) for c, p in enumerate(parts)]))
     return out

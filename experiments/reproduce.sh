@@ -48,9 +48,16 @@ if [ "$mode" = quick ]; then
     train.max_epochs=60 hydra.run.dir="$out/ten_classes_lstm_l100_s25/noise"
   python -m auvjax.run experiment=ten_classes model=lstm data.stride=25 data.eval_stride=100 \
     train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=60 hydra.run.dir="$out/ten_classes_lstm_l100_s25/clean"
-  #    The LSTM with training stride 10 (session 12, clean, ~1 h)
+  #    The Light LSTM trained on a fresh noise draw every batch (session 13, ~15 min)
+  python -m auvjax.run experiment=ten_classes model=light_lstm data.stride=10 data.eval_stride=100 \
+    'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' data.train_noise=resample train.batch_size=128 \
+    train.learning_rate=2e-3 train.max_epochs=100 hydra.run.dir="$out/ten_classes_light_lstm_l100_s10_resample/noise"
+  #    The LSTM with training stride 10 (session 12 clean, session 13 noise; ~1 h each)
   python -m auvjax.run experiment=ten_classes model=lstm data.stride=10 data.eval_stride=100 \
     train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=40 hydra.run.dir="$out/ten_classes_lstm_l100_s10/clean"
+  python -m auvjax.run experiment=ten_classes model=lstm data.stride=10 data.eval_stride=100 \
+    'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 train.learning_rate=2e-3 \
+    train.max_epochs=40 hydra.run.dir="$out/ten_classes_lstm_l100_s10/noise"
   python -m auvjax.run experiment=ten_classes model=light_lstm data.stride=5 data.eval_stride=100 \
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 train.learning_rate=2e-3 \
     train.max_epochs=100 hydra.run.dir="$out/ten_classes_light_lstm_l100_s5/noise"

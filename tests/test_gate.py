@@ -94,6 +94,39 @@ def test_noise_is_per_feature_in_physical_units_and_seeded(small_ds):
     a = make_splits(small_ds, 3, series_length=50, noise_std=0.01, noise_seed=3)
     b = make_splits(small_ds, 3, series_length=50)
     assert not np.array_equal(a["test"].X, b["test"].X)
+    # clean training windows for resampled training noise: val/test keep the same draw
+    c = make_splits(small_ds, 3, series_length=50, noise_std=0.01, noise_seed=3, noisy_train=False)
+    np.testing.assert_array_equal(c["train"].X, b["train"].X)
+    for split in ("val", "test"):
+        np.testing.assert_array_equal(c[split].X, a[split].X)
+
+
+def test_training_noise_is_a_fresh_draw_per_step_and_the_same_under_shard_map():
+    """``augment_std`` adds std · N(0, 1) from fold_in(fold_in(key, i), 1) to the batch: the
+    step equals the plain step on the noisy batch, differs between steps, and a 1-device
+    shard_map step draws the same noise."""
+    import jax
+    import optax
+    from jax.sharding import Mesh
+
+    from auvjax.gate.train import make_train_step
+
+    model = build_model("light_lstm", 3, hidden=(4, 4), dense=(8,))
+    xb = jax.numpy.asarray(np.random.default_rng(0).normal(size=(8, 5, 2)), jax.numpy.float32)
+    yb = jax.numpy.asarray([0, 1, 2, 0, 1, 2, 0, 1])
+    params = model.init(jax.random.key(0), xb)["params"]
+    tx = optax.sgd(0.1)  # (Adam's first step is ~lr·sign(g): rounding flips it where g ~ 0)
+    state, key, std = tx.init(params), jax.random.key(7), np.array([0.5, 2.0], np.float32)
+    plain, noisy = make_train_step(model, tx), make_train_step(model, tx, augment_std=std)
+    for i in (0, 1):
+        noise = jax.random.normal(jax.random.fold_in(jax.random.fold_in(key, i), 1), xb.shape, xb.dtype)
+        want = plain(params, state, xb + std * noise, yb, key, i)
+        got = noisy(params, state, xb, yb, key, i)  # the same up to rounding (fused in one program)
+        jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6), got, want)
+    assert not np.array_equal(noisy(params, state, xb, yb, key, 0)[2], plain(params, state, xb, yb, key, 0)[2])
+    sharded = make_train_step(model, tx, Mesh(np.asarray(jax.devices()[:1]), ("data",)), augment_std=std)
+    jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6),
+                 sharded(params, state, xb, yb, key, 1), noisy(params, state, xb, yb, key, 1))
 
 
 def toy(n_per_class=40, length=20, classes=3, seed=0):

@@ -101,15 +101,49 @@ def test_collect_reports_the_training_stride(tmp_path):
                                  "eval_windows": {"per_class": 5, "train": 500, "val": 500, "test": 500}}}}
     (tmp_path / "capped").mkdir()
     (tmp_path / "capped" / "results.json").write_text(json.dumps(capped))
+    fresh = {"experiment": "ten_classes", "num_classes": 10, "series_length": 100, "noise_std": [0.1, 0.2],
+             "stride": 10, "models": {"light_lstm": {"train_acc": 1.0, "val_acc": 0.9, "test_acc": 0.9,
+                                                     "train_noise": "resample"}}}
+    (tmp_path / "fresh").mkdir()
+    (tmp_path / "fresh" / "results.json").write_text(json.dumps(fresh))
     collect(tmp_path, tmp_path / "out")
     with (tmp_path / "out" / "all_runs.csv").open() as fh:
         strides = {r["job"].split("/")[0]: int(r["stride"]) for r in csv.DictReader(fh)}
-    assert strides == {"paper": 100, "overlap": 10, "new": 25, "capped": 100}
-    assert "100 s10" in (tmp_path / "out" / "table3.md").read_text()
+    assert strides == {"paper": 100, "overlap": 10, "new": 25, "capped": 100, "fresh": 10}
+    assert "100 s10/100 s10 rn" in (tmp_path / "out" / "table3.md").read_text()
     comparison = (tmp_path / "out" / "comparison.md").read_text()
     assert "light_lstm D10 (l = 100, stride 10)" in comparison
     assert "scored on evenly spaced windows of each class only (eval_windows_per_class): svm D100 (5 a class)" \
         in comparison
+    assert "fresh noise draw every batch (data.train_noise=resample; val/test keep the fixed draw): " \
+        "light_lstm D10 noise." in comparison
+
+
+def test_config_hash_of_the_default_training_noise_is_that_of_older_configs():
+    """Committed results (from before data.train_noise existed) still count as completed."""
+    from omegaconf import OmegaConf
+
+    from auvjax.run import _config_hash
+
+    cfg = compose_run()
+    older = OmegaConf.create(OmegaConf.to_container(cfg))
+    del older.data["train_noise"]
+    assert _config_hash(cfg) == _config_hash(older)
+    assert _config_hash(compose_run("data.train_noise=resample")) != _config_hash(cfg)
+
+
+def test_resampled_training_noise_reaches_the_neural_gates_only(tmp_path, cache, caplog):
+    from auvjax.gate import load
+    from auvjax.run import train_and_evaluate
+
+    with caplog.at_level("INFO", logger="auvjax"):
+        res = train_and_evaluate(compose_run("model=[light_lstm,rf]", "data.noise_std=0.05",
+                                             "data.train_noise=resample", f"data.cache_dir={cache}"), tmp_path)
+    assert res["train_noise"] == "resample"
+    assert "training light_lstm (fresh training noise every batch)" in caplog.text
+    assert "training rf" in caplog.text and "training rf (" not in caplog.text
+    assert load(tmp_path / "gates" / "light_lstm").info["augment_noise_std"] == [0.05] * 9
+    assert "augment_noise_std" not in load(tmp_path / "gates" / "rf").info
 
 
 @pytest.mark.parametrize("override,message", [
@@ -129,6 +163,7 @@ def test_bad_config_is_rejected_with_a_clear_message(tmp_path, override, message
     ("data.duration_s=-10", "duration_s must be positive"),
     ("data.sample_rate_hz=0", "sample_rate_hz must be positive"),
     ("train.batch_size=0", "batch_size must be >= 1"),
+    ("data.train_noise=fresh", "train_noise must be one of"),
 ])
 def test_bad_config_values_raise_config_errors(tmp_path, cache, override, message):
     """The job's checks, in process (the CLI turns a ConfigError into one line, above)."""

@@ -238,7 +238,9 @@ def _fit_estimator(model, Ztr, y_train, Zva, y_val, overrides) -> tuple[Any, dic
 def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: str | Path | None = None,
         **overrides) -> Gate:
     """Train a gate. Overrides: ``TrainConfig`` fields (neural models), layer sizes
-    (``hidden``, ``dense``, ``dropout``), ``grid``, ``svm_max_samples``, ``seed``,
+    (``hidden``, ``dense``, ``dropout``) and ``augment_noise_std`` (neural models: fresh
+    Gaussian noise of this std, one value or one per feature in the physical units of X,
+    added to every training batch), ``grid``, ``svm_max_samples``, ``seed``,
     ``n_jobs`` (SVM, RF), ``n_kernels``, ``seed``, ``n_jobs`` (MiniRocket) or
     ``features``, ``fit_samples``, ``ridge``, ``sigma_floor`` (residual)."""
     if model not in MODELS:
@@ -260,8 +262,10 @@ def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: s
     train_keys = {f.name for f in fields(TrainConfig)}
     tcfg = TrainConfig(**{k: overrides.pop(k) for k in list(overrides) if k in train_keys})
     arch = {k: overrides.pop(k) for k in ("hidden", "dense", "dropout") if k in overrides}
+    augment = _augment_std(overrides.pop("augment_noise_std", None), X_train.shape[2])
     if overrides:
-        raise GateError(f"unknown options {sorted(overrides)}; training options: {sorted(train_keys)}")
+        raise GateError(f"unknown options {sorted(overrides)}; training options: "
+                        f"{sorted(train_keys | {'augment_noise_std'})}")
     net = build_model(base, K, **arch)
     if base not in TEMPORAL:  # per-sample model: every sample of every window
         f = X_train.shape[2]
@@ -269,10 +273,28 @@ def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: s
         Zva, yva = Zva.reshape(-1, f), np.repeat(y_val, X_val.shape[1])
     else:
         ytr, yva = y_train, y_val
-    params, hist = train_network(net, Ztr, ytr, Zva, yva, tcfg, workdir=workdir, desc=f"training {model}")
+    params, hist = train_network(net, Ztr, ytr, Zva, yva, tcfg, workdir=workdir, desc=f"training {model}",
+                                 augment_std=None if augment is None else augment / scaler.std)
+    info = {"train": asdict(tcfg)}
+    if augment is not None:
+        info["augment_noise_std"] = augment.tolist()
     # a resumed run counts the epochs that earlier runs trained, too
-    return Gate(model, K, scaler, net, params=params, history=hist, info={"train": asdict(tcfg)},
+    return Gate(model, K, scaler, net, params=params, history=hist, info=info,
                 model_kwargs=arch, train_time_s=time.perf_counter() - t0 + hist.restored_s)
+
+
+def _augment_std(std, num_features: int) -> np.ndarray | None:
+    """``augment_noise_std`` as one std per feature (None when it adds nothing)."""
+    if std is None:
+        return None
+    try:
+        arr = np.broadcast_to(np.asarray(std, float), (num_features,)).copy()
+    except (TypeError, ValueError):
+        raise GateError(f"augment_noise_std must be one number or one per feature ({num_features}), "
+                        f"got {std!r}") from None
+    if not np.all(np.isfinite(arr)) or np.any(arr < 0):
+        raise GateError(f"augment_noise_std must be finite and >= 0, got {std!r}")
+    return arr if np.any(arr > 0) else None
 
 
 def cached_gate(directory: str | Path, make) -> tuple[Gate, bool]:

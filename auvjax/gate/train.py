@@ -10,6 +10,8 @@
 * An orbax checkpoint every epoch in ``workdir``; a new call with the same
   ``workdir`` resumes from the last one. Shuffling and dropout keys derive from
   (seed, epoch), so a resumed run reproduces an uninterrupted one exactly on CPU.
+* Optional noise augmentation: fresh Gaussian noise on every training batch, drawn
+  inside the step from the same (seed, epoch, step) keys.
 """
 
 from __future__ import annotations
@@ -152,11 +154,13 @@ def data_shardings(mesh):
     return NamedSharding(mesh, PartitionSpec()), NamedSharding(mesh, PartitionSpec("data"))
 
 
-def make_train_step(model: nn.Module, tx: optax.GradientTransformation, mesh=None):
+def make_train_step(model: nn.Module, tx: optax.GradientTransformation, mesh=None, augment_std=None):
     """The jitted step ``(params, opt_state, xb, yb, key, i) -> (params, opt_state, loss, acc)``.
 
     Its dropout key is ``fold_in(key, i)``, derived inside the step (eager, the fold
-    would cost a dispatch per step).
+    would cost a dispatch per step). ``augment_std`` (per feature, in the units of
+    ``xb``) adds fresh Gaussian noise to every batch, drawn from ``fold_in(fold_in(key,
+    i), 1)``.
 
     With a ``data`` mesh the step is data-parallel through ``shard_map``: every device
     takes its slice of the batch, the gradients are averaged once (one all-reduce after
@@ -166,19 +170,19 @@ def make_train_step(model: nn.Module, tx: optax.GradientTransformation, mesh=Non
     model's dropout draws the whole batch's mask (``batch_axis``), so the step equals the
     one-device step up to the order of float reductions."""
     if mesh is None:
-        return jax.jit(_step_fn(model, tx, None))
+        return jax.jit(_step_fn(model, tx, None, augment_std))
     from jax.sharding import PartitionSpec as P
 
-    return jax.jit(jax.shard_map(_step_fn(model.clone(batch_axis="data"), tx, "data"), mesh=mesh,
+    return jax.jit(jax.shard_map(_step_fn(model.clone(batch_axis="data"), tx, "data", augment_std), mesh=mesh,
                                  in_specs=(P(), P(), P("data"), P("data"), P(), P()),
                                  out_specs=(P(), P(), P(), P()), check_vma=False))
 
 
-def make_gather_step(model: nn.Module, tx: optax.GradientTransformation):
+def make_gather_step(model: nn.Module, tx: optax.GradientTransformation, augment_std=None):
     """The one-device step on device-resident data: ``(params, opt_state, X, y, order, key,
     i)`` trains on the batch ``X[order[i]]`` (``order``: (steps, batch) indices), so a
     step transfers nothing from the host."""
-    step = _step_fn(model, tx, None)
+    step = _step_fn(model, tx, None, augment_std)
 
     def gather_step(params, opt_state, X, y, order, key, i):
         idx = order[i]
@@ -187,10 +191,26 @@ def make_gather_step(model: nn.Module, tx: optax.GradientTransformation):
     return jax.jit(gather_step)
 
 
-def _step_fn(model: nn.Module, tx: optax.GradientTransformation, axis: str | None):
+def _batch_normal(key, x: jax.Array, axis: str | None) -> jax.Array:
+    """Standard normal noise shaped like the batch ``x``; inside ``shard_map`` (``axis``) the
+    whole batch's draw, of which this shard keeps its rows (as :class:`~auvjax.gate.models.Dropout`)."""
+    if axis is None:
+        return jax.random.normal(key, x.shape, x.dtype)
+    b = x.shape[0]
+    full = jax.random.normal(key, (b * jax.lax.axis_size(axis), *x.shape[1:]), x.dtype)
+    return jax.lax.dynamic_slice_in_dim(full, jax.lax.axis_index(axis) * b, b, 0)
+
+
+def _step_fn(model: nn.Module, tx: optax.GradientTransformation, axis: str | None, augment_std=None):
+    scale = None if augment_std is None else jnp.asarray(augment_std, jnp.float32)
+
     def step(params, opt_state, xb, yb, key, i):
+        step_key = jax.random.fold_in(key, i)
+        if scale is not None:
+            xb = xb + scale * _batch_normal(jax.random.fold_in(step_key, 1), xb, axis)
+
         def loss_fn(p):
-            logits = model.apply({"params": p}, xb, train=True, rngs={"dropout": jax.random.fold_in(key, i)})
+            logits = model.apply({"params": p}, xb, train=True, rngs={"dropout": step_key})
             return _cross_entropy(logits, yb), logits
 
         (loss, logits), grads = jax.value_and_grad(loss_fn, has_aux=True)(params)
@@ -205,10 +225,13 @@ def _step_fn(model: nn.Module, tx: optax.GradientTransformation, axis: str | Non
 
 def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_val: np.ndarray,
                   y_val: np.ndarray, cfg: TrainConfig, workdir: str | Path | None = None,
-                  desc: str = "training", init_params: Any = None) -> tuple[Any, History]:
+                  desc: str = "training", init_params: Any = None,
+                  augment_std: np.ndarray | None = None) -> tuple[Any, History]:
     """Train ``model`` on standardised inputs; returns the best parameters and the history.
 
     ``init_params`` starts from given weights (fine-tuning) instead of a fresh init.
+    ``augment_std`` (one per feature, standardised units) adds fresh Gaussian noise to
+    every training batch; the validation windows are used as given.
 
     With several devices the training is data-parallel (see :func:`make_train_step`):
     each batch is split over the ``data`` mesh axis and the parameters and optimiser
@@ -263,10 +286,10 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
                               f"training (or set train.devices)")
         replicated, batched = data_shardings(mesh)
         state = jax.device_put(state, replicated)
-        train_step = make_train_step(model, tx, mesh)
+        train_step = make_train_step(model, tx, mesh, augment_std)
     else:  # the training set lives on the device; each step gathers its batch there
         X_dev, y_dev = jnp.asarray(X_train), jnp.asarray(y_train)
-        train_step = make_gather_step(model, tx)
+        train_step = make_gather_step(model, tx, augment_std)
     steps = max(1, n // bs)  # full batches only: one compiled shape
     start = int(state["epoch"])
     bar = tqdm(range(start, cfg.max_epochs), desc=desc, disable=not cfg.progress, leave=False,

@@ -21,5 +21,6 @@ stride: null            # null: stride = series_length (N = n x l, as in the pap
 eval_stride: null       # val/test window stride; null: = stride (e.g. stride=10 eval_stride=100)
 noise_std: 0.0          # Gaussian sensor noise std (one value or one per feature)
 noise_seed: 1
+train_noise: fixed      # fixed: one noise draw for all splits; resample: neural gates get a fresh draw every batch
 noise_condition_std: [0.01, 0.01, 0.02, 0.01, 0.01, 0.02, 0.2, 0.2, 0.2]   # noise=both: udot vdot rdot u v r th1-3
 features: [udot, vdot, rdot, u, v, r, th1, th2, th3]
