@@ -116,16 +116,17 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
         opts.pop("name", None)
         per_class = opts.pop("eval_windows_per_class", None)
         tr, va, te = splits["train"], splits["val"], splits["test"]
+        tr_eval = tr  # scored with the fixed noise draw, whatever the training drew
+        fresh_noise = resample and name in NEURAL
         if name in NEURAL:
             opts = {**dataclasses.asdict(train_cfg), **opts}
-            if resample:
-                tr, opts["augment_noise_std"] = clean_train, data.noise_std
+        if fresh_noise:
+            tr, opts["augment_noise_std"] = clean_train, data.noise_std
         if name == "residual":
             opts["features"] = list(data.features)
-        log.info("training %s%s", name, " (fresh training noise every batch)" if resample and name in NEURAL else "")
-        tr_eval = splits["train"]  # scored with the fixed noise draw, whatever the training drew
+        log.info("training %s%s", name, " (fresh training noise every batch)" if fresh_noise else "")
         if per_class is not None:  # selection and scores on a spread subset (slow predictors)
-            tr_eval, va, te = (spread_windows(x, int(per_class)) for x in (tr, va, te))
+            tr_eval, va, te = (spread_windows(x, int(per_class)) for x in (tr_eval, va, te))
             log.info("%s: scored on %d windows per class (train %d, val %d, test %d)", name, per_class,
                      len(tr_eval.y), len(va.y), len(te.y))
         gate = fit(tr.X, tr.y, va.X, va.y, model=name,
@@ -144,7 +145,7 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
             "predict_time_per_window_s": predict_s,
             "num_params": gate.num_params,
             "per_sample": not gate.temporal,
-            "train_noise": "resample" if resample and name in NEURAL else "fixed",
+            "train_noise": "resample" if fresh_noise else "fixed",
             "test_confusion_matrix": test["confusion_matrix"],
             "test_per_class_recall": test["per_class_recall"],
         }
