@@ -58,6 +58,18 @@ if [ "$mode" = quick ]; then
   python -m auvjax.run experiment=ten_classes model=lstm data.stride=10 data.eval_stride=100 \
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 train.learning_rate=2e-3 \
     train.max_epochs=40 hydra.run.dir="$out/ten_classes_lstm_l100_s10/noise"
+  #    ... resumed from its epoch-40 checkpoint to 60 epochs (session 13, ~35 min)
+  mkdir -p "$out/ten_classes_lstm_l100_s10_e60/noise"
+  cp -r "$out/ten_classes_lstm_l100_s10/noise/checkpoints" "$out/ten_classes_lstm_l100_s10_e60/noise/"
+  python -m auvjax.run experiment=ten_classes model=lstm data.stride=10 data.eval_stride=100 \
+    'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 train.learning_rate=2e-3 \
+    train.max_epochs=60 hydra.run.dir="$out/ten_classes_lstm_l100_s10_e60/noise"
+  #    Two more seeds of the noisy Light LSTM at stride 10 (session 13, ~13 min each)
+  for seed in 1 2; do
+    python -m auvjax.run experiment=ten_classes model=light_lstm data.stride=10 data.eval_stride=100 \
+      'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.seed=$seed train.batch_size=128 \
+      train.learning_rate=2e-3 train.max_epochs=100 hydra.run.dir="$out/ten_classes_light_lstm_l100_s10_seed$seed/noise"
+  done
   python -m auvjax.run experiment=ten_classes model=light_lstm data.stride=5 data.eval_stride=100 \
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 train.learning_rate=2e-3 \
     train.max_epochs=100 hydra.run.dir="$out/ten_classes_light_lstm_l100_s5/noise"
