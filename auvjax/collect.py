@@ -48,16 +48,6 @@ def _train_stride(path: Path, res: dict[str, Any]) -> int:
     return resolve_strides(res["series_length"])[0]
 
 
-def _train_noise(res: dict[str, Any], model: str, row: dict[str, Any]) -> str:
-    """How a model's training noise was drawn: its row says so; the first runs with
-    ``data.train_noise`` (session 13) recorded it for the whole job only, and it reached
-    the neural gates (``auvjax.gate.NEURAL``, not imported here: that would load JAX)."""
-    if "train_noise" in row:
-        return row["train_noise"]
-    neural = model in ("lstm", "light_lstm", "mlp", "mlp_window")
-    return res.get("train_noise", "fixed") if neural else "fixed"
-
-
 def load_rows(sweep: Path) -> list[dict[str, Any]]:
     rows = []
     for path in sorted(sweep.rglob("results.json")):
@@ -73,7 +63,7 @@ def load_rows(sweep: Path) -> list[dict[str, Any]]:
                          ("train_acc", "val_acc", "test_acc", "epochs", "train_time_s",
                           "predict_time_per_window_s", "num_params")},
                          "level": "sample" if r.get("per_sample", model in ("mlp", "svm", "rf")) else "window",
-                         "resampled_noise": noisy and _train_noise(res, model, r) == "resample",
+                         "resampled_noise": noisy and r.get("train_noise") == "resample",
                          "eval_windows_per_class": (r.get("eval_windows") or {}).get("per_class")})
     return rows
 

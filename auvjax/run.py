@@ -62,6 +62,9 @@ from auvjax.vehicle import load_vehicle
 from auvjax.windows import make_splits, resolve_strides, spread_windows
 
 NOISE_CONDITIONS = ("clean", "noise")
+# config keys added after results were committed, with the default that reproduces what runs did
+# before them: left out of the config hash at that default, so those results still count as completed
+ADDED_KEYS = {("data", "train_noise"): "fixed"}
 
 
 def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
@@ -175,8 +178,9 @@ def _config_hash(cfg: DictConfig) -> str:
     for group, key in (("data", "cache_dir"), ("data", "path"), ("train", "progress"), ("train", "resume")):
         (c.get(group) or {}).pop(key, None)
     c.pop("skip_completed", None)
-    if (c.get("data") or {}).get("train_noise") == "fixed":  # what every run did before the key existed
-        c["data"].pop("train_noise")
+    for (group, key), default in ADDED_KEYS.items():  # at its default: the config of an older run
+        if (c.get(group) or {}).get(key, default) == default:
+            c.get(group, {}).pop(key, None)
     return hashlib.sha256(json.dumps(c, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 

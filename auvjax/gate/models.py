@@ -20,11 +20,22 @@ import jax
 import jax.numpy as jnp
 
 
+def batch_draw(sample, shape: tuple[int, ...], batch_axis: str | None) -> jax.Array:
+    """``sample(shape)`` for one batch; inside ``shard_map`` over ``batch_axis``, the draw of
+    the *whole* batch, of which this shard keeps its rows, so a data-parallel step draws
+    exactly what the one-device step draws."""
+    if batch_axis is None:
+        return sample(shape)
+    b = shape[0]
+    full = sample((b * jax.lax.axis_size(batch_axis), *shape[1:]))
+    return jax.lax.dynamic_slice_in_dim(full, jax.lax.axis_index(batch_axis) * b, b, 0)
+
+
 class Dropout(nn.Module):
     """``nn.Dropout`` (same mask, same rng path) that also works under data parallelism.
 
     With ``batch_axis`` set, the module runs inside ``shard_map`` on one shard of the
-    batch: it draws the mask of the *whole* batch and keeps its own rows, so a
+    batch and keeps its rows of the whole batch's mask (:func:`batch_draw`), so a
     data-parallel step drops exactly what the one-device step drops."""
 
     rate: float
@@ -37,12 +48,7 @@ class Dropout(nn.Module):
             return x
         keep = 1.0 - self.rate
         rng = self.make_rng("dropout")
-        if self.batch_axis is None:
-            mask = jax.random.bernoulli(rng, p=keep, shape=x.shape)
-        else:
-            b = x.shape[0]
-            full = jax.random.bernoulli(rng, p=keep, shape=(b * jax.lax.axis_size(self.batch_axis), *x.shape[1:]))
-            mask = jax.lax.dynamic_slice_in_dim(full, jax.lax.axis_index(self.batch_axis) * b, b, 0)
+        mask = batch_draw(lambda shape: jax.random.bernoulli(rng, p=keep, shape=shape), x.shape, self.batch_axis)
         return jax.lax.select(mask, x / keep, jnp.zeros_like(x))
 
 

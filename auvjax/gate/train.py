@@ -33,6 +33,7 @@ import orbax.checkpoint as ocp
 from tqdm.auto import tqdm
 
 from auvjax.errors import ConfigError, GateError
+from auvjax.gate.models import batch_draw
 
 
 @dataclass
@@ -191,23 +192,14 @@ def make_gather_step(model: nn.Module, tx: optax.GradientTransformation, augment
     return jax.jit(gather_step)
 
 
-def _batch_normal(key, x: jax.Array, axis: str | None) -> jax.Array:
-    """Standard normal noise shaped like the batch ``x``; inside ``shard_map`` (``axis``) the
-    whole batch's draw, of which this shard keeps its rows (as :class:`~auvjax.gate.models.Dropout`)."""
-    if axis is None:
-        return jax.random.normal(key, x.shape, x.dtype)
-    b = x.shape[0]
-    full = jax.random.normal(key, (b * jax.lax.axis_size(axis), *x.shape[1:]), x.dtype)
-    return jax.lax.dynamic_slice_in_dim(full, jax.lax.axis_index(axis) * b, b, 0)
-
-
 def _step_fn(model: nn.Module, tx: optax.GradientTransformation, axis: str | None, augment_std=None):
     scale = None if augment_std is None else jnp.asarray(augment_std, jnp.float32)
 
     def step(params, opt_state, xb, yb, key, i):
         step_key = jax.random.fold_in(key, i)
         if scale is not None:
-            xb = xb + scale * _batch_normal(jax.random.fold_in(step_key, 1), xb, axis)
+            noise_key = jax.random.fold_in(step_key, 1)
+            xb = xb + scale * batch_draw(lambda shape: jax.random.normal(noise_key, shape, xb.dtype), xb.shape, axis)
 
         def loss_fn(p):
             logits = model.apply({"params": p}, xb, train=True, rngs={"dropout": step_key})

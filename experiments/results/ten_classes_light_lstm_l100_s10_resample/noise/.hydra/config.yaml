@@ -457,4 +457,4 @@ vehicle:
 experiment_name: ten_classes
 num_classes: null
 noise: null
-skip_completed: true
+skip_completed: false

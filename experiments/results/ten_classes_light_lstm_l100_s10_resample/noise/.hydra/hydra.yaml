@@ -122,10 +122,11 @@ hydra:
     - train.batch_size=128
     - train.learning_rate=2e-3
     - train.max_epochs=100
+    - skip_completed=false
   job:
     name: run
     chdir: false
-    override_dirname: data.eval_stride=100,data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2],data.stride=10,data.train_noise=resample,experiment=ten_classes,model=light_lstm,train.batch_size=128,train.learning_rate=2e-3,train.max_epochs=100
+    override_dirname: data.eval_stride=100,data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2],data.stride=10,data.train_noise=resample,experiment=ten_classes,model=light_lstm,skip_completed=false,train.batch_size=128,train.learning_rate=2e-3,train.max_epochs=100
     id: ???
     num: ???
     config_name: config

@@ -7,3 +7,4 @@
 - train.batch_size=128
 - train.learning_rate=2e-3
 - train.max_epochs=100
+- skip_completed=false
