@@ -129,6 +129,28 @@ def test_unwritable_output_path_is_refused(tmp_path):
     assert "cannot create the output folder" in r.stderr and "is not a directory" in r.stderr
 
 
+@pytest.mark.slow
+def test_data_parallel_epoch_of_thousands_of_steps_does_not_deadlock():
+    # a D100-sized epoch (1,868 steps of 128 windows): with every step dispatched ahead,
+    # XLA:CPU host devices stalled in the first gradient all-reduce and aborted the process
+    script = textwrap.dedent("""
+        import os
+        os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=2"
+        import numpy as np
+        from auvjax.gate.models import build_model
+        from auvjax.gate.train import TrainConfig, train_network
+        rng = np.random.default_rng(0)
+        X = rng.normal(size=(239_100, 100, 9)).astype(np.float32)
+        y = rng.integers(0, 100, len(X))
+        _, hist = train_network(build_model("light_lstm", 100), X, y, X[:512], y[:512],
+                                TrainConfig(max_epochs=1, batch_size=128, learning_rate=2e-3, progress=False))
+        assert len(hist.epoch) == 1 and np.isfinite(hist.train_loss[0])
+        print("ok")
+    """)
+    r = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0 and "ok" in r.stdout, r.stdout + r.stderr[-3000:]
+
+
 def test_data_parallel_training_on_two_devices_matches_one_device(tmp_path):
     import jax
 

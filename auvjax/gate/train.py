@@ -139,6 +139,12 @@ def _write_json(path: Path, obj) -> None:
     os.replace(tmp, path)
 
 
+# Data-parallel steps dispatched ahead of the devices at most. Unbounded, XLA:CPU host
+# devices deadlock in the gradient all-reduce once thousands of steps are queued (a D100
+# epoch, 1,868 steps: "Termination timeout for all reduce" after 40 s, jax 0.10.2).
+MAX_IN_FLIGHT = 2
+
+
 def data_mesh(devices: int | None):
     """A 1-D ``data`` mesh over the first ``devices`` local devices (None: all); None for one."""
     from jax.sharding import Mesh
@@ -305,6 +311,8 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
                 params, opt_state, loss, acc = train_step(params, opt_state, jax.device_put(X_train[idx], batched),
                                                           jax.device_put(y_train[idx], batched), ekey, s)
             losses.append(loss), accs.append(acc)
+            if mesh is not None and s >= MAX_IN_FLIGHT:
+                losses[s - MAX_IN_FLIGHT].block_until_ready()
         train_loss, train_acc = (float(np.mean(v)) for v in jax.device_get((losses, accs)))
         val_loss, val_acc = _metrics(predict, params, X_val, y_val)
         # reduce-on-plateau of the validation loss: one optax plateau step per epoch
