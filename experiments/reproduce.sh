@@ -124,6 +124,14 @@ if [ "$mode" = quick ]; then
   python -m auvjax.run experiment=hundred_classes model=light_lstm data.stride=25 data.eval_stride=100 \
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 train.learning_rate=2e-3 \
     train.max_epochs=120 hydra.run.dir="$out/hundred_classes_light_lstm_l100_s25/noise"
+  #    The same at training stride 10 (session 14; data-parallel on the two cores)
+  XLA_FLAGS=--xla_force_host_platform_device_count=2 python -m auvjax.run experiment=hundred_classes \
+    model=light_lstm data.stride=10 data.eval_stride=100 train.batch_size=128 train.learning_rate=2e-3 \
+    train.max_epochs=100 hydra.run.dir="$out/hundred_classes_light_lstm_l100_s10/clean"
+  XLA_FLAGS=--xla_force_host_platform_device_count=2 python -m auvjax.run experiment=hundred_classes \
+    model=light_lstm data.stride=10 data.eval_stride=100 'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' \
+    train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=100 \
+    hydra.run.dir="$out/hundred_classes_light_lstm_l100_s10/noise"
   python -m auvjax.monitor hydra.run.dir="$out/monitor"
   python -m auvjax.monitor stream_training.init_gate=$out/ten_classes_light_lstm_l100_s10/clean/gates/light_lstm \
     +stream_training.train.learning_rate=1e-3 'gate_training=[stream]' hydra.run.dir="$out/monitor_finetuned"
@@ -139,6 +147,8 @@ if [ "$mode" = quick ]; then
   python experiments/multicontext.py --classes 100 --gates-from "$out/hundred_classes_light_lstm_l100_s25" \
     --out "$out/multicontext_d100_light_lstm_s25"
   python -m auvjax.collect "$out" --out "$out/comparison"
+  python experiments/context_twins.py "$out"/hundred_classes_light_lstm_l100_s{10,25}/{clean,noise} \
+    "$out"/hundred_classes/{clean,noise} --out "$out/context_twins"
 else
   # 2. Every class count with all its models and both noise conditions (Tables II-IV, Figs. 3 and 5).
   for e in three_classes six_classes ten_classes hundred_classes; do

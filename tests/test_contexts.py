@@ -1,11 +1,15 @@
 """The context table (Table I) and the excitation signals."""
 
+import os
+
 import numpy as np
 import pytest
 
 from auvjax.contexts import apply_context, context_table, stack_contexts
 from auvjax.errors import ConfigError
 from auvjax.inputs import command, draw_excitation, draw_excitations
+
+from .conftest import ROOT
 
 
 def test_each_context_differs_from_nominal_exactly_as_specified(planar):
@@ -76,3 +80,21 @@ def test_excitation_deterministic_and_independent_per_context():
     np.testing.assert_array_equal(draw_excitation(5, 2, 3, 3000.0, 10.0).period, a.period[2])
     with pytest.raises(ConfigError):
         draw_excitation(0, 0, 3, 100.0, 1.0, period_range_s=(0.0, 5.0))
+
+
+def test_context_twins_split_errors_by_factor_distance():
+    import importlib.util
+
+    path = os.path.join(ROOT, "experiments", "context_twins.py")
+    spec = importlib.util.spec_from_file_location("context_twins", path)
+    twins = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(twins)
+    damping = np.ones((3, 3))
+    gain = np.array([[1.0, 1.0, 1.0], [1.0, 1.05, 1.0], [0.0, 1.0, 1.0]])  # context 2: a broken thruster
+    d = twins.context_distance(damping, gain)
+    assert np.isinf(np.diag(d)).all() and np.allclose(d, d.T)
+    assert abs(d[0, 1] - np.log(1.05)) < 1e-12 and d[0, 2] > 6  # broken: far from every working one
+    cm = np.array([[10, 1, 0], [2, 8, 1], [0, 0, 10]])
+    split = twins.error_split(cm, d, [0.05, 0.1])
+    assert split["errors"] == 4 and split["errors_within_0.05"] == 3 and split["test_windows"] == 32
+    assert abs(split["test_acc"] - 28 / 32) < 1e-12 and abs(split["test_acc_twins_0.05_merged"] - 31 / 32) < 1e-12
