@@ -65,7 +65,7 @@ def main() -> None:
     dist = context_distance(np.asarray(ds.contexts["damping_scale"], float),
                             np.asarray(ds.contexts["thruster_gain"], float))
     nearest = dist.min(1)
-    pairs = sorted({(min(i, j), max(i, j)) for i in range(len(dist)) for j in np.flatnonzero(dist[i] < 0.1)})
+    pairs = np.argwhere(np.triu(dist < 0.1))  # (i, j) with i < j, in order (the diagonal is inf)
     report = {
         "dataset": path.name, "num_contexts": len(dist),
         "contexts_with_a_twin": {f"{w:g}": int((nearest < w).sum()) for w in args.within},
