@@ -347,8 +347,8 @@ def choose_command_lead(train: Log, val: Log, max_lead: int) -> tuple[int, dict[
 # ------------------------------------------------------------------ simulation of windows
 
 
-def simulate_windows(W_feat, nu0, cmd, dt: float, substeps: int = 1, forward_mode: bool = False):
-    """Free simulations ν̇ = W φ(ν, n(t)) of many windows through diffrax.
+def simulate_windows(W_feat, nu0, cmd, dt: float, substeps: int = 1, forward_mode: bool = False, bias=None):
+    """Free simulations ν̇ = W φ(ν, n(t)) (+ b) of many windows through diffrax.
 
     Args:
         W_feat: (3, f) regressor weights of the model.
@@ -357,6 +357,8 @@ def simulate_windows(W_feat, nu0, cmd, dt: float, substeps: int = 1, forward_mod
         dt: sample period, s.
         forward_mode: differentiate in forward mode (``diffrax.ForwardMode``), as
             Levenberg–Marquardt's Jacobian-vector products need; reverse mode otherwise.
+        bias: optional (N, 3) constant acceleration added in each window, m/s² and rad/s²
+            (a disturbance estimate; None leaves the traced model as it is).
     Returns:
         (N, K, 3) simulated velocities at the samples (the first is ``nu0``).
     """
@@ -364,9 +366,12 @@ def simulate_windows(W_feat, nu0, cmd, dt: float, substeps: int = 1, forward_mod
     ts = jnp.arange(K) * dt
     asymmetric = is_asymmetric(W_feat, cmd.shape[2])
 
-    def one(nu_init, c):
+    def one(nu_init, c, b):
         n_of_t = diffrax.LinearInterpolation(ts=ts, ys=c)
-        term = diffrax.ODETerm(lambda t, y, args: W_feat @ planar_features(y, n_of_t.evaluate(t), asymmetric))
+        if b is None:
+            term = diffrax.ODETerm(lambda t, y, args: W_feat @ planar_features(y, n_of_t.evaluate(t), asymmetric))
+        else:
+            term = diffrax.ODETerm(lambda t, y, args: W_feat @ planar_features(y, n_of_t.evaluate(t), asymmetric) + b)
         sol = diffrax.diffeqsolve(term, diffrax.Tsit5(), t0=0.0, t1=ts[-1], dt0=dt / substeps,
                                   y0=nu_init, saveat=diffrax.SaveAt(ts=ts),
                                   stepsize_controller=diffrax.ConstantStepSize(),
@@ -375,7 +380,7 @@ def simulate_windows(W_feat, nu0, cmd, dt: float, substeps: int = 1, forward_mod
                                   diffrax.RecursiveCheckpointAdjoint())
         return sol.ys
 
-    return jax.vmap(one)(nu0, cmd)
+    return jax.vmap(one)(nu0, cmd, bias)
 
 
 def _weights_fn(param: Parametrisation) -> Callable:

@@ -19,6 +19,10 @@ python experiments/sysid_cross_validation.py --out "$out/sysid_cv"
 python experiments/sysid_cross_validation.py --set eq_weight=0.1 --out "$out/sysid_cv_eq_weight_0.1"
 python experiments/sysid_cross_validation.py --set thrust_asymmetry=false --out "$out/sysid_cv_symmetric"
 python experiments/sysid_ceiling.py --out "$out/sysid_ceiling"
+#    Bagging over the early-stopping run (~8 min), and a disturbance force estimated from the past
+#    residual of the shipped fit (~1 min).
+python experiments/sysid_bagging.py --out "$out/sysid_bagging"
+python experiments/sysid_disturbance_observer.py --out "$out/sysid_disturbance_observer"
 
 if [ "$mode" = quick ]; then
   # 2. D10, series length 100, both noise conditions, the two LSTM gates (Table III, Figs. 3 and 5).

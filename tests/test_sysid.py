@@ -184,6 +184,21 @@ def test_shift_commands_stays_inside_runs(truth):
     np.testing.assert_array_equal(shifted.runs[1].nu[0], log.runs[1].nu[0])
 
 
+def test_a_window_bias_adds_a_constant_acceleration(truth):
+    """``bias=0`` is the plain model; with zero weights ν(t) = ν₀ + b t, per window."""
+    from auvjax.sysid import simulate_windows
+
+    win = make_windows(synthetic_log(truth, runs=1, seconds=40.0), 10.0, 10.0)
+    W = jnp.asarray(planar_feature_weights(truth))
+    nu0, cmd = jnp.asarray(win.nu[:, 0]), jnp.asarray(win.cmd)
+    b = np.arange(3 * len(win.start), dtype=float).reshape(-1, 3) * 1e-3
+    np.testing.assert_array_equal(simulate_windows(W, nu0, cmd, win.dt, bias=jnp.zeros_like(nu0)),
+                                  simulate_windows(W, nu0, cmd, win.dt))
+    ramp = simulate_windows(jnp.zeros_like(W), nu0, cmd, win.dt, bias=jnp.asarray(b))
+    t = np.arange(cmd.shape[1]) * win.dt
+    np.testing.assert_allclose(ramp, win.nu[:, :1] + b[:, None] * t[None, :, None], rtol=1e-12, atol=1e-14)
+
+
 def test_free_simulations_of_several_logs_equal_one_log_at_a_time(truth):
     """One batched solve per model gives each log's own result; logs of another sample
     period (other window lengths) are solved apart."""
