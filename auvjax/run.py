@@ -64,7 +64,12 @@ from auvjax.windows import make_splits, resolve_strides, spread_windows
 NOISE_CONDITIONS = ("clean", "noise")
 # config keys added after results were committed, with the default that reproduces what runs did
 # before them: left out of the config hash at that default, so those results still count as completed
-ADDED_KEYS = {("data", "train_noise"): "fixed"}
+ADDED_KEYS = {("data", "train_noise"): "fixed", ("data", "eval_stride"): None,
+              ("model", "svm", "eval_windows_per_class"): None, ("model", "svm_window", "eval_windows_per_class"): None}
+# keys that do not change what a job computes: where files go, progress output, the settings of
+# another entry point (auvjax.identify's sysid group) and the vehicle's provenance text
+UNHASHED_KEYS = (("data", "cache_dir"), ("data", "path"), ("train", "progress"), ("train", "resume"),
+                 ("skip_completed",), ("sysid",), ("vehicle", "source"), ("vehicle", "notes"))
 
 
 def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
@@ -175,12 +180,18 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
 def _config_hash(cfg: DictConfig) -> str:
     """Hash of the config that determines a job's results (not where files go, nor progress bars)."""
     c = OmegaConf.to_container(cfg, resolve=True)
-    for group, key in (("data", "cache_dir"), ("data", "path"), ("train", "progress"), ("train", "resume")):
-        (c.get(group) or {}).pop(key, None)
-    c.pop("skip_completed", None)
-    for (group, key), default in ADDED_KEYS.items():  # at its default: the config of an older run
-        if (c.get(group) or {}).get(key, default) == default:
-            c.get(group, {}).pop(key, None)
+
+    def parent(path):  # the dict holding path[-1], or {} where the path is absent
+        node = c
+        for key in path[:-1]:
+            node = node.get(key) if isinstance(node, dict) else None
+        return node if isinstance(node, dict) else {}
+
+    for path in UNHASHED_KEYS:
+        parent(path).pop(path[-1], None)
+    for path, default in ADDED_KEYS.items():  # at its default: the config of an older run
+        if parent(path).get(path[-1], default) == default:
+            parent(path).pop(path[-1], None)
     return hashlib.sha256(json.dumps(c, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 

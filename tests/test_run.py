@@ -5,6 +5,7 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -130,6 +131,44 @@ def test_config_hash_of_the_default_training_noise_is_that_of_older_configs():
     del older.data["train_noise"]
     assert _config_hash(cfg) == _config_hash(older)
     assert _config_hash(compose_run("data.train_noise=resample")) != _config_hash(cfg)
+
+
+def test_config_hash_ignores_other_entry_points_and_provenance():
+    from auvjax.run import _config_hash
+
+    base = _config_hash(compose_run())
+    assert _config_hash(compose_run("sysid.steps=7", "vehicle.source=elsewhere")) == base
+    assert _config_hash(compose_run("data.eval_stride=null", "model=svm")) == _config_hash(compose_run("model=svm"))
+    assert _config_hash(compose_run("data.eval_stride=7")) != base
+
+
+def test_committed_results_count_as_completed_under_todays_config():
+    """Every committed run's recorded command line, composed with today's conf/, hashes to the
+    ``config_hash`` of its results.json, so rerunning it (reproduce.sh) skips it."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from auvjax.config import load_data_config
+    from auvjax.run import NOISE_CONDITIONS, _config_hash
+
+    checked = 0
+    with initialize_config_dir(config_dir=os.path.join(ROOT, "conf"), version_base="1.3"):
+        for path in sorted(Path(ROOT, "experiments", "results").rglob("results.json")):
+            results = json.loads(path.read_text())
+            hydra_dir = path.parent / ".hydra"
+            cond = None
+            if not hydra_dir.exists() and path.parent.name in NOISE_CONDITIONS:
+                hydra_dir, cond = path.parent.parent / ".hydra", path.parent.name
+            if "config_hash" not in results or not hydra_dir.exists():
+                continue
+            overrides = [o for o in OmegaConf.load(hydra_dir / "overrides.yaml") if not o.startswith("hydra.")]
+            cfg = compose("config", overrides=overrides)
+            if cond is not None:  # what auvjax.run does for noise=both
+                OmegaConf.set_struct(cfg, False)
+                cfg.data.noise_std = 0.0 if cond == "clean" else list(load_data_config(cfg.data).noise_condition_std)
+            assert _config_hash(cfg) == results["config_hash"], path
+            checked += 1
+    assert checked >= 60
 
 
 def test_resampled_training_noise_reaches_the_neural_gates_only(tmp_path, cache, caplog):
