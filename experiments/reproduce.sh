@@ -68,6 +68,12 @@ if [ "$mode" = quick ]; then
   python -m auvjax.run experiment=ten_classes model=lstm data.stride=10 data.eval_stride=100 \
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 train.learning_rate=2e-3 \
     train.max_epochs=60 hydra.run.dir="$out/ten_classes_lstm_l100_s10_e60/noise"
+  #    ... and on to its early stop (session 15: 13 more epochs, stopped at epoch 73; 47 min sharing the cores)
+  mkdir -p "$out/ten_classes_lstm_l100_s10_e100/noise"
+  cp -r "$out/ten_classes_lstm_l100_s10_e60/noise/checkpoints" "$out/ten_classes_lstm_l100_s10_e100/noise/"
+  python -m auvjax.run experiment=ten_classes model=lstm data.stride=10 data.eval_stride=100 \
+    'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 train.learning_rate=2e-3 \
+    train.max_epochs=100 hydra.run.dir="$out/ten_classes_lstm_l100_s10_e100/noise"
   #    Two more seeds of the noisy Light LSTM at stride 10 (session 13, ~13 min each)
   for seed in 1 2; do
     python -m auvjax.run experiment=ten_classes model=light_lstm data.stride=10 data.eval_stride=100 \
