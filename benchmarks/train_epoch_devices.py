@@ -68,7 +68,10 @@ def main() -> None:
                   f"{row['minor_faults_per_step']:8.0f} page faults a step", flush=True)
     if args.json:
         Path(args.json).write_text(json.dumps({"machine": platform.processor() or platform.machine(),
-                                               "cpus": os.cpu_count(), "rows": rows}, indent=1))
+                                               "cpus": os.cpu_count(), "rows": rows,
+                                               "allocator": {k: os.environ.get(k) for k in ("LD_PRELOAD",
+                                                                                          "GLIBC_TUNABLES")}},
+                                              indent=1))
 
 
 if __name__ == "__main__":

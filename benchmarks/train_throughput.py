@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import time
 from pathlib import Path
@@ -144,7 +145,9 @@ def main() -> None:
                   f"torch {t:9.1f} windows/s   ratio {j / t:5.2f}", flush=True)
     result = {"cases": cases, "date": time.strftime("%Y-%m-%d"),
               "machine": {"platform": platform.platform(), "jax": jax.__version__, "torch": torch.__version__,
-                          "torch_threads": torch.get_num_threads(), "devices": [str(d) for d in jax.devices()]}}
+                          "torch_threads": torch.get_num_threads(), "devices": [str(d) for d in jax.devices()],
+                          # the memory allocator moves both frameworks' rates (README, "Memory allocator")
+                          "allocator": {k: os.environ.get(k) for k in ("LD_PRELOAD", "GLIBC_TUNABLES")}}}
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result, indent=1))
