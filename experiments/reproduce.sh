@@ -142,6 +142,11 @@ if [ "$mode" = quick ]; then
     model=light_lstm data.stride=10 data.eval_stride=100 'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' \
     train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=100 \
     hydra.run.dir="$out/hundred_classes_light_lstm_l100_s10/noise"
+  #    Longer windows, l = 200 at training stride 20 (session 15, unfinished: epochs 1-26 on 2 host
+  #    devices, then 4, which are 1.5x faster at this length; rerunning resumes from the checkpoint)
+  XLA_FLAGS=--xla_force_host_platform_device_count=4 python -m auvjax.run experiment=hundred_classes \
+    model=light_lstm data.series_length=200 data.stride=20 data.eval_stride=200 train.batch_size=128 \
+    train.learning_rate=2e-3 train.max_epochs=100 hydra.run.dir="$out/hundred_classes_light_lstm_l200_s20/clean"
   python -m auvjax.monitor hydra.run.dir="$out/monitor"
   python -m auvjax.monitor stream_training.init_gate=$out/ten_classes_light_lstm_l100_s10/clean/gates/light_lstm \
     +stream_training.train.learning_rate=1e-3 'gate_training=[stream]' hydra.run.dir="$out/monitor_finetuned"
