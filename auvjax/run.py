@@ -177,6 +177,15 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
     return results
 
 
+def condition_config(cfg: DictConfig, cond: str) -> DictConfig:
+    """The config of one ``noise=both`` condition: ``data.noise_std`` 0 ("clean") or
+    ``data.noise_condition_std`` ("noise")."""
+    c = cfg.copy()
+    OmegaConf.set_struct(c, False)
+    c.data.noise_std = 0.0 if cond == "clean" else list(load_data_config(cfg.data).noise_condition_std)
+    return c
+
+
 def _config_hash(cfg: DictConfig) -> str:
     """Hash of the config that determines a job's results (not where files go, nor progress bars)."""
     c = OmegaConf.to_container(cfg, resolve=True)
@@ -296,10 +305,7 @@ def main(cfg: DictConfig) -> float | None:
     if noise == "both":
         summary = {}
         for cond in NOISE_CONDITIONS:
-            c = cfg.copy()
-            OmegaConf.set_struct(c, False)
-            c.data.noise_std = 0.0 if cond == "clean" else list(load_data_config(cfg.data).noise_condition_std)
-            summary[cond] = train_and_evaluate(c, out / cond)
+            summary[cond] = train_and_evaluate(condition_config(cfg, cond), out / cond)
         (out / "results.json").write_text(json.dumps({"conditions": summary}, indent=1))
         result = summary["clean"]
     else:

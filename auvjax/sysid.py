@@ -368,10 +368,12 @@ def simulate_windows(W_feat, nu0, cmd, dt: float, substeps: int = 1, forward_mod
 
     def one(nu_init, c, b):
         n_of_t = diffrax.LinearInterpolation(ts=ts, ys=c)
-        if b is None:
-            term = diffrax.ODETerm(lambda t, y, args: W_feat @ planar_features(y, n_of_t.evaluate(t), asymmetric))
-        else:
-            term = diffrax.ODETerm(lambda t, y, args: W_feat @ planar_features(y, n_of_t.evaluate(t), asymmetric) + b)
+
+        def field(t, y, args):
+            nu_dot = W_feat @ planar_features(y, n_of_t.evaluate(t), asymmetric)
+            return nu_dot if b is None else nu_dot + b
+
+        term = diffrax.ODETerm(field)
         sol = diffrax.diffeqsolve(term, diffrax.Tsit5(), t0=0.0, t1=ts[-1], dt0=dt / substeps,
                                   y0=nu_init, saveat=diffrax.SaveAt(ts=ts),
                                   stepsize_controller=diffrax.ConstantStepSize(),
@@ -388,7 +390,7 @@ def _weights_fn(param: Parametrisation) -> Callable:
     return lambda th: planar_feature_weights(param.vehicle(th))
 
 
-_simulate_windows_jit = jax.jit(simulate_windows, static_argnames=("dt", "substeps", "forward_mode"))
+simulate_windows_jit = jax.jit(simulate_windows, static_argnames=("dt", "substeps", "forward_mode"))
 
 
 def sim_loss(th, weights_fn, win: Windows, scale, substeps: int):
@@ -554,6 +556,13 @@ def nrmse_accel(W_feat, log: Log) -> dict[str, float]:
             for i, d in enumerate(DOF)}
 
 
+def window_nrmse(sim: np.ndarray, nu: np.ndarray, std: np.ndarray) -> dict[str, float]:
+    """NRMSE per DOF of simulated windows (N, K, 3) against the measured ``nu``, over every
+    sample after the start, divided by ``std`` (the measured velocity's std over the split)."""
+    err = sim[:, 1:] - nu[:, 1:]
+    return {d: float(np.sqrt(np.mean(err[..., i] ** 2)) / std[i]) for i, d in enumerate(DOF)}
+
+
 def free_simulation(W_feat, log: Log, window_s: float = 30.0, restart_s: float = 15.0,
                     substeps: int = 1) -> tuple[dict[str, float], Windows, np.ndarray]:
     """Free simulation over ``window_s`` windows restarted every ``restart_s`` from the measured state.
@@ -580,12 +589,11 @@ def free_simulations(Ws, logs, window_s: float = 30.0, restart_s: float = 15.0,
     stds = [log.concat("nu").std(axis=0) for log in logs]
     out = []
     for W_feat in Ws:
-        sim_all = np.asarray(_simulate_windows_jit(jnp.asarray(W_feat), nu0, cmd, dt=wins[0].dt, substeps=substeps))
+        sim_all = np.asarray(simulate_windows_jit(jnp.asarray(W_feat), nu0, cmd, dt=wins[0].dt, substeps=substeps))
         row = []
         for j, (win, std) in enumerate(zip(wins, stds)):
             sim = sim_all[bounds[j]:bounds[j + 1]]
-            err = sim[:, 1:] - win.nu[:, 1:]
-            nrmse = {d: float(np.sqrt(np.mean(err[..., i] ** 2)) / std[i]) for i, d in enumerate(DOF)}
+            nrmse = window_nrmse(sim, win.nu, std)
             if not np.isfinite(sim).all():
                 nrmse = {d: float("inf") for d in DOF}
             row.append((nrmse, win, sim))

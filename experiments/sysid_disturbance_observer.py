@@ -23,25 +23,18 @@ import argparse
 import json
 from pathlib import Path
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
 import auvjax
 from auvjax.dynamics import is_asymmetric, planar_feature_weights, planar_features
 from auvjax.logs import load_log
-from auvjax.sysid import DOF, make_windows, shift_commands, simulate_windows
+from auvjax.sysid import DOF, make_windows, shift_commands, simulate_windows_jit, window_nrmse
 from auvjax.vehicle import load_vehicle, to_planar
 
 ROOT = Path(__file__).resolve().parents[1]
 LEAD = 2  # samples; what command_lead=auto chose for the shipped fit
 LAG_S = 10.0
-_simulate = jax.jit(simulate_windows, static_argnames=("dt", "substeps", "forward_mode"))
-
-
-def nrmse(sim: np.ndarray, nu: np.ndarray, std: np.ndarray) -> dict[str, float]:
-    err = sim[:, 1:] - nu[:, 1:]
-    return {d: float(np.sqrt(np.mean(err[..., i] ** 2)) / std[i]) for i, d in enumerate(DOF)}
 
 
 def main() -> None:
@@ -73,9 +66,9 @@ def main() -> None:
             for k, s in enumerate(win.start):
                 if n and s > 0:
                     b[k] = resid[max(0, s - n):s].mean(axis=0)
-            sim = _simulate(jnp.asarray(W), jnp.asarray(win.nu[:, 0]), jnp.asarray(win.cmd), dt,
-                            bias=jnp.asarray(b))
-            row["nrmse_sim_30s"][str(t_obs)] = nrmse(np.asarray(sim), win.nu, std)
+            sim = simulate_windows_jit(jnp.asarray(W), jnp.asarray(win.nu[:, 0]), jnp.asarray(win.cmd), dt,
+                                       bias=jnp.asarray(b))
+            row["nrmse_sim_30s"][str(t_obs)] = window_nrmse(np.asarray(sim), win.nu, std)
         result["runs"][str(run.run_id)] = row
         cells = "  ".join(f"{t:g}s " + "/".join(f"{v:.3f}" for v in row["nrmse_sim_30s"][str(t)].values())
                           for t in args.obs_s)

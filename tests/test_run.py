@@ -148,8 +148,7 @@ def test_committed_results_count_as_completed_under_todays_config():
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 
-    from auvjax.config import load_data_config
-    from auvjax.run import NOISE_CONDITIONS, _config_hash
+    from auvjax.run import NOISE_CONDITIONS, _config_hash, condition_config
 
     checked = 0
     with initialize_config_dir(config_dir=os.path.join(ROOT, "conf"), version_base="1.3"):
@@ -164,8 +163,7 @@ def test_committed_results_count_as_completed_under_todays_config():
             overrides = [o for o in OmegaConf.load(hydra_dir / "overrides.yaml") if not o.startswith("hydra.")]
             cfg = compose("config", overrides=overrides)
             if cond is not None:  # what auvjax.run does for noise=both
-                OmegaConf.set_struct(cfg, False)
-                cfg.data.noise_std = 0.0 if cond == "clean" else list(load_data_config(cfg.data).noise_condition_std)
+                cfg = condition_config(cfg, cond)
             assert _config_hash(cfg) == results["config_hash"], path
             checked += 1
     assert checked >= 60
