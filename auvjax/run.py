@@ -98,15 +98,12 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
     check_free_space(workdir, data, vehicle, len(models))
     ds, path, reused = cached_dataset(data, vehicle, config_yaml=resolved_yaml(cfg))
     log.info("%s dataset %s: %s", "reusing cached" if reused else "generated", path, ds.states.shape)
-    def windows(noisy_train: bool = True):
-        return make_splits(ds, num_classes, data.features, data.series_length, data.stride,
-                           eval_stride=data.eval_stride, noise_std=data.noise_std, noise_seed=data.noise_seed,
-                           noisy_train=noisy_train)
-
-    splits = windows()
     # resampled noise: the neural gates train on clean windows plus a fresh draw every batch
     resample = data.train_noise == "resample" and np.any(np.asarray(data.noise_std, float) > 0)
-    clean_train = windows(noisy_train=False)["train"] if resample else None
+    splits = make_splits(ds, num_classes, data.features, data.series_length, data.stride,
+                         eval_stride=data.eval_stride, noise_std=data.noise_std, noise_seed=data.noise_seed,
+                         clean_train=resample)
+    clean_train = splits.get("train_clean")
     log.info("windows of %d samples: train %d, val %d, test %d", data.series_length,
              *(len(splits[s].y) for s in ("train", "val", "test")))
     stride, eval_stride = resolve_strides(data.series_length, data.stride, data.eval_stride)

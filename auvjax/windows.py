@@ -112,11 +112,14 @@ def make_splits(
     noise_std: float | Sequence[float] = 0.0,
     noise_seed: int = 1,
     noisy_train: bool = True,
+    clean_train: bool = False,
 ) -> dict[str, Split]:
     """Train/val/test windows of the first ``num_classes`` contexts of ``ds``.
 
     ``noisy_train=False`` leaves the training windows clean (for training that draws
-    its own noise each batch); val and test get the same noise either way."""
+    its own noise each batch); val and test get the same noise either way.
+    ``clean_train=True`` adds the clean training windows as ``"train_clean"`` beside
+    the noisy ones (same windows, same order), from the same pass."""
     K = ds.num_contexts if num_classes is None else int(num_classes)
     if not 1 <= K <= ds.num_contexts:
         raise ConfigError(f"num_classes = {K}, but the dataset has {ds.num_contexts} contexts")
@@ -137,6 +140,9 @@ def make_splits(
         step = stride if name == "train" else eval_stride
         src = clean if name == "train" and not noisy_train else X
         parts = [_windows(src[c, bounds[i]:bounds[i + 1]], series_length, step) for c in range(K)]
-        out[name] = Split(np.concatenate(parts), np.concatenate(
-            [np.full(len(p), labels[c], dtype=np.int64) for c, p in enumerate(parts)]))
+        y = np.concatenate([np.full(len(p), labels[c], dtype=np.int64) for c, p in enumerate(parts)])
+        out[name] = Split(np.concatenate(parts), y)
+        if name == "train" and clean_train:
+            out["train_clean"] = Split(np.concatenate(
+                [_windows(clean[c, bounds[i]:bounds[i + 1]], series_length, step) for c in range(K)]), y)
     return out

@@ -99,6 +99,12 @@ def test_noise_is_per_feature_in_physical_units_and_seeded(small_ds):
     np.testing.assert_array_equal(c["train"].X, b["train"].X)
     for split in ("val", "test"):
         np.testing.assert_array_equal(c[split].X, a[split].X)
+    # both training sets from one pass, as the resample condition uses them
+    d = make_splits(small_ds, 3, series_length=50, noise_std=0.01, noise_seed=3, clean_train=True)
+    np.testing.assert_array_equal(d["train"].X, a["train"].X)
+    np.testing.assert_array_equal(d["train_clean"].X, b["train"].X)
+    np.testing.assert_array_equal(d["train_clean"].y, d["train"].y)
+    assert "train_clean" not in a
 
 
 def test_training_noise_is_a_fresh_draw_per_step_and_the_same_under_shard_map():
