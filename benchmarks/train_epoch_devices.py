@@ -3,13 +3,13 @@
     python benchmarks/train_epoch_devices.py --length 100 200 --devices 1 2 4 \
         --json benchmarks/results/train_epoch_devices.json
 
-For each series length and each forced host-device count (one process each, since XLA fixes
-the device count when it starts), the Light LSTM trains 2 epochs of 100 classes on random
-windows (``--samples`` window-samples an epoch, so every length does the same work; batch
-128). Reported: the second epoch's seconds (the first compiles) and the minor page faults of
-the whole process per training step. XLA:CPU allocates each step's temporaries as one buffer
-per device; glibc serves a buffer above its 32 MB mmap-threshold cap with a fresh ``mmap``,
-whose pages fault in again at every step.
+For each series length and each forced host-device count (one process each, since XLA fixes the
+device count when it starts), the gate (``--model``, the Light LSTM by default) trains 2 epochs
+of 100 classes on random windows (``--samples`` window-samples an epoch, so every length does
+the same work; batch 128). Reported: the second epoch's seconds (the first compiles) and the
+minor page faults of the whole process per training step. XLA:CPU allocates each step's
+temporaries as one buffer per device; glibc serves a buffer above its 32 MB mmap-threshold cap
+with a fresh ``mmap``, whose pages fault in again at every step.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ import sys
 from pathlib import Path
 
 
-def worker(length: int, windows: int, batch: int) -> dict:
+def worker(length: int, windows: int, batch: int, model: str) -> dict:
     import jax
     import numpy as np
 
@@ -36,10 +36,10 @@ def worker(length: int, windows: int, batch: int) -> dict:
     y = rng.integers(0, 100, windows)
     cfg = TrainConfig(max_epochs=2, batch_size=batch, progress=False, patience=10)
     faults0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
-    _, hist = train_network(build_model("light_lstm", 100), X, y, X[:512], y[:512], cfg)
+    _, hist = train_network(build_model(model, 100), X, y, X[:512], y[:512], cfg)
     faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults0
     steps = 2 * (windows // batch)
-    return {"length": length, "devices": jax.device_count(), "windows": windows, "batch": batch,
+    return {"model": model, "length": length, "devices": jax.device_count(), "windows": windows, "batch": batch,
             "epoch_s": hist.epoch_s[1], "first_epoch_s": hist.epoch_s[0], "minor_faults_per_step": faults / steps}
 
 
@@ -49,11 +49,12 @@ def main() -> None:
     ap.add_argument("--devices", type=int, nargs="+", default=[1, 2, 4])
     ap.add_argument("--samples", type=int, default=2_560_000, help="window-samples per epoch")
     ap.add_argument("--batch", type=int, default=128)
+    ap.add_argument("--model", choices=("light_lstm", "lstm"), default="light_lstm")
     ap.add_argument("--json")
     ap.add_argument("--worker", nargs=2, type=int, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.worker:
-        print(json.dumps(worker(*args.worker, args.batch)))
+        print(json.dumps(worker(*args.worker, args.batch, args.model)))
         return
     rows = []
     for length in args.length:
@@ -61,7 +62,8 @@ def main() -> None:
             env = dict(os.environ, XLA_FLAGS=f"{os.environ.get('XLA_FLAGS', '')} "
                                              f"--xla_force_host_platform_device_count={n}")
             out = subprocess.run([sys.executable, __file__, "--worker", str(length), str(args.samples // length),
-                                  "--batch", str(args.batch)], env=env, capture_output=True, text=True, check=True)
+                                  "--batch", str(args.batch), "--model", args.model],
+                                 env=env, capture_output=True, text=True, check=True)
             row = json.loads(out.stdout.strip().splitlines()[-1])
             rows.append(row)
             print(f"l = {length:4d}  {n} device(s)  epoch {row['epoch_s']:6.2f} s  "
