@@ -150,7 +150,7 @@ def test_committed_results_count_as_completed_under_todays_config():
 
     from auvjax.run import NOISE_CONDITIONS, _config_hash, condition_config
 
-    checked = 0
+    checked, composed = 0, {}  # noise=both: both conditions share one recorded command line
     with initialize_config_dir(config_dir=os.path.join(ROOT, "conf"), version_base="1.3"):
         for path in sorted(Path(ROOT, "experiments", "results").rglob("results.json")):
             results = json.loads(path.read_text())
@@ -160,8 +160,10 @@ def test_committed_results_count_as_completed_under_todays_config():
                 hydra_dir, cond = path.parent.parent / ".hydra", path.parent.name
             if "config_hash" not in results or not hydra_dir.exists():
                 continue
-            overrides = [o for o in OmegaConf.load(hydra_dir / "overrides.yaml") if not o.startswith("hydra.")]
-            cfg = compose("config", overrides=overrides)
+            overrides = tuple(o for o in OmegaConf.load(hydra_dir / "overrides.yaml") if not o.startswith("hydra."))
+            if overrides not in composed:
+                composed[overrides] = compose("config", overrides=list(overrides))
+            cfg = composed[overrides]
             if cond is not None:  # what auvjax.run does for noise=both
                 cfg = condition_config(cfg, cond)
             assert _config_hash(cfg) == results["config_hash"], path
