@@ -142,11 +142,17 @@ if [ "$mode" = quick ]; then
     model=light_lstm data.stride=10 data.eval_stride=100 'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' \
     train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=100 \
     hydra.run.dir="$out/hundred_classes_light_lstm_l100_s10/noise"
-  #    Longer windows, l = 200 at training stride 20 (session 15, unfinished: epochs 1-26 on 2 host
-  #    devices, then 4, which are 1.5x faster at this length; rerunning resumes from the checkpoint)
+  #    Longer windows, l = 200 at training stride 20 (sessions 15-16: epochs 1-26 on 2 host devices,
+  #    then 4, which are 1.5x faster at this length; a rerun resumes from the checkpoint)
   XLA_FLAGS=--xla_force_host_platform_device_count=4 python -m auvjax.run experiment=hundred_classes \
     model=light_lstm data.series_length=200 data.stride=20 data.eval_stride=200 train.batch_size=128 \
     train.learning_rate=2e-3 train.max_epochs=100 hydra.run.dir="$out/hundred_classes_light_lstm_l200_s20/clean"
+  #    ... and with noise (session 16, unfinished: on 2 host devices with tcmalloc, LD_PRELOAD=
+  #    /usr/lib/x86_64-linux-gnu/libtcmalloc_minimal.so.4, the fastest setting at l = 200; a rerun resumes)
+  XLA_FLAGS=--xla_force_host_platform_device_count=2 python -m auvjax.run experiment=hundred_classes \
+    model=light_lstm data.series_length=200 data.stride=20 data.eval_stride=200 \
+    'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 \
+    train.learning_rate=2e-3 train.max_epochs=100 hydra.run.dir="$out/hundred_classes_light_lstm_l200_s20/noise"
   python -m auvjax.monitor hydra.run.dir="$out/monitor"
   python -m auvjax.monitor stream_training.init_gate=$out/ten_classes_light_lstm_l100_s10/clean/gates/light_lstm \
     +stream_training.train.learning_rate=1e-3 'gate_training=[stream]' hydra.run.dir="$out/monitor_finetuned"
@@ -163,7 +169,7 @@ if [ "$mode" = quick ]; then
     --out "$out/multicontext_d100_light_lstm_s25"
   python -m auvjax.collect "$out" --out "$out/comparison"
   python experiments/context_twins.py "$out"/hundred_classes_light_lstm_l100_s{10,25}/{clean,noise} \
-    "$out"/hundred_classes/{clean,noise} --out "$out/context_twins"
+    "$out"/hundred_classes_light_lstm_l200_s20/clean "$out"/hundred_classes/{clean,noise} --out "$out/context_twins"
 else
   # 2. Every class count with all its models and both noise conditions (Tables II-IV, Figs. 3 and 5).
   for e in three_classes six_classes ten_classes hundred_classes; do

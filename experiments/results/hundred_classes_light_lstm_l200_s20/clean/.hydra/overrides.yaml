@@ -1,0 +1,9 @@
+- experiment=hundred_classes
+- model=light_lstm
+- data.series_length=200
+- data.stride=20
+- data.eval_stride=200
+- train.batch_size=128
+- train.learning_rate=2e-3
+- train.max_epochs=100
+- train.progress=false
