@@ -56,7 +56,7 @@ from auvjax.config import DataConfig, load_data_config, structured
 from auvjax.errors import ConfigError
 from auvjax.gate import MODELS, NEURAL, fit, load
 from auvjax.gate.baselines import warm_up_minirocket
-from auvjax.gate.train import TrainConfig
+from auvjax.gate.train import TrainConfig, write_text_atomic
 from auvjax.generate import cached_dataset, dataset_path, resolved_yaml
 from auvjax.vehicle import load_vehicle
 from auvjax.windows import make_splits, resolve_strides, spread_windows
@@ -232,7 +232,8 @@ def check_free_space(workdir: Path, data: DataConfig, vehicle, num_models: int) 
 
 
 def _write_results(workdir: Path, results: dict[str, Any]) -> None:
-    (workdir / "results.json").write_text(json.dumps(results, indent=1))
+    # atomic: results.json is what a rerun resumes from (finished gates, completion)
+    write_text_atomic(workdir / "results.json", json.dumps(results, indent=1))
     lines = [f"# {results['experiment']}: {results['num_classes']} classes, series length "
              f"{results['series_length']}, noise std {results['noise_std']}", "",
              "| model | level | train acc | val acc | test acc | epochs | train time (s) | "
@@ -244,7 +245,7 @@ def _write_results(workdir: Path, results: dict[str, Any]) -> None:
                      f"{r['epochs'] if r['epochs'] is not None else '-'} | {r['train_time_s']:.1f} | "
                      f"{1e3 * r['predict_time_per_window_s']:.3f} | "
                      f"{r['num_params'] if r['num_params'] is not None else '-'} |")
-    (workdir / "results.md").write_text("\n".join(lines) + "\n")
+    write_text_atomic(workdir / "results.md", "\n".join(lines) + "\n")
 
 
 def plot_results(workdir: Path, results: dict[str, Any], gates: dict[str, Any]) -> None:
@@ -303,7 +304,7 @@ def main(cfg: DictConfig) -> float | None:
         summary = {}
         for cond in NOISE_CONDITIONS:
             summary[cond] = train_and_evaluate(condition_config(cfg, cond), out / cond)
-        (out / "results.json").write_text(json.dumps({"conditions": summary}, indent=1))
+        write_text_atomic(out / "results.json", json.dumps({"conditions": summary}, indent=1))
         result = summary["clean"]
     else:
         result = train_and_evaluate(cfg, out)

@@ -111,6 +111,31 @@ def test_a_full_disk_while_writing_leaves_no_file_and_a_clear_error(tmp_path, mo
     assert os.listdir(tmp_path) == []  # neither the target nor a partial file
 
 
+def test_a_job_killed_while_writing_results_keeps_the_previous_results(tmp_path, monkeypatch):
+    """results.json is what a rerun resumes from: a kill in the middle of writing it leaves the
+    previous file whole, not a truncated one that would make the rerun start from scratch."""
+    from pathlib import Path
+
+    from auvjax.run import _write_results
+
+    row = {"per_sample": False, "train_acc": 1.0, "val_acc": 0.9, "test_acc": 0.8, "epochs": 3,
+           "train_time_s": 1.0, "predict_time_per_window_s": 1e-4, "num_params": 10}
+    first = {"experiment": "x", "num_classes": 3, "series_length": 10, "noise_std": 0.0, "models": {"rf": row}}
+    _write_results(tmp_path, first)
+    write_text = Path.write_text
+
+    def killed_halfway(self, text, *a, **k):
+        write_text(self, text[: len(text) // 2], *a, **k)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Path, "write_text", killed_halfway)
+    with pytest.raises(KeyboardInterrupt):
+        _write_results(tmp_path, {**first, "models": {"rf": row, "mlp": row}})
+    monkeypatch.undo()
+    assert json.loads((tmp_path / "results.json").read_text()) == first
+    assert "| rf |" in (tmp_path / "results.md").read_text()
+
+
 @pytest.mark.skipif(os.geteuid() == 0, reason="root writes anywhere")
 def test_unwritable_output_folder_is_refused(tmp_path):
     ro = tmp_path / "ro"

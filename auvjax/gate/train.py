@@ -133,9 +133,11 @@ def _metrics(predict, params, X, y) -> tuple[float, float]:
     return loss, float((logits.argmax(-1) == y).mean())
 
 
-def _write_json(path: Path, obj) -> None:
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(obj, indent=1))
+def write_text_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file and a rename: a job killed
+    meanwhile leaves the old file or the new one, never a truncated one."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
     os.replace(tmp, path)
 
 
@@ -335,12 +337,12 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
         if mgr is not None:
             mgr.save(epoch + 1, args=ocp.args.StandardSave(state))
             mgr.wait_until_finished()
-            _write_json(workdir / "history.json", hist.as_dict())
+            write_text_atomic(workdir / "history.json", json.dumps(hist.as_dict(), indent=1))
     else:
         if not hist.stopped:
             hist.stopped = f"max_epochs ({cfg.max_epochs})"
     bar.close()
     if mgr is not None:
-        _write_json(workdir / "history.json", hist.as_dict())
+        write_text_atomic(workdir / "history.json", json.dumps(hist.as_dict(), indent=1))
         mgr.close()
     return state["best_params"], hist
