@@ -147,8 +147,8 @@ if [ "$mode" = quick ]; then
   XLA_FLAGS=--xla_force_host_platform_device_count=4 python -m auvjax.run experiment=hundred_classes \
     model=light_lstm data.series_length=200 data.stride=20 data.eval_stride=200 train.batch_size=128 \
     train.learning_rate=2e-3 train.max_epochs=100 hydra.run.dir="$out/hundred_classes_light_lstm_l200_s20/clean"
-  #    ... and with noise (session 16, unfinished: on 2 host devices with tcmalloc, LD_PRELOAD=
-  #    /usr/lib/x86_64-linux-gnu/libtcmalloc_minimal.so.4, the fastest setting at l = 200; a rerun resumes)
+  #    ... and with noise (session 16, ~45 min: on 2 host devices with tcmalloc, LD_PRELOAD=
+  #    /usr/lib/x86_64-linux-gnu/libtcmalloc_minimal.so.4, the fastest setting at l = 200)
   XLA_FLAGS=--xla_force_host_platform_device_count=2 python -m auvjax.run experiment=hundred_classes \
     model=light_lstm data.series_length=200 data.stride=20 data.eval_stride=200 \
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 \
@@ -169,7 +169,7 @@ if [ "$mode" = quick ]; then
     --out "$out/multicontext_d100_light_lstm_s25"
   python -m auvjax.collect "$out" --out "$out/comparison"
   python experiments/context_twins.py "$out"/hundred_classes_light_lstm_l100_s{10,25}/{clean,noise} \
-    "$out"/hundred_classes_light_lstm_l200_s20/clean "$out"/hundred_classes/{clean,noise} --out "$out/context_twins"
+    "$out"/hundred_classes_light_lstm_l200_s20/{clean,noise} "$out"/hundred_classes/{clean,noise} --out "$out/context_twins"
 else
   # 2. Every class count with all its models and both noise conditions (Tables II-IV, Figs. 3 and 5).
   for e in three_classes six_classes ten_classes hundred_classes; do
