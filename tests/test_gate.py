@@ -24,8 +24,23 @@ def test_parameter_counts_match_the_paper(name, classes, shape, expected):
     import jax
 
     model = build_model(name, classes)
-    params = model.init(jax.random.key(0), np.zeros(shape, np.float32))["params"]
+    # the shapes alone (eval_shape: nothing is computed or compiled); the smoke test counts
+    # the parameters of a trained LSTM
+    params = jax.eval_shape(model.init, jax.random.key(0), np.zeros(shape, np.float32))["params"]
     assert count_params(params) == expected
+
+
+def test_lstm_parameters_do_not_depend_on_the_window_length():
+    """``train_network`` initialises temporal models on one time step (one compiled init for
+    every series length): the same key gives the same parameters as a whole window."""
+    import jax
+
+    model = build_model("light_lstm", 3, hidden=(4,), dense=())
+    key = jax.random.key(7)
+    one, whole = (jax.jit(model.init)(key, np.zeros((1, n, 9), np.float32))["params"] for n in (1, 13))
+    assert jax.tree.structure(one) == jax.tree.structure(whole)
+    for a, b in zip(jax.tree.leaves(one), jax.tree.leaves(whole)):
+        np.testing.assert_array_equal(a, b)
 
 
 @pytest.fixture(scope="module")

@@ -242,7 +242,10 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
     X_val = np.asarray(X_val, np.float32)
     key = jax.random.key(cfg.seed)
     init_key, key = jax.random.split(key)
-    params = _jitted_init(model)(init_key, jnp.asarray(X_train[:1]))["params"]
+    # the parameters do not depend on the window length: init on one step, so that one
+    # compiled init serves every series length (and compiles a shorter scan)
+    x0 = X_train[:1, :1] if X_train.ndim == 3 else X_train[:1]
+    params = _jitted_init(model)(init_key, jnp.asarray(x0))["params"]
     if init_params is not None:
         if jax.tree.structure(init_params) != jax.tree.structure(params) or any(
                 a.shape != b.shape for a, b in zip(jax.tree.leaves(init_params), jax.tree.leaves(params))):
@@ -318,7 +321,9 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
         train_loss, train_acc = (float(np.mean(v)) for v in jax.device_get((losses, accs)))
         val_loss, val_acc = _metrics(predict, params, X_val, y_val)
         # reduce-on-plateau of the validation loss: one optax plateau step per epoch
-        _, pstate = plateau_update(updates=params, state=state["plateau"], value=val_loss)
+        # its state does not depend on the updates: none are passed, so the compiled step
+        # does not scale (and copy) every parameter each epoch
+        _, pstate = plateau_update(updates={}, state=state["plateau"], value=val_loss)
         lr = float(opt_state.hyperparams["learning_rate"])
         opt_state.hyperparams["learning_rate"] = jnp.asarray(cfg.learning_rate * pstate.scale)
         improved = val_loss < float(state["best_val"]) - cfg.min_delta
