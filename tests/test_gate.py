@@ -31,8 +31,8 @@ def test_parameter_counts_match_the_paper(name, classes, shape, expected):
 
 
 def test_lstm_parameters_do_not_depend_on_the_window_length():
-    """``train_network`` initialises temporal models on one time step (one compiled init for
-    every series length): the same key gives the same parameters as a whole window."""
+    """``init_input`` (what ``train_network`` and ``load`` initialise on) is one time step for the
+    recurrent models: the same key gives the same parameters as a whole window."""
     import jax
 
     model = build_model("light_lstm", 3, hidden=(4,), dense=())

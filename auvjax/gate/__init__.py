@@ -44,7 +44,7 @@ import orbax.checkpoint as ocp
 
 from auvjax.errors import GateError
 from auvjax.gate.baselines import fit_baseline, fit_minirocket, pool_log_proba
-from auvjax.gate.models import TEMPORAL, build_model, count_params
+from auvjax.gate.models import TEMPORAL, build_model, count_params, init_input
 from auvjax.gate.residual import fit_residual
 from auvjax.gate.train import History, TrainConfig, make_predict, train_network
 from auvjax.windows import Scaler
@@ -197,8 +197,8 @@ def load(directory: str | Path) -> Gate:
     if (d / "params").exists():
         base = POOLED.get(meta["model"], meta["model"])
         model = build_model(base, meta["num_classes"], **meta["model_kwargs"])
-        shape = (1, 2, scaler.mean.shape[0]) if base in TEMPORAL else (1, scaler.mean.shape[0])
-        abstract = jax.eval_shape(lambda: model.init(jax.random.key(0), np.zeros(shape, np.float32))["params"])
+        x0 = init_input(model, scaler.mean.shape[0])
+        abstract = jax.eval_shape(lambda: model.init(jax.random.key(0), x0)["params"])
         with ocp.StandardCheckpointer() as ckpt:
             params = ckpt.restore(d / "params", abstract)
         return Gate(meta["model"], meta["num_classes"], scaler, model, params=params, history=hist,

@@ -18,6 +18,7 @@ from collections.abc import Sequence
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 
 def batch_draw(sample, shape: tuple[int, ...], batch_axis: str | None) -> jax.Array:
@@ -137,6 +138,14 @@ def build_model(name: str, num_classes: int, **overrides) -> nn.Module:
     cls = spec.pop("cls")
     spec.update(overrides)
     return cls(num_classes=num_classes, **spec)
+
+
+def init_input(model: nn.Module, num_features: int) -> np.ndarray:
+    """The smallest input that initialises ``model``: one window of one step for the
+    recurrent models (their parameters do not depend on the window length, so one compiled
+    init serves every series length), one sample for the MLP."""
+    shape = (1, 1, num_features) if isinstance(model, LSTMClassifier) else (1, num_features)
+    return np.zeros(shape, np.float32)
 
 
 def count_params(params) -> int:

@@ -33,7 +33,7 @@ import orbax.checkpoint as ocp
 from tqdm.auto import tqdm
 
 from auvjax.errors import ConfigError, GateError
-from auvjax.gate.models import batch_draw
+from auvjax.gate.models import batch_draw, init_input
 
 
 @dataclass
@@ -242,10 +242,7 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
     X_val = np.asarray(X_val, np.float32)
     key = jax.random.key(cfg.seed)
     init_key, key = jax.random.split(key)
-    # the parameters do not depend on the window length: init on one step, so that one
-    # compiled init serves every series length (and compiles a shorter scan)
-    x0 = X_train[:1, :1] if X_train.ndim == 3 else X_train[:1]
-    params = _jitted_init(model)(init_key, jnp.asarray(x0))["params"]
+    params = _jitted_init(model)(init_key, jnp.asarray(init_input(model, X_train.shape[-1])))["params"]
     if init_params is not None:
         if jax.tree.structure(init_params) != jax.tree.structure(params) or any(
                 a.shape != b.shape for a, b in zip(jax.tree.leaves(init_params), jax.tree.leaves(params))):
