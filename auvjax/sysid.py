@@ -22,7 +22,7 @@ Estimators:
    baseline.
 2. :func:`fit_simulation_error` — multiple shooting: windows of ``window_s`` start
    from the measured state, commands are linearly interpolated between samples
-   (``diffrax.LinearInterpolation``), one diffrax solve is vmapped over all windows,
+   (``diffrax.LinearInterpolation``), all windows are stacked into one diffrax solve,
    and optax Adam descends the normalised velocity error, with early stopping on
    held-out runs; then optionally Levenberg–Marquardt (optimistix, forward-mode
    through diffrax) or L-BFGS, kept only if the held-out loss improves. Non-finite losses or gradients (a step that
@@ -350,6 +350,11 @@ def choose_command_lead(train: Log, val: Log, max_lead: int) -> tuple[int, dict[
 def simulate_windows(W_feat, nu0, cmd, dt: float, substeps: int = 1, forward_mode: bool = False, bias=None):
     """Free simulations ν̇ = W φ(ν, n(t)) (+ b) of many windows through diffrax.
 
+    All windows are one ODE whose state is (3, N): the windows sit on the trailing axis,
+    where :func:`planar_features` keeps each feature a contiguous row. One solve of the
+    stacked system runs the step loop once; a ``vmap`` of N solves batches the loop's
+    control flow too (3.7x the time per gradient on the 291 Dagon training windows).
+
     Args:
         W_feat: (3, f) regressor weights of the model.
         nu0: (N, 3) initial velocities.
@@ -365,24 +370,22 @@ def simulate_windows(W_feat, nu0, cmd, dt: float, substeps: int = 1, forward_mod
     K = cmd.shape[1]
     ts = jnp.arange(K) * dt
     asymmetric = is_asymmetric(W_feat, cmd.shape[2])
+    n_of_t = diffrax.LinearInterpolation(ts=ts, ys=jnp.transpose(cmd, (1, 2, 0)))  # (K, n, N)
+    b = None if bias is None else jnp.transpose(bias)
 
-    def one(nu_init, c, b):
-        n_of_t = diffrax.LinearInterpolation(ts=ts, ys=c)
+    def field(t, y, args):
+        nu_dot = W_feat @ planar_features(y, n_of_t.evaluate(t), asymmetric)
+        return nu_dot if b is None else nu_dot + b
 
-        def field(t, y, args):
-            nu_dot = W_feat @ planar_features(y, n_of_t.evaluate(t), asymmetric)
-            return nu_dot if b is None else nu_dot + b
-
-        term = diffrax.ODETerm(field)
-        sol = diffrax.diffeqsolve(term, diffrax.Tsit5(), t0=0.0, t1=ts[-1], dt0=dt / substeps,
-                                  y0=nu_init, saveat=diffrax.SaveAt(ts=ts),
-                                  stepsize_controller=diffrax.ConstantStepSize(),
-                                  max_steps=(K - 1) * substeps + 1,
-                                  adjoint=diffrax.ForwardMode() if forward_mode else
-                                  diffrax.RecursiveCheckpointAdjoint())
-        return sol.ys
-
-    return jax.vmap(one)(nu0, cmd, bias)
+    steps = (K - 1) * substeps + 1
+    # every step checkpointed: the state is small, and the backward pass recomputes nothing
+    # (1.4x faster than diffrax's default of about log2(steps) checkpoints)
+    sol = diffrax.diffeqsolve(diffrax.ODETerm(field), diffrax.Tsit5(), t0=0.0, t1=ts[-1], dt0=dt / substeps,
+                              y0=jnp.transpose(nu0), saveat=diffrax.SaveAt(ts=ts),
+                              stepsize_controller=diffrax.ConstantStepSize(), max_steps=steps,
+                              adjoint=diffrax.ForwardMode() if forward_mode else
+                              diffrax.RecursiveCheckpointAdjoint(checkpoints=steps))
+    return jnp.transpose(sol.ys, (2, 0, 1))
 
 
 def _weights_fn(param: Parametrisation) -> Callable:

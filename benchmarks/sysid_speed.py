@@ -4,7 +4,8 @@
 
 * ``auvjax_adam``: one jitted value-and-gradient of the multiple-shooting loss through
   the vmapped diffrax solve (reverse mode) plus the Adam update.
-* ``auvjax_lm``: one Levenberg–Marquardt step (forward-mode Jacobian through diffrax).
+* ``auvjax_lm``: one Levenberg–Marquardt step (forward-mode Jacobian through diffrax):
+  6 steps minus 1 step, over 5, both compiled beforehand.
 * ``scipy_least_squares``: ``scipy.optimize.least_squares`` (trf) on the same residuals,
   simulated in NumPy with the same Tsit5 tableau, Jacobians by finite differences
   (``jac="2-point"``). Time per Jacobian evaluation, i.e. per step.
@@ -100,7 +101,9 @@ def main() -> None:
         sim = simulate_windows(wfn(th), nu[:, 0], cmd, win.dt, 1, forward_mode=True)
         return ((sim[:, 1:] - nu[:, 1:]) / scale).reshape(-1)
 
-    _levenberg_marquardt(residuals, th0, None, 1)  # compile
+    # max_steps is static in optimistix's loop: compile both step counts before timing either
+    _levenberg_marquardt(residuals, th0, None, 1)
+    _levenberg_marquardt(residuals, th0, None, 6)
     t0 = time.perf_counter()
     _levenberg_marquardt(residuals, th0, None, 6)
     t6 = time.perf_counter() - t0
