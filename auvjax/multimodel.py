@@ -16,28 +16,22 @@ against:
 
 Metrics per DOF: one-step ν̇ NRMSE (RMSE / std of the true ν̇) and the NRMSE of a
 free simulation over ``horizon_s`` from the measured state with the measured
-commands (RMSE / std of the true ν), through diffrax (``auvjax.sysid.simulate_windows``).
+commands (RMSE / std of the true ν), through diffrax (``auvjax.sysid.simulate_windows``, one
+weight matrix per window).
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
 from auvjax.errors import GateError
 from auvjax.gate.residual import Experts, regressors
-from auvjax.sysid import DOF, simulate_windows
+from auvjax.sysid import DOF, simulate_windows_jit
 
 VARIANTS = ("single", "mixture", "select", "oracle")
-
-
-@jax.jit
-def _simulate_each(W, nu0, cmd, dt):
-    """Free simulations with one weight matrix per window: W (N, 3, F), nu0 (N, 3), cmd (N, K, m)."""
-    return jax.vmap(lambda w, n0, c: simulate_windows(w, n0[None], c[None], dt)[0])(W, nu0, cmd)
 
 
 def next_window_pairs(y: np.ndarray) -> np.ndarray:
@@ -78,7 +72,7 @@ def evaluate_forward_model(experts: Experts, probs: np.ndarray, X: np.ndarray, y
         W = np.einsum("nk,kdf->ndf", p[j], experts.W)  # the gate saw window j
         pred = np.einsum("nlf,ndf->nld", phi, W)
         acc_nrmse = np.sqrt(((pred - acc_t) ** 2).reshape(-1, 3).mean(0)) / acc_std
-        sim = np.asarray(_simulate_each(jnp.asarray(W), jnp.asarray(nu[:, 0]), jnp.asarray(cmd[:, :H]), dt))
+        sim = np.asarray(simulate_windows_jit(jnp.asarray(W), jnp.asarray(nu[:, 0]), jnp.asarray(cmd[:, :H]), dt=dt))
         err = sim[:, 1:] - nu_t[:, 1:H]
         sim_nrmse = np.sqrt((err ** 2).reshape(-1, 3).mean(0)) / nu_std
         if not np.isfinite(sim).all():

@@ -356,7 +356,7 @@ def simulate_windows(W_feat, nu0, cmd, dt: float, substeps: int = 1, forward_mod
     control flow too (3.7x the time per gradient on the 291 Dagon training windows).
 
     Args:
-        W_feat: (3, f) regressor weights of the model.
+        W_feat: (3, f) regressor weights of the model, or (N, 3, f): one model per window.
         nu0: (N, 3) initial velocities.
         cmd: (N, K, n) commands at the K window samples (linearly interpolated between).
         dt: sample period, s.
@@ -369,12 +369,13 @@ def simulate_windows(W_feat, nu0, cmd, dt: float, substeps: int = 1, forward_mod
     """
     K = cmd.shape[1]
     ts = jnp.arange(K) * dt
-    asymmetric = is_asymmetric(W_feat, cmd.shape[2])
+    asymmetric = is_asymmetric(W_feat[0] if W_feat.ndim == 3 else W_feat, cmd.shape[2])
     n_of_t = diffrax.LinearInterpolation(ts=ts, ys=jnp.transpose(cmd, (1, 2, 0)))  # (K, n, N)
     b = None if bias is None else jnp.transpose(bias)
 
     def field(t, y, args):
-        nu_dot = W_feat @ planar_features(y, n_of_t.evaluate(t), asymmetric)
+        phi = planar_features(y, n_of_t.evaluate(t), asymmetric)  # (f, N)
+        nu_dot = W_feat @ phi if W_feat.ndim == 2 else jnp.einsum("naf,fn->an", W_feat, phi)
         return nu_dot if b is None else nu_dot + b
 
     steps = (K - 1) * substeps + 1

@@ -199,6 +199,22 @@ def test_a_window_bias_adds_a_constant_acceleration(truth):
     np.testing.assert_allclose(ramp, win.nu[:, :1] + b[:, None] * t[None, :, None], rtol=1e-12, atol=1e-14)
 
 
+def test_one_model_per_window_equals_each_window_solved_with_its_own_model(truth):
+    """W (N, 3, f) gives window n the trajectory of W[n] on its own: the stacked windows
+    do not mix (the multi-context forward model relies on it)."""
+    from auvjax.sysid import simulate_windows
+
+    win = make_windows(synthetic_log(truth, runs=1, seconds=40.0), 10.0, 10.0)
+    W = np.asarray(planar_feature_weights(truth))
+    Ws = jnp.asarray(W[None] * (1.0 + 0.2 * np.arange(len(win.start)))[:, None, None])
+    nu0, cmd = jnp.asarray(win.nu[:, 0]), jnp.asarray(win.cmd)
+    got = simulate_windows(Ws, nu0, cmd, win.dt)
+    for n in range(len(win.start)):
+        one = simulate_windows(Ws[n], nu0[n:n + 1], cmd[n:n + 1], win.dt)[0]
+        np.testing.assert_allclose(got[n], one, rtol=1e-12, atol=1e-14)
+    assert not np.allclose(got[0], simulate_windows(Ws[1], nu0[:1], cmd[:1], win.dt)[0])
+
+
 def test_free_simulations_of_several_logs_equal_one_log_at_a_time(truth):
     """One batched solve per model gives each log's own result; logs of another sample
     period (other window lengths) are solved apart."""
