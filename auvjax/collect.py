@@ -20,7 +20,6 @@ and writes, as Markdown, CSV and PNG:
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import sys
 from collections import defaultdict
@@ -29,6 +28,7 @@ from typing import Any
 
 import yaml
 
+from auvjax.files import write_csv_atomic, write_text_atomic
 from auvjax.windows import resolve_strides
 
 # the paper's D10 numbers quoted in issue 4 (test accuracy without / with noise)
@@ -69,14 +69,11 @@ def load_rows(sweep: Path) -> list[dict[str, Any]]:
 
 
 def _write(out: Path, name: str, header: list[str], table: list[list[Any]], title: str, note: str = "") -> None:
-    with (out / f"{name}.csv").open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(header)
-        w.writerows(table)
+    write_csv_atomic(out / f"{name}.csv", header, table)
     fmt = lambda v: f"{v:.3f}" if isinstance(v, float) else ("-" if v is None else str(v))  # noqa: E731
     md = [f"## {title}", "", "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     md += ["| " + " | ".join(fmt(v) for v in row) + " |" for row in table]
-    (out / f"{name}.md").write_text("\n".join(md) + "\n" + (f"\n{note}\n" if note else ""))
+    write_text_atomic(out / f"{name}.md", "\n".join(md) + "\n" + (f"\n{note}\n" if note else ""))
 
 
 def _length_label(r: dict[str, Any] | None) -> str:
@@ -166,10 +163,7 @@ def collect(sweep: Path, out: Path) -> dict[str, Path]:
     fig.savefig(out / "fig4_val_acc_vs_series_length.png", dpi=110)
     plt.close(fig)
     written["fig4"] = out / "fig4_val_acc_vs_series_length.png"
-    with (out / "all_runs.csv").open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    write_csv_atomic(out / "all_runs.csv", list(rows[0]), ([r.get(k) for k in rows[0]] for r in rows))
     return written
 
 

@@ -7,7 +7,6 @@ and ``history.json``.
 
 from __future__ import annotations
 
-import csv
 import json
 from pathlib import Path
 
@@ -17,6 +16,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from auvjax._cli import check_writable, clean_errors, entry, log, output_dir
 from auvjax.config import structured
+from auvjax.files import write_csv_atomic, write_text_atomic
 from auvjax.logs import load_log
 from auvjax.sysid import DOF, Identification, SysIdConfig, identify
 from auvjax.vehicle import CONF_DIR, load_vehicle, save_vehicle
@@ -38,18 +38,14 @@ def write_outputs(result: Identification, out: Path) -> None:
              "from the prior. Eval NRMSE (30 s free simulation): "
              + ", ".join(f"{d} {result.report['eval']['nrmse_sim_30s'][d]:.3f}" for d in DOF))
     save_vehicle(result.vehicle, out / "vehicle.yaml", notes=notes)
-    (out / "report.json").write_text(json.dumps(result.report, indent=1))
+    write_text_atomic(out / "report.json", json.dumps(result.report, indent=1))
     h = result.history
-    (out / "history.json").write_text(json.dumps(
+    write_text_atomic(out / "history.json", json.dumps(
         {"step": h.step, "train_loss": h.train_loss, "val_loss": h.val_loss, "seconds": h.seconds}, indent=1))
     win, sim = result.eval_windows, result.eval_sim
-    with (out / "eval_predictions.csv").open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(["run", "window", "step", "u", "v", "r", "u_sim", "v_sim", "r_sim"])
-        for k in range(win.nu.shape[0]):
-            for s in range(win.nu.shape[1]):
-                w.writerow([int(win.run[k]), k, s, *(f"{x:.6g}" for x in win.nu[k, s]),
-                            *(f"{x:.6g}" for x in sim[k, s])])
+    write_csv_atomic(out / "eval_predictions.csv", ["run", "window", "step", "u", "v", "r", "u_sim", "v_sim", "r_sim"],
+                     ([int(win.run[k]), k, s, *(f"{x:.6g}" for x in win.nu[k, s]), *(f"{x:.6g}" for x in sim[k, s])]
+                      for k in range(win.nu.shape[0]) for s in range(win.nu.shape[1])))
     plot_fit(win, sim, out / "fit.png", result.report)
 
 

@@ -43,6 +43,7 @@ from omegaconf import DictConfig, OmegaConf
 from auvjax._cli import check_writable, clean_errors, entry, log, output_dir
 from auvjax.config import DataConfig, load_data_config, structured
 from auvjax.errors import ConfigError
+from auvjax.files import write_text_atomic
 from auvjax.gate import Gate, cached_gate, fit, fit_or_load, load
 from auvjax.gate.streaming import streaming_gate, train_streaming_gate
 from auvjax.gate.train import TrainConfig
@@ -268,7 +269,7 @@ def replay_log(gates: dict[str, Gate], cfg: DictConfig, data: DataConfig, out: P
     axes[0, 0].legend(fontsize=7)
     axes[-1, 0].set_xlabel("time (s)")
     fig.tight_layout(), fig.savefig(out / "log_replay.png", dpi=110), plt.close(fig)
-    (out / "log_replay.json").write_text(json.dumps(report, indent=1))
+    write_text_atomic(out / "log_replay.json", json.dumps(report, indent=1))
     return report
 
 
@@ -314,7 +315,7 @@ def monitor(cfg: DictConfig, out: Path) -> dict[str, Any]:
                    noise=bool(cfg.noise), mission_s=float(cfg.mission_s),
                    num_classes=int(cfg.num_classes or data.num_contexts),
                    gates={name: m for name, (m, _) in results.items()})
-    (out / "monitor.json").write_text(json.dumps(summary, indent=1))
+    write_text_atomic(out / "monitor.json", json.dumps(summary, indent=1))
     lines = ["| gate | model | rule (k, min p) | median delay (s) | p90 delay (s) | missed | "
              "false switches / 10,000 s | step latency (µs) |", "|---|---|---|---|---|---|---|---|"]
     for name, (m, _) in results.items():
@@ -347,7 +348,7 @@ def monitor(cfg: DictConfig, out: Path) -> dict[str, Any]:
         cells = [f"{_fmt(v['median_delay_s'])} / {v['false_switches_per_10000s']:.2f}"
                  for v in m["k_sweep"].values()]
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    (out / "monitor.md").write_text("\n".join(lines) + "\n")
+    write_text_atomic(out / "monitor.md", "\n".join(lines) + "\n")
     plot_missions(out / "monitor.png", missions, results)
     return summary
 

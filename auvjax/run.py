@@ -54,9 +54,10 @@ from auvjax._cli import (
 )
 from auvjax.config import DataConfig, load_data_config, structured
 from auvjax.errors import ConfigError
+from auvjax.files import write_text_atomic
 from auvjax.gate import MODELS, NEURAL, fit, load
 from auvjax.gate.baselines import warm_up_minirocket
-from auvjax.gate.train import TrainConfig, write_text_atomic
+from auvjax.gate.train import TrainConfig
 from auvjax.generate import cached_dataset, dataset_path, resolved_yaml
 from auvjax.vehicle import load_vehicle
 from auvjax.windows import make_splits, resolve_strides, spread_windows
@@ -163,7 +164,7 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
             row["train_samples_used"] = gate.info["train_samples_used"]
         results["models"][name] = row
         if gate.history:
-            (workdir / f"history_{name}.json").write_text(json.dumps(gate.history.as_dict(), indent=1))
+            write_text_atomic(workdir / f"history_{name}.json", json.dumps(gate.history.as_dict(), indent=1))
         gate.save(workdir / "gates" / name)
         log.info("%s: train %.3f val %.3f test %.3f (%.1f s)", name, row["train_acc"], row["val_acc"],
                  row["test_acc"], row["train_time_s"])

@@ -44,6 +44,7 @@ from flax import struct
 from jaxtyping import Array, Float
 
 from auvjax.errors import VehicleError
+from auvjax.files import write_text_atomic
 
 PLANAR_DOF: tuple[int, int, int] = (0, 1, 5)
 DOF_NAMES = ("surge", "sway", "heave", "roll", "pitch", "yaw")
@@ -400,6 +401,4 @@ def vehicle_to_dict(vehicle: Vehicle, notes: str | None = None) -> dict[str, Any
 
 def save_vehicle(vehicle: Vehicle, path: str | Path, notes: str | None = None) -> Path:
     """Write a vehicle as YAML loadable by :func:`load_vehicle`."""
-    path = Path(path)
-    path.write_text(yaml.safe_dump(vehicle_to_dict(vehicle, notes), sort_keys=False))
-    return path
+    return write_text_atomic(path, yaml.safe_dump(vehicle_to_dict(vehicle, notes), sort_keys=False))

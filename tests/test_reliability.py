@@ -136,6 +136,37 @@ def test_a_job_killed_while_writing_results_keeps_the_previous_results(tmp_path,
     assert "| rf |" in (tmp_path / "results.md").read_text()
 
 
+def test_reports_tables_and_vehicles_survive_a_kill_while_writing(tmp_path, monkeypatch):
+    """Every small output (identify's report and CSV, collect's tables, vehicle YAML) goes
+    through one atomic writer: a kill mid-write keeps the previous file whole."""
+    from pathlib import Path
+
+    from auvjax.files import write_csv_atomic, write_text_atomic
+    from auvjax.vehicle import load_vehicle, save_vehicle
+
+    dagon = load_vehicle("dagon")
+    save_vehicle(dagon, tmp_path / "v.yaml")
+    write_csv_atomic(tmp_path / "t.csv", ["a", "b"], [[1, None], [2.5, "x"]])
+    write_text_atomic(tmp_path / "r.json", '{"ok": 1}')
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    assert before["t.csv"] == b"a,b\r\n1,\r\n2.5,x\r\n"  # what csv.writer writes to a file
+    write_text = Path.write_text
+
+    def killed_halfway(self, text, *a, **k):
+        write_text(self, text[: len(text) // 2], *a, **k)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Path, "write_text", killed_halfway)
+    for write in (lambda: save_vehicle(dagon.replace(name="other"), tmp_path / "v.yaml"),
+                  lambda: write_csv_atomic(tmp_path / "t.csv", ["a"], [[3]]),
+                  lambda: write_text_atomic(tmp_path / "r.json", '{"ok": 2}')):
+        with pytest.raises(KeyboardInterrupt):
+            write()
+    monkeypatch.undo()
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir() if not p.name.endswith(".tmp")} == before
+    assert load_vehicle(tmp_path / "v.yaml").name == dagon.name
+
+
 @pytest.mark.skipif(os.geteuid() == 0, reason="root writes anywhere")
 def test_unwritable_output_folder_is_refused(tmp_path):
     ro = tmp_path / "ro"

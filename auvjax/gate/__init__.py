@@ -43,6 +43,7 @@ import numpy as np
 import orbax.checkpoint as ocp
 
 from auvjax.errors import GateError
+from auvjax.files import write_text_atomic
 from auvjax.gate.baselines import fit_baseline, fit_minirocket, pool_log_proba
 from auvjax.gate.models import TEMPORAL, build_model, count_params, init_input
 from auvjax.gate.residual import fit_residual
@@ -179,7 +180,7 @@ class Gate:
                 ckpt.save(target, self.params)
         else:
             (d / "estimator.pkl").write_bytes(pickle.dumps(self.estimator))
-        (d / "gate.json").write_text(json.dumps(meta, indent=1))
+        write_text_atomic(d / "gate.json", json.dumps(meta, indent=1))  # last: it marks a whole save
         return d
 
 

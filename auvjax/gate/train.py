@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import functools
 import json
-import os
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -33,6 +32,7 @@ import orbax.checkpoint as ocp
 from tqdm.auto import tqdm
 
 from auvjax.errors import ConfigError, GateError
+from auvjax.files import write_text_atomic
 from auvjax.gate.models import batch_draw, init_input
 
 
@@ -131,14 +131,6 @@ def _metrics(predict, params, X, y) -> tuple[float, float]:
     logp = z - np.log(np.exp(z).sum(-1, keepdims=True))
     loss = float(-np.take_along_axis(logp, np.asarray(y)[..., None], -1).mean())  # y: (n,) or (n, T)
     return loss, float((logits.argmax(-1) == y).mean())
-
-
-def write_text_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and a rename: a job killed
-    meanwhile leaves the old file or the new one, never a truncated one."""
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
 
 
 # Data-parallel steps dispatched ahead of the devices at most. Unbounded, XLA:CPU host
