@@ -22,6 +22,11 @@ python experiments/sysid_ceiling.py --out "$out/sysid_ceiling"
 #    Bagging over the early-stopping run (~8 min), and a disturbance force estimated from the past
 #    residual of the shipped fit (~1 min).
 python experiments/sysid_bagging.py --out "$out/sysid_bagging"
+#    The fit's path noise: the default fit at three more learning rates (~10 min on the 2.00 GHz Xeon;
+#    0.02, the default, is sysid_xeon_session18).
+for lr in 0.01 0.015 0.03; do
+  python -m auvjax.identify sysid.name=dagon_asymmetric sysid.learning_rate=$lr hydra.run.dir="$out/sysid_lr_session18/lr_$lr"
+done
 python experiments/sysid_disturbance_observer.py --out "$out/sysid_disturbance_observer"
 
 if [ "$mode" = quick ]; then
