@@ -186,15 +186,14 @@ def test_shift_commands_stays_inside_runs(truth):
 
 def test_a_window_bias_adds_a_constant_acceleration(truth):
     """``bias=0`` is the plain model; with zero weights ν(t) = ν₀ + b t, per window."""
-    from auvjax.sysid import simulate_windows
+    from auvjax.sysid import simulate_windows_jit as sim
 
     win = make_windows(synthetic_log(truth, runs=1, seconds=40.0), 10.0, 10.0)
     W = jnp.asarray(planar_feature_weights(truth))
     nu0, cmd = jnp.asarray(win.nu[:, 0]), jnp.asarray(win.cmd)
     b = np.arange(3 * len(win.start), dtype=float).reshape(-1, 3) * 1e-3
-    np.testing.assert_array_equal(simulate_windows(W, nu0, cmd, win.dt, bias=jnp.zeros_like(nu0)),
-                                  simulate_windows(W, nu0, cmd, win.dt))
-    ramp = simulate_windows(jnp.zeros_like(W), nu0, cmd, win.dt, bias=jnp.asarray(b))
+    np.testing.assert_array_equal(sim(W, nu0, cmd, dt=win.dt, bias=jnp.zeros_like(nu0)), sim(W, nu0, cmd, dt=win.dt))
+    ramp = sim(jnp.zeros_like(W), nu0, cmd, dt=win.dt, bias=jnp.asarray(b))
     t = np.arange(cmd.shape[1]) * win.dt
     np.testing.assert_allclose(ramp, win.nu[:, :1] + b[:, None] * t[None, :, None], rtol=1e-12, atol=1e-14)
 
@@ -202,17 +201,17 @@ def test_a_window_bias_adds_a_constant_acceleration(truth):
 def test_one_model_per_window_equals_each_window_solved_with_its_own_model(truth):
     """W (N, 3, f) gives window n the trajectory of W[n] on its own: the stacked windows
     do not mix (the multi-context forward model relies on it)."""
-    from auvjax.sysid import simulate_windows
+    from auvjax.sysid import simulate_windows_jit as sim  # jitted: one compile for all the single windows
 
     win = make_windows(synthetic_log(truth, runs=1, seconds=40.0), 10.0, 10.0)
     W = np.asarray(planar_feature_weights(truth))
     Ws = jnp.asarray(W[None] * (1.0 + 0.2 * np.arange(len(win.start)))[:, None, None])
     nu0, cmd = jnp.asarray(win.nu[:, 0]), jnp.asarray(win.cmd)
-    got = simulate_windows(Ws, nu0, cmd, win.dt)
+    got = sim(Ws, nu0, cmd, dt=win.dt)
     for n in range(len(win.start)):
-        one = simulate_windows(Ws[n], nu0[n:n + 1], cmd[n:n + 1], win.dt)[0]
+        one = sim(Ws[n], nu0[n:n + 1], cmd[n:n + 1], dt=win.dt)[0]
         np.testing.assert_allclose(got[n], one, rtol=1e-12, atol=1e-14)
-    assert not np.allclose(got[0], simulate_windows(Ws[1], nu0[:1], cmd[:1], win.dt)[0])
+    assert not np.allclose(got[0], sim(Ws[1], nu0[:1], cmd[:1], dt=win.dt)[0])
 
 
 def test_free_simulations_of_several_logs_equal_one_log_at_a_time(truth):
