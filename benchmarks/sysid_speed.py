@@ -3,7 +3,7 @@
     python benchmarks/sysid_speed.py --json benchmarks/results/sysid_speed.json
 
 * ``auvjax_adam``: one jitted value-and-gradient of the multiple-shooting loss through
-  the vmapped diffrax solve (reverse mode) plus the Adam update.
+  the stacked diffrax solve of all windows (reverse mode) plus the Adam update.
 * ``auvjax_lm``: one Levenberg–Marquardt step (forward-mode Jacobian through diffrax):
   6 steps minus 1 step, over 5, both compiled beforehand.
 * ``scipy_least_squares``: ``scipy.optimize.least_squares`` (trf) on the same residuals,

@@ -7,7 +7,7 @@ a run the fit never saw. This script asks the easier question: with *every* run 
 the scored run included, how low can the error of ν̇ = W φ(ν, n) go? W is left free (no
 mass, damping or thruster structure; the asymmetric features [n|n|, n, n², |n|] of
 ``auvjax.dynamics.planar_features``), started from least squares on the logged
-accelerations (``auvjax.sysid.fit_linear_regression``), and fitted by Adam through the same vmapped diffrax solve as
+accelerations (``auvjax.sysid.fit_linear_regression``), and fitted by Adam through the same diffrax solve as
 ``auvjax.sysid`` on 20-s windows, with the same command lead. A run whose in-sample error
 stays above the target cannot reach it out of sample with any model of this form: what is
 left is in the logs (forces the log does not record), not in the fit.
