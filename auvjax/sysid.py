@@ -367,6 +367,8 @@ def simulate_windows(W_feat, nu0, cmd, dt: float, substeps: int = 1, forward_mod
     Returns:
         (N, K, 3) simulated velocities at the samples (the first is ``nu0``).
     """
+    if W_feat.ndim == 3 and W_feat.shape[0] != nu0.shape[0]:
+        raise ValueError(f"one weight matrix per window: W has {W_feat.shape[0]}, for {nu0.shape[0]} windows")
     K = cmd.shape[1]
     ts = jnp.arange(K) * dt
     asymmetric = is_asymmetric(W_feat[0] if W_feat.ndim == 3 else W_feat, cmd.shape[2])

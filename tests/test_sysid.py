@@ -212,6 +212,8 @@ def test_one_model_per_window_equals_each_window_solved_with_its_own_model(truth
         one = sim(Ws[n], nu0[n:n + 1], cmd[n:n + 1], dt=win.dt)[0]
         np.testing.assert_allclose(got[n], one, rtol=1e-12, atol=1e-14)
     assert not np.allclose(got[0], sim(Ws[1], nu0[:1], cmd[:1], dt=win.dt)[0])
+    with pytest.raises(ValueError, match="one weight matrix per window"):
+        sim(Ws[:1], nu0, cmd, dt=win.dt)
 
 
 def test_free_simulations_of_several_logs_equal_one_log_at_a_time(truth):
