@@ -367,17 +367,18 @@ def simulate_windows(W_feat, nu0, cmd, dt: float, substeps: int = 1, forward_mod
     Returns:
         (N, K, 3) simulated velocities at the samples (the first is ``nu0``).
     """
-    if W_feat.ndim == 3 and W_feat.shape[0] != nu0.shape[0]:
+    per_window = W_feat.ndim == 3
+    if per_window and W_feat.shape[0] != nu0.shape[0]:
         raise ValueError(f"one weight matrix per window: W has {W_feat.shape[0]}, for {nu0.shape[0]} windows")
     K = cmd.shape[1]
     ts = jnp.arange(K) * dt
-    asymmetric = is_asymmetric(W_feat[0] if W_feat.ndim == 3 else W_feat, cmd.shape[2])
+    asymmetric = is_asymmetric(W_feat[0] if per_window else W_feat, cmd.shape[2])
     n_of_t = diffrax.LinearInterpolation(ts=ts, ys=jnp.transpose(cmd, (1, 2, 0)))  # (K, n, N)
     b = None if bias is None else jnp.transpose(bias)
 
     def field(t, y, args):
         phi = planar_features(y, n_of_t.evaluate(t), asymmetric)  # (f, N)
-        nu_dot = W_feat @ phi if W_feat.ndim == 2 else jnp.einsum("naf,fn->an", W_feat, phi)
+        nu_dot = jnp.einsum("naf,fn->an", W_feat, phi) if per_window else W_feat @ phi
         return nu_dot if b is None else nu_dot + b
 
     steps = (K - 1) * substeps + 1
