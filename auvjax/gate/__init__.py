@@ -47,7 +47,7 @@ from auvjax.files import write_text_atomic
 from auvjax.gate.baselines import fit_baseline, fit_minirocket, pool_log_proba
 from auvjax.gate.models import TEMPORAL, build_model, count_params, init_input
 from auvjax.gate.residual import fit_residual
-from auvjax.gate.train import History, TrainConfig, make_predict, train_network
+from auvjax.gate.train import History, TrainConfig, log_softmax_np, make_predict, train_network
 from auvjax.windows import Scaler
 
 SAMPLE_MODELS = ("mlp", "svm", "rf")
@@ -129,7 +129,7 @@ class Gate:
 
     def _proba(self, Z: np.ndarray) -> np.ndarray:
         if self.params is not None:
-            return np.asarray(jax.nn.softmax(self._predict(self.params, Z), axis=-1))
+            return np.exp(log_softmax_np(self._predict(self.params, Z)))
         if hasattr(self.estimator, "predict_proba"):
             return self.estimator.predict_proba(Z)
         onehot = np.zeros((len(Z), self.num_classes))  # SVC without probability: hard votes

@@ -8,7 +8,8 @@
 
 LSTM cells have one bias per gate (Keras-style counts, as the paper's), and the
 recurrent stack's last hidden state feeds the dense head. Models return logits;
-softmax is applied in the loss and in ``predict_proba``. Everything runs in float32.
+softmax is applied in the loss and in ``predict_proba`` (there in NumPy float64). The
+networks run in float32.
 """
 
 from __future__ import annotations

@@ -123,12 +123,18 @@ def make_predict(model: nn.Module, batch_size: int = 1024):
     return predict
 
 
+def log_softmax_np(logits: np.ndarray) -> np.ndarray:
+    """Log-probabilities from logits (..., K), in NumPy float64: an eager JAX op would compile
+    once for every new number of windows."""
+    z = np.asarray(logits, np.float64)
+    z = z - z.max(-1, keepdims=True)
+    return z - np.log(np.exp(z).sum(-1, keepdims=True))
+
+
 def _metrics(predict, params, X, y) -> tuple[float, float]:
-    """Mean cross-entropy and accuracy of (X, y); the loss in NumPy (float64), so that no
-    eager JAX op is compiled for each new validation-set size."""
-    logits = predict(params, X).astype(np.float64)
-    z = logits - logits.max(-1, keepdims=True)
-    logp = z - np.log(np.exp(z).sum(-1, keepdims=True))
+    """Mean cross-entropy and accuracy of (X, y), the loss in NumPy float64."""
+    logits = predict(params, X)
+    logp = log_softmax_np(logits)
     loss = float(-np.take_along_axis(logp, np.asarray(y)[..., None], -1).mean())  # y: (n,) or (n, T)
     return loss, float((logits.argmax(-1) == y).mean())
 
