@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Reproduce the paper's Tables II-IV and Figs. 3-5 with auvjax. Run from the project root.
 #
-#   bash experiments/reproduce.sh quick   # the committed results (~8.5 h on this 2-core CPU, one step after another)
+#   bash experiments/reproduce.sh quick   # the committed results (a day or more on a 2-core CPU, one step after
+#                                         # another: the committed runs' recorded training times add up to 25 h)
 #   bash experiments/reproduce.sh full    # the paper's full protocol (hours here; see README)
 set -euo pipefail
 mode=${1:-quick}
