@@ -19,8 +19,8 @@ python -m auvjax.identify sysid.thrust_asymmetry=false hydra.run.dir="$out/sysid
 python experiments/sysid_cross_validation.py --out "$out/sysid_cv"
 python experiments/sysid_cross_validation.py --set eq_weight=0.1 --out "$out/sysid_cv_eq_weight_0.1"
 python experiments/sysid_cross_validation.py --set thrust_asymmetry=false --out "$out/sysid_cv_symmetric"
-#    ... and again with today's code, and with 10-s training windows (session 19, ~8 and ~5 min on the AMD EPYC)
-python experiments/sysid_cross_validation.py --out "$out/sysid_cv_session19"
+#    ... and with 10-s training windows (session 19, ~5 min on the AMD EPYC; sysid_cv_session19 is the
+#    default command above, run again on that machine)
 python experiments/sysid_cross_validation.py --set window_s=10.0 --out "$out/sysid_cv_window_10s_session19"
 python experiments/sysid_ceiling.py --out "$out/sysid_ceiling"
 #    Bagging over the early-stopping run (~8 min), and a disturbance force estimated from the past

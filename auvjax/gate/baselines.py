@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from auvjax.errors import GateError
+from auvjax.gate.train import log_softmax_np
 
 log = logging.getLogger("auvjax")
 
@@ -59,10 +60,7 @@ def pool_log_proba(p: np.ndarray, eps: float = 1e-6) -> np.ndarray:
     """Window probabilities (n, K) from per-sample ones (n, l, K): the normalised
     exponential of the mean log-probability (a product of experts over the samples;
     ``eps`` keeps one confident zero from vetoing a class)."""
-    logp = np.log(np.clip(p, eps, 1.0)).mean(axis=1)
-    logp -= logp.max(axis=1, keepdims=True)
-    q = np.exp(logp)
-    return q / q.sum(axis=1, keepdims=True)
+    return np.exp(log_softmax_np(np.log(np.clip(p, eps, 1.0)).mean(axis=1)))
 
 
 def fit_baseline(kind: str, X: np.ndarray, y: np.ndarray, X_val: np.ndarray, y_val: np.ndarray, *,

@@ -26,6 +26,7 @@ import numpy as np
 
 from auvjax.dynamics import planar_features
 from auvjax.errors import GateError
+from auvjax.gate.train import log_softmax_np
 
 NU = ("u", "v", "r")
 NU_DOT = ("udot", "vdot", "rdot")
@@ -137,10 +138,7 @@ class ResidualClassifier:
         return sample_log_likelihood(self.experts, X).sum(axis=1)
 
     def predict_proba(self, X: np.ndarray) -> np.ndarray:
-        ll = self.window_log_likelihood(X)
-        ll -= ll.max(axis=1, keepdims=True)
-        p = np.exp(ll)
-        return p / p.sum(axis=1, keepdims=True)
+        return np.exp(log_softmax_np(self.window_log_likelihood(X)))
 
     def residuals(self, X: np.ndarray) -> np.ndarray:
         """Per-window RMS normalised acceleration residual of every expert: (n, K)."""
