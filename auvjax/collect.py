@@ -86,12 +86,24 @@ def _length_label(r: dict[str, Any] | None) -> str:
 
 
 def best_by(rows, keys):
+    """The run of best validation accuracy for every value of ``keys``; on a tie, the first
+    by job path (rows come in path order). :func:`val_ties` lists the ties."""
     best: dict[tuple, dict] = {}
     for r in rows:
         k = tuple(r[x] for x in keys)
         if r["val_acc"] is not None and (k not in best or r["val_acc"] > best[k]["val_acc"]):
             best[k] = r
     return best
+
+
+def val_ties(rows, keys) -> dict[tuple, list[dict]]:
+    """The groups of ``keys`` whose best validation accuracy several runs share (all of them,
+    path order). A val-loss tie-break would not be fair across series lengths: a longer window
+    gives more confident probabilities for the same decisions."""
+    best = best_by(rows, keys)
+    ties = {k: [r for r in rows if tuple(r[x] for x in keys) == k and r["val_acc"] == b["val_acc"]]
+            for k, b in best.items()}
+    return {k: v for k, v in ties.items() if len(v) > 1}
 
 
 def collect(sweep: Path, out: Path) -> dict[str, Path]:
@@ -193,6 +205,9 @@ def comparison_table(rows: list[dict[str, Any]], out: Path) -> Path:
     capped = sorted(f"{m} D{k}{' noise' if n else ''} ({r['eval_windows_per_class']} a class)"
                     for (m, k, n), r in best.items() if r.get("eval_windows_per_class"))
     resampled = sorted(f"{m} D{k} noise" for (m, k, n), r in best.items() if r.get("resampled_noise"))
+    ties = [f"{m} D{k}{' noise' if n else ''} (val {tied[0]['val_acc']:.4f}: "
+            + ", ".join(f"{r['job']} test {r['test_acc']:.3f}" for r in tied) + ")"
+            for (m, k, n), tied in sorted(val_ties(rows, ("model", "num_classes", "noisy")).items())]
     note = []
     if overlapping:
         note.append(f"Trained on overlapping windows (stride < series length): {', '.join(overlapping)}.")
@@ -202,6 +217,8 @@ def comparison_table(rows: list[dict[str, Any]], out: Path) -> Path:
     if capped:
         note.append("Selected and scored on evenly spaced windows of each class only "
                     f"(eval_windows_per_class): {', '.join(capped)}.")
+    if ties:
+        note.append("Validation ties (the first job is shown): " + "; ".join(ties) + ".")
     _write(out, "comparison", header, table,
            "Per-sample and window-level methods: test accuracy (best validation series length)",
            note="\n\n".join(note))

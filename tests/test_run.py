@@ -120,6 +120,26 @@ def test_collect_reports_the_training_stride(tmp_path):
         "light_lstm D10 noise." in comparison
 
 
+def test_collect_names_validation_ties(tmp_path):
+    """Two runs of one cell with the same validation accuracy: the table shows the first by
+    job path, and the note names both with their test accuracies."""
+    from auvjax.collect import collect
+
+    for job, length, test in (("a_l100", 100, 0.991), ("b_l200", 200, 0.987), ("c_worse", 100, 0.999)):
+        val = 0.95 if job == "c_worse" else 0.993
+        res = {"experiment": "ten_classes", "num_classes": 10, "series_length": length, "noise_std": 0.0,
+               "stride": length, "models": {"light_lstm": {"train_acc": 1.0, "val_acc": val, "test_acc": test}}}
+        (tmp_path / job).mkdir()
+        (tmp_path / job / "results.json").write_text(json.dumps(res))
+    collect(tmp_path, tmp_path / "out")
+    comparison = (tmp_path / "out" / "comparison.md").read_text()
+    row = next(line for line in comparison.splitlines() if line.startswith("| light_lstm"))
+    assert row.split(" | ")[6] == "0.991"  # D10 clean: the first of the tied jobs
+    assert "Validation ties (the first job is shown): light_lstm D10 (val 0.9930: a_l100 test 0.991, " \
+        "b_l200 test 0.987)." in comparison
+    assert "c_worse" not in comparison
+
+
 def test_config_hash_of_the_default_training_noise_is_that_of_older_configs():
     """Committed results (from before data.train_noise existed) still count as completed."""
     from omegaconf import OmegaConf
