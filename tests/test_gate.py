@@ -296,6 +296,32 @@ def test_validation_loss_is_the_mean_cross_entropy_per_window_and_per_step():
         assert acc == float((logits.argmax(-1) == y).mean())
 
 
+def test_predictions_of_any_size_share_a_few_compilations():
+    """Inputs of 1-16 windows compile 5 shapes (1, 2, 4, 8, 16), not 16; a padded window's
+    logits are those of the same window in a full chunk of that shape."""
+    import jax
+
+    from auvjax.gate.train import _jitted_apply, make_predict, pad_rows
+
+    model = build_model("light_lstm", 3, hidden=(4, 8), dense=(8,))
+    params = model.init(jax.random.key(0), np.zeros((1, 5, 9), np.float32))["params"]
+    X = np.random.default_rng(0).normal(size=(40, 5, 9)).astype(np.float32)
+    predict = make_predict(model, batch_size=16)
+    apply = _jitted_apply(model)
+    before = apply._cache_size()
+    outs = {n: predict(params, X[:n]) for n in range(1, 17)}
+    assert apply._cache_size() - before == 5
+    for n, out in outs.items():
+        assert out.shape == (n, 3)
+        if n > 8:  # padded to the same 16 rows
+            np.testing.assert_array_equal(out, outs[16][:n])
+    np.testing.assert_array_equal(outs[7], outs[8][:7])
+    assert predict(params, X).shape == (40, 3)  # three chunks of 16, the last padded to 16
+    assert apply._cache_size() - before == 5
+    assert len(pad_rows(X[:3], 40, 16)) == 16 and len(pad_rows(X[:3], 3, 16)) == 4
+    np.testing.assert_array_equal(pad_rows(X[:3], 3, 16)[3], X[2])
+
+
 def test_lr_is_reduced_on_plateau_and_training_stops_early():
     X, y = toy(n_per_class=10)
     rng = np.random.default_rng(0)

@@ -26,7 +26,7 @@ import numpy as np
 
 from auvjax.dynamics import planar_features
 from auvjax.errors import GateError
-from auvjax.gate.train import log_softmax_np
+from auvjax.gate.train import log_softmax_np, pad_rows
 
 NU = ("u", "v", "r")
 NU_DOT = ("udot", "vdot", "rdot")
@@ -122,8 +122,9 @@ def sample_log_likelihood(experts: Experts, X: np.ndarray, batch: int = 200_000)
     flat = np.asarray(X, float).reshape(-1, X.shape[-1])
     out = np.empty((len(flat), experts.num_classes))
     for s in range(0, len(flat), batch):
-        nu, acc, cmd = experts.split(flat[s:s + batch])
-        out[s:s + batch] = np.asarray(_log_likelihood(experts.W, experts.sigma, nu, acc, cmd))
+        chunk = flat[s:s + batch]
+        nu, acc, cmd = experts.split(pad_rows(chunk, len(flat), batch))  # a few compiled sizes
+        out[s:s + batch] = np.asarray(_log_likelihood(experts.W, experts.sigma, nu, acc, cmd))[:len(chunk)]
     return out.reshape(*lead, experts.num_classes)
 
 

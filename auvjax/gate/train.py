@@ -106,18 +106,29 @@ def _jitted_init(model: nn.Module):
     return jax.jit(model.init)
 
 
+def pad_rows(xb: np.ndarray, total: int, batch: int) -> np.ndarray:
+    """Chunk ``xb`` (n ≤ batch rows) of an input of ``total`` rows, padded with copies of its
+    last row to a shape a jitted function has likely compiled already: ``batch`` when the
+    input spans several chunks, else the next power of two. So inputs of every size share
+    at most log2(batch) + 2 compilations instead of one each. Rows are computed independently,
+    but XLA picks kernels by shape: on the LSTM and MLP gates a padded input of 33-60 rows gives
+    logits that differ from the unpadded call's in their last float32 bits (up to 6e-7); every
+    other size checked, 2-1,024 rows, gives the same bits (session 20)."""
+    n = len(xb)
+    size = batch if total > batch else min(batch, 1 << max(n - 1, 0).bit_length())
+    return xb if size == n else np.concatenate([xb, np.repeat(xb[-1:], size - n, 0)])
+
+
 def make_predict(model: nn.Module, batch_size: int = 1024):
-    """A function (params, X) -> logits, evaluated in fixed-size jitted batches."""
+    """A function (params, X) -> logits, evaluated in jitted batches of a few fixed sizes
+    (:func:`pad_rows`)."""
     apply = _jitted_apply(model)
 
     def predict(params, X: np.ndarray) -> np.ndarray:
         out = []
         for s in range(0, len(X), batch_size):
             xb = X[s:s + batch_size]
-            n = len(xb)
-            if n < batch_size and len(X) > batch_size:  # pad: one compiled shape
-                xb = np.concatenate([xb, np.repeat(xb[-1:], batch_size - n, 0)])
-            out.append(np.asarray(apply(params, jnp.asarray(xb, jnp.float32)))[:n])
+            out.append(np.asarray(apply(params, jnp.asarray(pad_rows(xb, len(X), batch_size), jnp.float32)))[:len(xb)])
         return np.concatenate(out) if out else np.empty((0, model.num_classes))
 
     return predict
