@@ -142,6 +142,9 @@ if [ "$mode" = quick ]; then
   #    The big LSTM on D100: 3 epochs only, to time what the full run needs (kept out of $out)
   python -m auvjax.run experiment=hundred_classes model=lstm train.max_epochs=3 \
     hydra.run.dir=experiments/timing/hundred_classes_lstm_3epochs
+  #    ... and the paper's protocol to 40 epochs, as the Light LSTM's run above (session 20; ~80 min a condition)
+  python -m auvjax.run experiment=hundred_classes model=lstm noise=both train.batch_size=128 \
+    train.learning_rate=2e-3 train.max_epochs=40 hydra.run.dir="$out/hundred_classes_lstm"
   python -m auvjax.run experiment=hundred_classes model=light_lstm data.stride=25 data.eval_stride=100 \
     train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=120 hydra.run.dir="$out/hundred_classes_light_lstm_l100_s25/clean"
   python -m auvjax.run experiment=hundred_classes model=light_lstm data.stride=25 data.eval_stride=100 \

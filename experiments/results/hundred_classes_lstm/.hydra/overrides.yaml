@@ -1,0 +1,6 @@
+- experiment=hundred_classes
+- model=lstm
+- noise=both
+- train.batch_size=128
+- train.learning_rate=2e-3
+- train.max_epochs=40
