@@ -96,11 +96,10 @@ def best_by(rows, keys):
     return best
 
 
-def val_ties(rows, keys) -> dict[tuple, list[dict]]:
-    """The groups of ``keys`` whose best validation accuracy several runs share (all of them,
-    path order). A val-loss tie-break would not be fair across series lengths: a longer window
-    gives more confident probabilities for the same decisions."""
-    best = best_by(rows, keys)
+def val_ties(rows, keys, best: dict[tuple, dict]) -> dict[tuple, list[dict]]:
+    """The groups of ``keys`` whose best validation accuracy (``best``, from :func:`best_by`)
+    several runs share (all of them, path order). A val-loss tie-break would not be fair across
+    series lengths: a longer window gives more confident probabilities for the same decisions."""
     ties = {k: [r for r in rows if tuple(r[x] for x in keys) == k and r["val_acc"] == b["val_acc"]]
             for k, b in best.items()}
     return {k: v for k, v in ties.items() if len(v) > 1}
@@ -207,7 +206,7 @@ def comparison_table(rows: list[dict[str, Any]], out: Path) -> Path:
     resampled = sorted(f"{m} D{k} noise" for (m, k, n), r in best.items() if r.get("resampled_noise"))
     ties = [f"{m} D{k}{' noise' if n else ''} (val {tied[0]['val_acc']:.4f}: "
             + ", ".join(f"{r['job']} test {r['test_acc']:.3f}" for r in tied) + ")"
-            for (m, k, n), tied in sorted(val_ties(rows, ("model", "num_classes", "noisy")).items())]
+            for (m, k, n), tied in sorted(val_ties(rows, ("model", "num_classes", "noisy"), best).items())]
     note = []
     if overlapping:
         note.append(f"Trained on overlapping windows (stride < series length): {', '.join(overlapping)}.")
