@@ -322,6 +322,27 @@ def test_predictions_of_any_size_share_a_few_compilations():
     np.testing.assert_array_equal(pad_rows(X[:3], 3, 16)[3], X[2])
 
 
+def test_residual_regressors_of_any_size_share_a_few_compilations():
+    """φ(ν, n) of 1-40 rows (and of none) compiles the padded sizes 1-64 only, and every row
+    equals the unbatched features."""
+    import jax
+
+    from auvjax.dynamics import planar_features
+    from auvjax.gate.residual import _features, regressors
+
+    rng = np.random.default_rng(0)
+    nu, cmd = rng.normal(size=(40, 3)), rng.normal(size=(40, 3))
+    before = _features._cache_size()
+    for n in range(0, 41):
+        phi = regressors(nu[:n], cmd[:n], batch=32)
+        assert phi.shape == (n, 24)
+    assert _features._cache_size() - before <= 6  # 1, 2, 4, 8, 16 and 32 rows (chunks of 32 reuse 32)
+    phi = regressors(nu.reshape(8, 5, 3), cmd.reshape(8, 5, 3), batch=16)
+    expected = np.stack([np.asarray(planar_features(jax.numpy.asarray(a), jax.numpy.asarray(b)))
+                         for a, b in zip(nu, cmd)])
+    np.testing.assert_allclose(phi.reshape(40, 24), expected, rtol=1e-6, atol=1e-12)
+
+
 def test_lr_is_reduced_on_plateau_and_training_stops_early():
     X, y = toy(n_per_class=10)
     rng = np.random.default_rng(0)

@@ -73,11 +73,18 @@ def feature_columns(features: Sequence[str]) -> tuple[tuple[int, ...], tuple[int
 _features = jax.jit(jax.vmap(planar_features))
 
 
-def regressors(nu: np.ndarray, cmd: np.ndarray) -> np.ndarray:
-    """φ(ν, n) for arrays (..., 3) and (..., m): (..., 2m + 18)."""
-    lead = nu.shape[:-1]
-    phi = _features(jnp.asarray(nu.reshape(-1, 3)), jnp.asarray(cmd.reshape(-1, cmd.shape[-1])))
-    return np.asarray(phi).reshape(*lead, -1)
+def regressors(nu: np.ndarray, cmd: np.ndarray, batch: int = 200_000) -> np.ndarray:
+    """φ(ν, n) for arrays (..., 3) and (..., m): (..., 2m + 18), in chunks of a few
+    compiled sizes (:func:`auvjax.gate.train.pad_rows`; each row is computed on its own)."""
+    lead, m = nu.shape[:-1], cmd.shape[-1]
+    nu, cmd = np.asarray(nu).reshape(-1, 3), np.asarray(cmd).reshape(-1, m)
+    out = []
+    for s in range(0, max(len(nu), 1), batch):  # an empty input still gives the feature count
+        chunk = (nu[s:s + batch], cmd[s:s + batch]) if len(nu) else (np.zeros((1, 3)), np.zeros((1, m)))
+        phi = _features(*(jnp.asarray(pad_rows(a, len(nu), batch)) for a in chunk))
+        out.append(np.asarray(phi)[:len(nu[s:s + batch])])
+    phi = np.concatenate(out)
+    return phi.reshape(*lead, phi.shape[-1])
 
 
 def fit_experts(trajectories: Sequence[np.ndarray], features: Sequence[str], *, ridge: float = 1e-8,
