@@ -64,7 +64,9 @@ from auvjax.windows import add_noise, make_splits
 
 def gate_cache_dir(data: DataConfig, vehicle, model: str, train: TrainConfig, noise: Any, options: dict) -> Path:
     """Where the default gate of this data, vehicle and training config is cached."""
-    train_dict = {k: v for k, v in dataclasses.asdict(train).items() if k not in ("progress", "resume")}
+    # ema_decay only when set, so caches made before the key existed stay valid
+    train_dict = {k: v for k, v in dataclasses.asdict(train).items()
+                  if k not in ("progress", "resume") and not (k == "ema_decay" and v is None)}
     blob = json.dumps({"dataset": cache_key(data, vehicle), "series_length": data.series_length,
                        "stride": data.stride, "features": list(data.features), "model": model,
                        "train": train_dict, "noise": noise, "options": options,

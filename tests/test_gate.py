@@ -370,6 +370,45 @@ def test_resuming_with_more_epochs_extends_the_run(tmp_path):
     assert longer.train_time_s >= sum(longer.history.epoch_s) > sum(longer.history.epoch_s[2:])
 
 
+def test_params_ema_keeps_the_polyak_average_of_the_iterates():
+    import jax.numpy as jnp
+    import optax
+
+    from auvjax.gate.train import params_ema
+
+    tx = optax.chain(optax.sgd(0.1), params_ema(0.8))
+    params = {"w": jnp.asarray([1.0, -2.0])}
+    state = tx.init(params)
+    ema = np.asarray([1.0, -2.0])  # starts at the initial weights
+    for k in range(5):
+        grads = {"w": params["w"] * (k + 1)}
+        updates, state = tx.update(grads, state, params)
+        params = optax.apply_updates(params, updates)
+        np.testing.assert_allclose(updates["w"], -0.1 * grads["w"])  # passes the updates unchanged
+        ema = 0.8 * ema + 0.2 * np.asarray(params["w"])
+        np.testing.assert_allclose(state[1].ema["w"], ema, rtol=1e-6)
+
+
+def test_training_with_ema_validates_and_returns_the_average_and_resumes(tmp_path):
+    X, y = toy(n_per_class=10)
+    Xv, yv = toy(n_per_class=5, seed=1)
+    kw = dict(model="light_lstm", batch_size=16, progress=False, patience=100, seed=2)
+    with pytest.raises(ConfigError, match="ema_decay"):
+        fit(X, y, Xv, yv, max_epochs=2, ema_decay=1.0, **kw)
+    short = fit(X, y, Xv, yv, max_epochs=2, ema_decay=0.9, workdir=tmp_path / "run", **kw)
+    longer = fit(X, y, Xv, yv, max_epochs=4, ema_decay=0.9, workdir=tmp_path / "run", **kw)
+    at_once = fit(X, y, Xv, yv, max_epochs=4, ema_decay=0.9, workdir=tmp_path / "once", **kw)
+    raw = fit(X, y, Xv, yv, max_epochs=4, **kw)
+    assert short.history.stopped == "max_epochs (2)" and longer.history.resumed_from == 2
+    assert longer.history.val_loss == at_once.history.val_loss  # the average is checkpointed
+    assert at_once.history.val_loss != raw.history.val_loss
+    # the kept gate is the average that scored the best validation loss
+    h = at_once.history
+    p = at_once.predict_proba(Xv)
+    assert float(-np.log(p[np.arange(len(yv)), yv]).mean()) == pytest.approx(min(h.val_loss), rel=1e-5)
+    assert h.best_epoch == int(np.argmin(h.val_loss)) + 1
+
+
 def test_resume_after_kill_matches_uninterrupted_run(tmp_path):
     """A training process killed with SIGKILL mid-run resumes from its orbax checkpoint."""
     script = textwrap.dedent(f"""

@@ -12,6 +12,9 @@
   (seed, epoch), so a resumed run reproduces an uninterrupted one exactly on CPU.
 * Optional noise augmentation: fresh Gaussian noise on every training batch, drawn
   inside the step from the same (seed, epoch, step) keys.
+* Optional weight averaging (``ema_decay``): an exponential moving average of the
+  parameters after every step (:func:`params_ema`), which validation, early stopping and
+  the returned gate then use instead of the raw iterate.
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ import json
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import flax.linen as nn
 import jax
@@ -52,6 +55,7 @@ class TrainConfig:
     progress: bool = True
     eval_batch_size: int = 1024
     devices: int | None = None  # data parallelism over this many devices (None: all local devices)
+    ema_decay: float | None = None  # validate and keep an EMA of the weights (None: the raw weights)
 
     def validate(self) -> TrainConfig:
         for key in ("max_epochs", "batch_size", "patience", "lr_patience", "eval_batch_size"):
@@ -64,6 +68,8 @@ class TrainConfig:
                               f"got {self.devices}")
         if not 0 < self.lr_factor <= 1:
             raise ConfigError(f"train.lr_factor must be in (0, 1], got {self.lr_factor}")
+        if self.ema_decay is not None and not 0 < self.ema_decay < 1:
+            raise ConfigError(f"train.ema_decay must be in (0, 1) or null, got {self.ema_decay}")
         return self
 
 
@@ -87,6 +93,49 @@ class History:
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
+
+
+class ParamsEmaState(NamedTuple):
+    ema: Any  # the averaged parameters, a pytree like the parameters
+
+
+def params_ema(decay: float) -> optax.GradientTransformation:
+    """Polyak averaging as the last link of an optax chain: its state keeps
+    ``ema ← decay · ema + (1 − decay) · (params + updates)``, the average of the weights
+    after each step (started at the initial weights), and the updates pass unchanged. The
+    average lives in the optimiser state, so it is checkpointed and sharded with it."""
+
+    def init(params):
+        return ParamsEmaState(ema=jax.tree.map(jnp.asarray, params))
+
+    def update(updates, state, params=None):
+        if params is None:
+            raise ValueError("params_ema needs the parameters: call update(updates, state, params)")
+        new = optax.apply_updates(params, updates)
+        return updates, ParamsEmaState(ema=optax.incremental_update(new, state.ema, 1.0 - decay))
+
+    return optax.GradientTransformation(init, update)
+
+
+def make_optimizer(cfg: TrainConfig) -> optax.GradientTransformation:
+    """Adam whose learning rate the plateau rule sets each epoch, then the optional
+    weight average. Without ``ema_decay`` the state is Adam's alone, so checkpoints of
+    runs made before the average existed still restore."""
+    adam = optax.inject_hyperparams(optax.adam)(learning_rate=cfg.learning_rate)
+    return adam if cfg.ema_decay is None else optax.chain(adam, params_ema(cfg.ema_decay))
+
+
+def _has_ema(opt_state) -> bool:
+    return isinstance(opt_state, tuple) and bool(opt_state) and isinstance(opt_state[-1], ParamsEmaState)
+
+
+def _adam_state(opt_state):
+    return opt_state[0] if _has_ema(opt_state) else opt_state
+
+
+def eval_params(params, opt_state):
+    """The weights to validate and keep: the average when the optimiser keeps one."""
+    return opt_state[-1].ema if _has_ema(opt_state) else params
 
 
 def _cross_entropy(logits, y):
@@ -257,7 +306,7 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
                 a.shape != b.shape for a, b in zip(jax.tree.leaves(init_params), jax.tree.leaves(params))):
             raise GateError("init_params do not match the model's parameters (another architecture or class count)")
         params = jax.tree.map(lambda a: jnp.asarray(a, jnp.float32), init_params)
-    tx = optax.inject_hyperparams(optax.adam)(learning_rate=cfg.learning_rate)
+    tx = make_optimizer(cfg)
     plateau = optax.contrib.reduce_on_plateau(factor=cfg.lr_factor, patience=cfg.lr_patience,
                                               rtol=0.0, atol=cfg.min_delta, accumulation_size=1)
     plateau_update = jax.jit(plateau.update)  # eager, each of its ops would compile on its own
@@ -325,16 +374,18 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
             if mesh is not None and s >= MAX_IN_FLIGHT:
                 losses[s - MAX_IN_FLIGHT].block_until_ready()
         train_loss, train_acc = (float(np.mean(v)) for v in jax.device_get((losses, accs)))
-        val_loss, val_acc = _metrics(predict, params, X_val, y_val)
+        kept = eval_params(params, opt_state)
+        val_loss, val_acc = _metrics(predict, kept, X_val, y_val)
         # reduce-on-plateau of the validation loss: one optax plateau step per epoch
         # its state does not depend on the updates: none are passed, so the compiled step
         # does not scale (and copy) every parameter each epoch
         _, pstate = plateau_update(updates={}, state=state["plateau"], value=val_loss)
-        lr = float(opt_state.hyperparams["learning_rate"])
-        opt_state.hyperparams["learning_rate"] = jnp.asarray(cfg.learning_rate * pstate.scale)
+        hyper = _adam_state(opt_state).hyperparams
+        lr = float(hyper["learning_rate"])
+        hyper["learning_rate"] = jnp.asarray(cfg.learning_rate * pstate.scale)
         improved = val_loss < float(state["best_val"]) - cfg.min_delta
         state = {"params": params, "opt_state": opt_state, "plateau": pstate,
-                 "best_params": params if improved else state["best_params"],
+                 "best_params": kept if improved else state["best_params"],
                  "epoch": jnp.asarray(epoch + 1),
                  "best_val": jnp.asarray(val_loss) if improved else state["best_val"],
                  "since_best": jnp.asarray(0 if improved else int(state["since_best"]) + 1)}

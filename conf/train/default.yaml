@@ -11,3 +11,4 @@ resume: true          # continue from the orbax checkpoint in the output dir, if
 progress: true
 eval_batch_size: 1024
 devices: null          # data-parallel training over this many devices (null: all local devices)
+ema_decay: null       # validate and keep an exponential moving average of the weights (e.g. 0.999)
