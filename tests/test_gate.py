@@ -398,8 +398,10 @@ def test_training_with_ema_validates_and_returns_the_average_and_resumes(tmp_pat
     short = fit(X, y, Xv, yv, max_epochs=2, ema_decay=0.9, workdir=tmp_path / "run", **kw)
     longer = fit(X, y, Xv, yv, max_epochs=4, ema_decay=0.9, workdir=tmp_path / "run", **kw)
     at_once = fit(X, y, Xv, yv, max_epochs=4, ema_decay=0.9, workdir=tmp_path / "once", **kw)
-    raw = fit(X, y, Xv, yv, max_epochs=4, **kw)
+    raw = fit(X, y, Xv, yv, max_epochs=4, workdir=tmp_path / "raw", **kw)
     assert short.history.stopped == "max_epochs (2)" and longer.history.resumed_from == 2
+    with pytest.raises(GateError, match="another training setup"):  # resuming a checkpoint without the average
+        fit(X, y, Xv, yv, max_epochs=5, ema_decay=0.9, workdir=tmp_path / "raw", **kw)
     assert longer.history.val_loss == at_once.history.val_loss  # the average is checkpointed
     assert at_once.history.val_loss != raw.history.val_loss
     # the kept gate is the average that scored the best validation loss

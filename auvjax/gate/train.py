@@ -323,7 +323,12 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
                                     options=ocp.CheckpointManagerOptions(max_to_keep=2, create=True))
         last = mgr.latest_step()
         if last is not None and cfg.resume:
-            state = mgr.restore(last, args=ocp.args.StandardRestore(state))
+            try:
+                state = mgr.restore(last, args=ocp.args.StandardRestore(state))
+            except ValueError as err:  # orbax: the saved tree is not this run's state
+                raise GateError(f"the checkpoint in {workdir / 'checkpoints'} was written by another training "
+                                "setup (model, class count or train.ema_decay); delete it, use another output "
+                                "directory or set train.resume=false") from err
             hist_path = workdir / "history.json"
             if hist_path.exists():
                 hist = History(**json.loads(hist_path.read_text()))
