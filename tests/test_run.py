@@ -141,7 +141,8 @@ def test_collect_names_validation_ties(tmp_path):
 
 
 def test_config_hash_of_the_default_training_noise_is_that_of_older_configs():
-    """Committed results (from before data.train_noise existed) still count as completed."""
+    """Committed results (from before data.train_noise and train.ema_decay existed) still count
+    as completed."""
     from omegaconf import OmegaConf
 
     from auvjax.run import _config_hash
@@ -149,8 +150,10 @@ def test_config_hash_of_the_default_training_noise_is_that_of_older_configs():
     cfg = compose_run()
     older = OmegaConf.create(OmegaConf.to_container(cfg))
     del older.data["train_noise"]
+    del older.train["ema_decay"]
     assert _config_hash(cfg) == _config_hash(older)
     assert _config_hash(compose_run("data.train_noise=resample")) != _config_hash(cfg)
+    assert _config_hash(compose_run("train.ema_decay=0.999")) != _config_hash(cfg)
 
 
 def test_config_hash_ignores_other_entry_points_and_provenance():
