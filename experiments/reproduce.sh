@@ -92,6 +92,11 @@ if [ "$mode" = quick ]; then
   python -m auvjax.run experiment=ten_classes model=lstm data.series_length=200 data.stride=20 data.eval_stride=200 \
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 train.learning_rate=2e-3 \
     train.max_epochs=50 hydra.run.dir="$out/ten_classes_lstm_l200_s20/noise"
+  #    ... and at l = 100, stride 10 with Polyak-averaged weights (session 23, 38 min on the AMD EPYC;
+  #    early stop at epoch 39, best validation loss at epoch 19)
+  python -m auvjax.run experiment=ten_classes model=lstm data.stride=10 data.eval_stride=100 \
+    'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 train.learning_rate=2e-3 \
+    train.max_epochs=60 train.ema_decay=0.999 hydra.run.dir="$out/ten_classes_lstm_l100_s10_ema/noise"
   #    Two more seeds of the noisy Light LSTM at stride 10 (session 13, ~13 min each)
   for seed in 1 2; do
     python -m auvjax.run experiment=ten_classes model=light_lstm data.stride=10 data.eval_stride=100 \
