@@ -97,6 +97,10 @@ if [ "$mode" = quick ]; then
   python -m auvjax.run experiment=ten_classes model=lstm data.stride=10 data.eval_stride=100 \
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 train.learning_rate=2e-3 \
     train.max_epochs=60 train.ema_decay=0.999 hydra.run.dir="$out/ten_classes_lstm_l100_s10_ema/noise"
+  #    ... and the Light LSTM the same way (session 23, 16 min; to the 100-epoch cap, best epoch 98)
+  python -m auvjax.run experiment=ten_classes model=light_lstm data.stride=10 data.eval_stride=100 \
+    'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 train.learning_rate=2e-3 \
+    train.max_epochs=100 train.ema_decay=0.999 hydra.run.dir="$out/ten_classes_light_lstm_l100_s10_ema/noise"
   #    Two more seeds of the noisy Light LSTM at stride 10 (session 13, ~13 min each)
   for seed in 1 2; do
     python -m auvjax.run experiment=ten_classes model=light_lstm data.stride=10 data.eval_stride=100 \
