@@ -164,6 +164,12 @@ if [ "$mode" = quick ]; then
   python -m auvjax.run experiment=hundred_classes model=light_lstm data.stride=25 data.eval_stride=100 \
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 train.learning_rate=2e-3 \
     train.max_epochs=120 hydra.run.dir="$out/hundred_classes_light_lstm_l100_s25/noise"
+  #    ... the same with Polyak-averaged weights (session 23, 38 min on the AMD EPYC with 2 host devices;
+  #    to the 120-epoch cap, best epoch 115)
+  XLA_FLAGS=--xla_force_host_platform_device_count=2 python -m auvjax.run experiment=hundred_classes \
+    model=light_lstm data.stride=25 data.eval_stride=100 'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' \
+    train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=120 train.ema_decay=0.999 \
+    hydra.run.dir="$out/hundred_classes_light_lstm_l100_s25_ema/noise"
   #    The same at training stride 10 (session 14; data-parallel on the two cores)
   XLA_FLAGS=--xla_force_host_platform_device_count=2 python -m auvjax.run experiment=hundred_classes \
     model=light_lstm data.stride=10 data.eval_stride=100 train.batch_size=128 train.learning_rate=2e-3 \
