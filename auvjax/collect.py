@@ -40,12 +40,27 @@ def _train_stride(path: Path, res: dict[str, Any]) -> int:
     """The training-window stride of a run: ``results.json``, else the job's Hydra config."""
     if res.get("stride"):
         return int(res["stride"])
-    for d in (path.parent, path.parent.parent):  # noise=both writes into clean/ and noise/
+    data = _hydra_config(path).get("data") or {}
+    return resolve_strides(res["series_length"], data.get("stride"))[0]
+
+
+def _hydra_config(path: Path) -> dict[str, Any]:
+    """The job's Hydra config (``noise=both`` writes into clean/ and noise/), or {}."""
+    for d in (path.parent, path.parent.parent):
         cfg = d / ".hydra" / "config.yaml"
         if cfg.exists():
-            data = yaml.safe_load(cfg.read_text()).get("data") or {}
-            return resolve_strides(res["series_length"], data.get("stride"))[0]
-    return resolve_strides(res["series_length"])[0]
+            return yaml.safe_load(cfg.read_text()) or {}
+    return {}
+
+
+def _ema_decay(path: Path, model: str, r: dict[str, Any]) -> float | None:
+    """The weight average a neural gate was scored with: ``results.json``, else the Hydra config
+    (runs started before ``results.json`` recorded it)."""
+    if r.get("ema_decay") is not None or r.get("per_sample", model in ("mlp", "svm", "rf")):
+        return r.get("ema_decay")
+    if model not in ("lstm", "light_lstm"):
+        return None
+    return (_hydra_config(path).get("train") or {}).get("ema_decay")
 
 
 def load_rows(sweep: Path) -> list[dict[str, Any]]:
@@ -64,7 +79,8 @@ def load_rows(sweep: Path) -> list[dict[str, Any]]:
                           "predict_time_per_window_s", "num_params")},
                          "level": "sample" if r.get("per_sample", model in ("mlp", "svm", "rf")) else "window",
                          "resampled_noise": noisy and r.get("train_noise") == "resample",
-                         "eval_windows_per_class": (r.get("eval_windows") or {}).get("per_class")})
+                         "eval_windows_per_class": (r.get("eval_windows") or {}).get("per_class"),
+                         "ema_decay": _ema_decay(path, model, r)})
     return rows
 
 
@@ -204,6 +220,8 @@ def comparison_table(rows: list[dict[str, Any]], out: Path) -> Path:
     capped = sorted(f"{m} D{k}{' noise' if n else ''} ({r['eval_windows_per_class']} a class)"
                     for (m, k, n), r in best.items() if r.get("eval_windows_per_class"))
     resampled = sorted(f"{m} D{k} noise" for (m, k, n), r in best.items() if r.get("resampled_noise"))
+    averaged = sorted(f"{m} D{k}{' noise' if n else ''} ({r['ema_decay']})" for (m, k, n), r in best.items()
+                      if r.get("ema_decay") is not None)
     ties = [f"{m} D{k}{' noise' if n else ''} (val {tied[0]['val_acc']:.4f}: "
             + ", ".join(f"{r['job']} test {r['test_acc']:.3f}" for r in tied) + ")"
             for (m, k, n), tied in sorted(val_ties(rows, ("model", "num_classes", "noisy"), best).items())]
@@ -213,6 +231,8 @@ def comparison_table(rows: list[dict[str, Any]], out: Path) -> Path:
     if resampled:
         note.append("Trained on clean windows with a fresh noise draw every batch (data.train_noise=resample; "
                     f"val/test keep the fixed draw): {', '.join(resampled)}.")
+    if averaged:
+        note.append(f"Scored with Polyak-averaged weights (train.ema_decay): {', '.join(averaged)}.")
     if capped:
         note.append("Selected and scored on evenly spaced windows of each class only "
                     f"(eval_windows_per_class): {', '.join(capped)}.")

@@ -104,13 +104,18 @@ def test_collect_reports_the_training_stride(tmp_path):
     (tmp_path / "capped" / "results.json").write_text(json.dumps(capped))
     fresh = {"experiment": "ten_classes", "num_classes": 10, "series_length": 100, "noise_std": [0.1, 0.2],
              "stride": 10, "models": {"light_lstm": {"train_acc": 1.0, "val_acc": 0.9, "test_acc": 0.9,
-                                                     "train_noise": "resample"}}}
+                                                     "train_noise": "resample", "ema_decay": 0.999}}}
     (tmp_path / "fresh").mkdir()
     (tmp_path / "fresh" / "results.json").write_text(json.dumps(fresh))
+    older_ema = {"experiment": "three_classes", "num_classes": 3, "series_length": 100, "noise_std": 0.0,
+                 "stride": 100, "models": {"lstm": {"train_acc": 1.0, "val_acc": 0.9, "test_acc": 0.9}}}
+    (tmp_path / "older_ema" / ".hydra").mkdir(parents=True)  # ema_decay only in the Hydra config
+    (tmp_path / "older_ema" / "results.json").write_text(json.dumps(older_ema))
+    (tmp_path / "older_ema" / ".hydra" / "config.yaml").write_text("train:\n  ema_decay: 0.99\n")
     collect(tmp_path, tmp_path / "out")
     with (tmp_path / "out" / "all_runs.csv").open() as fh:
         strides = {r["job"].split("/")[0]: int(r["stride"]) for r in csv.DictReader(fh)}
-    assert strides == {"paper": 100, "overlap": 10, "new": 25, "capped": 100, "fresh": 10}
+    assert strides == {"paper": 100, "overlap": 10, "new": 25, "capped": 100, "fresh": 10, "older_ema": 100}
     assert "100 s10/100 s10 rn" in (tmp_path / "out" / "table3.md").read_text()
     comparison = (tmp_path / "out" / "comparison.md").read_text()
     assert "light_lstm D10 (l = 100, stride 10)" in comparison
@@ -118,6 +123,8 @@ def test_collect_reports_the_training_stride(tmp_path):
         in comparison
     assert "fresh noise draw every batch (data.train_noise=resample; val/test keep the fixed draw): " \
         "light_lstm D10 noise." in comparison
+    assert "Scored with Polyak-averaged weights (train.ema_decay): light_lstm D10 noise (0.999), lstm D3 (0.99)." \
+        in comparison
 
 
 def test_collect_names_validation_ties(tmp_path):
