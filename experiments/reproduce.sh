@@ -170,6 +170,13 @@ if [ "$mode" = quick ]; then
     model=light_lstm data.stride=25 data.eval_stride=100 'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' \
     train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=120 train.ema_decay=0.999 \
     hydra.run.dir="$out/hundred_classes_light_lstm_l100_s25_ema/noise"
+  #    ... resumed from its epoch-120 checkpoint to a 160-epoch cap (session 23, ~8 min)
+  mkdir -p "$out/hundred_classes_light_lstm_l100_s25_ema_e160/noise"
+  cp -r "$out/hundred_classes_light_lstm_l100_s25_ema/noise/checkpoints" "$out/hundred_classes_light_lstm_l100_s25_ema_e160/noise/"
+  XLA_FLAGS=--xla_force_host_platform_device_count=2 python -m auvjax.run experiment=hundred_classes \
+    model=light_lstm data.stride=25 data.eval_stride=100 'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' \
+    train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=160 train.ema_decay=0.999 \
+    hydra.run.dir="$out/hundred_classes_light_lstm_l100_s25_ema_e160/noise"
   #    The same at training stride 10 (session 14; data-parallel on the two cores)
   XLA_FLAGS=--xla_force_host_platform_device_count=2 python -m auvjax.run experiment=hundred_classes \
     model=light_lstm data.stride=10 data.eval_stride=100 train.batch_size=128 train.learning_rate=2e-3 \
