@@ -36,14 +36,6 @@ PAPER_D10_TEST = {("lstm", False): 0.949, ("light_lstm", False): 0.958,
                   ("lstm", True): 0.939, ("light_lstm", True): 0.936}
 
 
-def _train_stride(path: Path, res: dict[str, Any]) -> int:
-    """The training-window stride of a run: ``results.json``, else the job's Hydra config."""
-    if res.get("stride"):
-        return int(res["stride"])
-    data = _hydra_config(path).get("data") or {}
-    return resolve_strides(res["series_length"], data.get("stride"))[0]
-
-
 def _hydra_config(path: Path) -> dict[str, Any]:
     """The job's Hydra config (``noise=both`` writes into clean/ and noise/), or {}."""
     for d in (path.parent, path.parent.parent):
@@ -53,14 +45,11 @@ def _hydra_config(path: Path) -> dict[str, Any]:
     return {}
 
 
-def _ema_decay(path: Path, model: str, r: dict[str, Any]) -> float | None:
-    """The weight average a neural gate was scored with: ``results.json``, else the Hydra config
-    (runs started before ``results.json`` recorded it)."""
-    if r.get("ema_decay") is not None or r.get("per_sample", model in ("mlp", "svm", "rf")):
-        return r.get("ema_decay")
-    if model not in ("lstm", "light_lstm"):
-        return None
-    return (_hydra_config(path).get("train") or {}).get("ema_decay")
+def _train_stride(res: dict[str, Any], hydra: dict[str, Any]) -> int:
+    """The training-window stride of a run: ``results.json``, else the job's Hydra config."""
+    if res.get("stride"):
+        return int(res["stride"])
+    return resolve_strides(res["series_length"], (hydra.get("data") or {}).get("stride"))[0]
 
 
 def load_rows(sweep: Path) -> list[dict[str, Any]]:
@@ -71,16 +60,21 @@ def load_rows(sweep: Path) -> list[dict[str, Any]]:
             continue
         noise = res.get("noise_std")
         noisy = bool(any(float(x) > 0 for x in noise)) if isinstance(noise, list) else float(noise or 0) > 0
+        # older results.json files lack the stride and ema_decay: their Hydra config has them
+        hydra = _hydra_config(path)
+        stride = _train_stride(res, hydra)
+        hydra_ema = (hydra.get("train") or {}).get("ema_decay")
         for model, r in res.get("models", {}).items():
             rows.append({"job": str(path.parent.relative_to(sweep)), "experiment": res["experiment"],
                          "num_classes": res["num_classes"], "series_length": res["series_length"],
-                         "stride": _train_stride(path, res), "noisy": noisy, "model": model, **{k: r.get(k) for k in
+                         "stride": stride, "noisy": noisy, "model": model, **{k: r.get(k) for k in
                          ("train_acc", "val_acc", "test_acc", "epochs", "train_time_s",
                           "predict_time_per_window_s", "num_params")},
                          "level": "sample" if r.get("per_sample", model in ("mlp", "svm", "rf")) else "window",
                          "resampled_noise": noisy and r.get("train_noise") == "resample",
                          "eval_windows_per_class": (r.get("eval_windows") or {}).get("per_class"),
-                         "ema_decay": _ema_decay(path, model, r)})
+                         # the weight average only the neural gates train with
+                         "ema_decay": r.get("ema_decay", hydra_ema if model in ("lstm", "light_lstm") else None)})
     return rows
 
 

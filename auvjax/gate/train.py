@@ -106,7 +106,7 @@ def params_ema(decay: float) -> optax.GradientTransformation:
     average lives in the optimiser state, so it is checkpointed and sharded with it."""
 
     def init(params):
-        return ParamsEmaState(ema=jax.tree.map(jnp.asarray, params))
+        return ParamsEmaState(ema=params)
 
     def update(updates, state, params=None):
         if params is None:
@@ -123,19 +123,6 @@ def make_optimizer(cfg: TrainConfig) -> optax.GradientTransformation:
     runs made before the average existed still restore."""
     adam = optax.inject_hyperparams(optax.adam)(learning_rate=cfg.learning_rate)
     return adam if cfg.ema_decay is None else optax.chain(adam, params_ema(cfg.ema_decay))
-
-
-def _has_ema(opt_state) -> bool:
-    return isinstance(opt_state, tuple) and bool(opt_state) and isinstance(opt_state[-1], ParamsEmaState)
-
-
-def _adam_state(opt_state):
-    return opt_state[0] if _has_ema(opt_state) else opt_state
-
-
-def eval_params(params, opt_state):
-    """The weights to validate and keep: the average when the optimiser keeps one."""
-    return opt_state[-1].ema if _has_ema(opt_state) else params
 
 
 def _cross_entropy(logits, y):
@@ -379,13 +366,14 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
             if mesh is not None and s >= MAX_IN_FLIGHT:
                 losses[s - MAX_IN_FLIGHT].block_until_ready()
         train_loss, train_acc = (float(np.mean(v)) for v in jax.device_get((losses, accs)))
-        kept = eval_params(params, opt_state)
+        # the weights to validate and keep: the average when the optimiser keeps one
+        kept = params if cfg.ema_decay is None else opt_state[-1].ema
         val_loss, val_acc = _metrics(predict, kept, X_val, y_val)
         # reduce-on-plateau of the validation loss: one optax plateau step per epoch
         # its state does not depend on the updates: none are passed, so the compiled step
         # does not scale (and copy) every parameter each epoch
         _, pstate = plateau_update(updates={}, state=state["plateau"], value=val_loss)
-        hyper = _adam_state(opt_state).hyperparams
+        hyper = (opt_state if cfg.ema_decay is None else opt_state[0]).hyperparams  # Adam's state
         lr = float(hyper["learning_rate"])
         hyper["learning_rate"] = jnp.asarray(cfg.learning_rate * pstate.scale)
         improved = val_loss < float(state["best_val"]) - cfg.min_delta
