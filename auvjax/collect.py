@@ -64,6 +64,7 @@ def load_rows(sweep: Path) -> list[dict[str, Any]]:
         hydra = _hydra_config(path)
         stride = _train_stride(res, hydra)
         hydra_ema = (hydra.get("train") or {}).get("ema_decay")
+        hydra_monitor = (hydra.get("train") or {}).get("monitor", "val_loss")
         for model, r in res.get("models", {}).items():
             rows.append({"job": str(path.parent.relative_to(sweep)), "experiment": res["experiment"],
                          "num_classes": res["num_classes"], "series_length": res["series_length"],
@@ -74,7 +75,8 @@ def load_rows(sweep: Path) -> list[dict[str, Any]]:
                          "resampled_noise": noisy and r.get("train_noise") == "resample",
                          "eval_windows_per_class": (r.get("eval_windows") or {}).get("per_class"),
                          # the weight average only the neural gates train with
-                         "ema_decay": r.get("ema_decay", hydra_ema if model in ("lstm", "light_lstm") else None)})
+                         "ema_decay": r.get("ema_decay", hydra_ema if model in ("lstm", "light_lstm") else None),
+                         "monitor": r.get("monitor", hydra_monitor if model in ("lstm", "light_lstm") else None)})
     return rows
 
 
@@ -216,6 +218,8 @@ def comparison_table(rows: list[dict[str, Any]], out: Path) -> Path:
     resampled = sorted(f"{m} D{k} noise" for (m, k, n), r in best.items() if r.get("resampled_noise"))
     averaged = sorted(f"{m} D{k}{' noise' if n else ''} ({r['ema_decay']})" for (m, k, n), r in best.items()
                       if r.get("ema_decay") is not None)
+    by_acc = sorted(f"{m} D{k}{' noise' if n else ''}" for (m, k, n), r in best.items()
+                    if r.get("monitor") == "val_acc")
     ties = [f"{m} D{k}{' noise' if n else ''} (val {tied[0]['val_acc']:.4f}: "
             + ", ".join(f"{r['job']} test {r['test_acc']:.3f}" for r in tied) + ")"
             for (m, k, n), tied in sorted(val_ties(rows, ("model", "num_classes", "noisy"), best).items())]
@@ -227,6 +231,9 @@ def comparison_table(rows: list[dict[str, Any]], out: Path) -> Path:
                     f"val/test keep the fixed draw): {', '.join(resampled)}.")
     if averaged:
         note.append(f"Scored with Polyak-averaged weights (train.ema_decay): {', '.join(averaged)}.")
+    if by_acc:
+        note.append("Early-stopped and kept at the most accurate validation epoch (train.monitor=val_acc): "
+                    f"{', '.join(by_acc)}.")
     if capped:
         note.append("Selected and scored on evenly spaced windows of each class only "
                     f"(eval_windows_per_class): {', '.join(capped)}.")

@@ -64,9 +64,11 @@ from auvjax.windows import add_noise, make_splits
 
 def gate_cache_dir(data: DataConfig, vehicle, model: str, train: TrainConfig, noise: Any, options: dict) -> Path:
     """Where the default gate of this data, vehicle and training config is cached."""
-    # ema_decay only when set, so caches made before the key existed stay valid
+    # ema_decay and monitor only when not at their defaults, so caches made before the keys
+    # existed stay valid
+    defaults = {"ema_decay": None, "monitor": "val_loss"}
     train_dict = {k: v for k, v in dataclasses.asdict(train).items()
-                  if k not in ("progress", "resume") and not (k == "ema_decay" and v is None)}
+                  if k not in ("progress", "resume") and not (k in defaults and v == defaults[k])}
     blob = json.dumps({"dataset": cache_key(data, vehicle), "series_length": data.series_length,
                        "stride": data.stride, "features": list(data.features), "model": model,
                        "train": train_dict, "noise": noise, "options": options,

@@ -66,6 +66,7 @@ NOISE_CONDITIONS = ("clean", "noise")
 # config keys added after results were committed, with the default that reproduces what runs did
 # before them: left out of the config hash at that default, so those results still count as completed
 ADDED_KEYS = {("data", "train_noise"): "fixed", ("data", "eval_stride"): None, ("train", "ema_decay"): None,
+              ("train", "monitor"): "val_loss",
               ("model", "svm", "eval_windows_per_class"): None, ("model", "svm_window", "eval_windows_per_class"): None}
 # keys that do not change what a job computes: where files go, progress output, the settings of
 # another entry point (auvjax.identify's sysid group) and the vehicle's provenance text
@@ -157,6 +158,8 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
         }
         if name in NEURAL and train_cfg.ema_decay is not None:
             row["ema_decay"] = train_cfg.ema_decay  # scored with the averaged weights
+        if name in NEURAL and train_cfg.monitor != "val_loss":
+            row["monitor"] = train_cfg.monitor  # the kept epoch is the most accurate one on validation
         if gate.info.get("best") is not None:
             row["selected"] = gate.info["best"]
         if per_class is not None:

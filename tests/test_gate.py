@@ -411,6 +411,32 @@ def test_training_with_ema_validates_and_returns_the_average_and_resumes(tmp_pat
     assert h.best_epoch == int(np.argmin(h.val_loss)) + 1
 
 
+def test_monitor_val_acc_keeps_the_first_most_accurate_epoch_and_stops_on_it(tmp_path):
+    """``monitor="val_acc"`` (Keras's ``EarlyStopping(monitor="val_accuracy")``): the kept
+    weights are those of the first epoch with the highest validation accuracy, patience
+    counts epochs without a better accuracy, and the plateau rule still follows the loss."""
+    X, y = toy(n_per_class=10)
+    Xv, yv = toy(n_per_class=5, seed=1)
+    kw = dict(model="light_lstm", batch_size=16, progress=False, seed=2, learning_rate=3e-3)
+    with pytest.raises(ConfigError, match="train.monitor must be one of val_loss, val_acc"):
+        fit(X, y, Xv, yv, max_epochs=2, monitor="accuracy", **kw)
+    by_acc = fit(X, y, Xv, yv, max_epochs=30, patience=4, monitor="val_acc", workdir=tmp_path / "acc", **kw)
+    by_loss = fit(X, y, Xv, yv, max_epochs=30, patience=100, **kw)
+    h, ref = by_acc.history, by_loss.history
+    assert h.monitor == "val_acc" and ref.monitor == "val_loss"
+    n = len(h.epoch)
+    assert h.val_loss == ref.val_loss[:n]  # the same iterates: only the selection differs
+    best = int(np.argmax(h.val_acc)) + 1  # argmax: the first of equal accuracies
+    assert h.best_epoch == best and by_acc.evaluate(Xv, yv)["accuracy"] == max(h.val_acc)
+    assert h.stopped == "early stopping: no val_acc improvement for 4 epochs" and n == best + 4
+    assert max(h.val_acc[best:]) <= h.val_acc[best - 1]
+    json_hist = json.loads((tmp_path / "acc" / "history.json").read_text())
+    assert json_hist["monitor"] == "val_acc"
+    # a checkpoint that early-stops on the other quantity is not resumed under this one
+    with pytest.raises(GateError, match="early-stops on val_acc, this run on train.monitor=val_loss"):
+        fit(X, y, Xv, yv, max_epochs=40, patience=4, workdir=tmp_path / "acc", **kw)
+
+
 def test_resume_after_kill_matches_uninterrupted_run(tmp_path):
     """A training process killed with SIGKILL mid-run resumes from its orbax checkpoint."""
     script = textwrap.dedent(f"""

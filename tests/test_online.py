@@ -300,3 +300,17 @@ def test_streaming_training_fine_tunes_a_window_gate(vehicle, splits):
     with pytest.raises(GateError, match="3-class"):
         train_streaming_gate(vehicle, DATA, "light_lstm", tiny, num_classes=5, init_gate=fit(
             *toy(), *toy(), model="light_lstm", max_epochs=1, batch_size=16, progress=False), **kw)
+
+
+def test_gate_cache_key_of_default_training_settings_predates_the_newer_keys():
+    """``train.ema_decay`` and ``train.monitor`` at their defaults leave the monitor's gate cache
+    key what it was before they existed (this value), so gates cached then are still found;
+    set, they change it."""
+    from auvjax.gate.train import TrainConfig
+    from auvjax.monitor import gate_cache_dir
+    from auvjax.vehicle import load_vehicle
+
+    data, vehicle = DataConfig(num_contexts=10), load_vehicle("dagon")
+    key = lambda **kw: gate_cache_dir(data, vehicle, "light_lstm", TrainConfig(batch_size=128, **kw), 0.0, {}).name
+    assert key() == "gate-light_lstm-e75cf739ecfb2c04"
+    assert len({key(), key(ema_decay=0.999), key(monitor="val_acc")}) == 3

@@ -104,14 +104,15 @@ def test_collect_reports_the_training_stride(tmp_path):
     (tmp_path / "capped" / "results.json").write_text(json.dumps(capped))
     fresh = {"experiment": "ten_classes", "num_classes": 10, "series_length": 100, "noise_std": [0.1, 0.2],
              "stride": 10, "models": {"light_lstm": {"train_acc": 1.0, "val_acc": 0.9, "test_acc": 0.9,
-                                                     "train_noise": "resample", "ema_decay": 0.999}}}
+                                                     "train_noise": "resample", "ema_decay": 0.999,
+                                                     "monitor": "val_acc"}}}
     (tmp_path / "fresh").mkdir()
     (tmp_path / "fresh" / "results.json").write_text(json.dumps(fresh))
     older_ema = {"experiment": "three_classes", "num_classes": 3, "series_length": 100, "noise_std": 0.0,
                  "stride": 100, "models": {"lstm": {"train_acc": 1.0, "val_acc": 0.9, "test_acc": 0.9}}}
     (tmp_path / "older_ema" / ".hydra").mkdir(parents=True)  # ema_decay only in the Hydra config
     (tmp_path / "older_ema" / "results.json").write_text(json.dumps(older_ema))
-    (tmp_path / "older_ema" / ".hydra" / "config.yaml").write_text("train:\n  ema_decay: 0.99\n")
+    (tmp_path / "older_ema" / ".hydra" / "config.yaml").write_text("train:\n  ema_decay: 0.99\n  monitor: val_acc\n")
     collect(tmp_path, tmp_path / "out")
     with (tmp_path / "out" / "all_runs.csv").open() as fh:
         strides = {r["job"].split("/")[0]: int(r["stride"]) for r in csv.DictReader(fh)}
@@ -125,6 +126,8 @@ def test_collect_reports_the_training_stride(tmp_path):
         "light_lstm D10 noise." in comparison
     assert "Scored with Polyak-averaged weights (train.ema_decay): light_lstm D10 noise (0.999), lstm D3 (0.99)." \
         in comparison
+    assert "Early-stopped and kept at the most accurate validation epoch (train.monitor=val_acc): " \
+        "light_lstm D10 noise, lstm D3." in comparison
 
 
 def test_collect_names_validation_ties(tmp_path):
@@ -158,9 +161,11 @@ def test_config_hash_of_the_default_training_noise_is_that_of_older_configs():
     older = OmegaConf.create(OmegaConf.to_container(cfg))
     del older.data["train_noise"]
     del older.train["ema_decay"]
+    del older.train["monitor"]
     assert _config_hash(cfg) == _config_hash(older)
     assert _config_hash(compose_run("data.train_noise=resample")) != _config_hash(cfg)
     assert _config_hash(compose_run("train.ema_decay=0.999")) != _config_hash(cfg)
+    assert _config_hash(compose_run("train.monitor=val_acc")) != _config_hash(cfg)
 
 
 def test_config_hash_ignores_other_entry_points_and_provenance():

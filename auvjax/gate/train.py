@@ -4,8 +4,9 @@
 * Reduce-on-plateau of the **validation** loss: ``optax.contrib.reduce_on_plateau``
   is stepped once per epoch with the validation loss; its scale multiplies the
   learning rate (×0.9 after 10 epochs without improvement by default).
-* Early stopping after ``patience`` epochs whose validation loss did not improve by
-  at least ``min_delta`` (1e-4); the best weights are kept.
+* Early stopping after ``patience`` epochs whose validation loss (or, with
+  ``monitor="val_acc"``, accuracy) did not improve by more than ``min_delta`` (1e-4); the
+  best weights are kept. The plateau rule always follows the loss.
 * Per-epoch history (train/val loss and accuracy, learning rate, epoch seconds).
 * An orbax checkpoint every epoch in ``workdir``; a new call with the same
   ``workdir`` resumes from the last one. Shuffling and dropout keys derive from
@@ -47,7 +48,7 @@ class TrainConfig:
     batch_size: int = 64
     learning_rate: float = 1e-3
     patience: int = 20  # early stopping, epochs
-    min_delta: float = 1e-4  # smallest validation-loss improvement that counts
+    min_delta: float = 1e-4  # smallest improvement of the monitored quantity that counts
     lr_patience: int = 10  # reduce-on-plateau, epochs
     lr_factor: float = 0.9
     seed: int = 0
@@ -56,6 +57,7 @@ class TrainConfig:
     eval_batch_size: int = 1024
     devices: int | None = None  # data parallelism over this many devices (None: all local devices)
     ema_decay: float | None = None  # validate and keep an EMA of the weights (None: the raw weights)
+    monitor: str = "val_loss"  # what early stopping and the kept weights follow: val_loss | val_acc
 
     def validate(self) -> TrainConfig:
         for key in ("max_epochs", "batch_size", "patience", "lr_patience", "eval_batch_size"):
@@ -70,7 +72,17 @@ class TrainConfig:
             raise ConfigError(f"train.lr_factor must be in (0, 1], got {self.lr_factor}")
         if self.ema_decay is not None and not 0 < self.ema_decay < 1:
             raise ConfigError(f"train.ema_decay must be in (0, 1) or null, got {self.ema_decay}")
+        if self.monitor not in MONITORS:
+            raise ConfigError(f"train.monitor must be one of {', '.join(MONITORS)}, got {self.monitor!r}")
         return self
+
+    def monitored(self, val_loss: float, val_acc: float) -> float:
+        """The quantity early stopping minimises: the validation loss, or the validation
+        error rate 1 − accuracy."""
+        return val_loss if self.monitor == "val_loss" else 1.0 - val_acc
+
+
+MONITORS = ("val_loss", "val_acc")
 
 
 @dataclass
@@ -85,6 +97,7 @@ class History:
     best_epoch: int = 0
     stopped: str = ""
     resumed_from: int = 0  # epochs this run restored from a checkpoint (0: a fresh run)
+    monitor: str = "val_loss"  # what best_epoch is best in (histories before the key: the loss)
 
     @property
     def restored_s(self) -> float:
@@ -300,7 +313,7 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
     state = {"params": params, "opt_state": jax.jit(tx.init)(params), "plateau": plateau.init(params),
              "best_params": params, "epoch": jnp.asarray(0), "best_val": jnp.asarray(np.inf),
              "since_best": jnp.asarray(0)}
-    hist = History()
+    hist = History(monitor=cfg.monitor)
 
     mgr = None
     if workdir is not None:
@@ -319,6 +332,10 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
             hist_path = workdir / "history.json"
             if hist_path.exists():
                 hist = History(**json.loads(hist_path.read_text()))
+                if hist.monitor != cfg.monitor:  # best_val and since_best measure another quantity
+                    raise GateError(f"the checkpoint in {workdir / 'checkpoints'} early-stops on {hist.monitor}, "
+                                    f"this run on train.monitor={cfg.monitor}; delete it, use another output "
+                                    "directory or set train.resume=false")
                 n = int(state["epoch"])
                 for k in ("epoch", "train_loss", "train_acc", "val_loss", "val_acc", "lr", "epoch_s"):
                     setattr(hist, k, getattr(hist, k)[:n])  # history matches the checkpoint
@@ -347,7 +364,7 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
     params, opt_state = state["params"], state["opt_state"]
     for epoch in bar:
         if int(state["since_best"]) >= cfg.patience:
-            hist.stopped = f"early stopping: no val improvement for {cfg.patience} epochs"
+            hist.stopped = f"early stopping: no {cfg.monitor} improvement for {cfg.patience} epochs"
             break
         t0 = time.perf_counter()
         order = np.random.default_rng([cfg.seed, epoch]).permutation(n)[:steps * bs].reshape(steps, bs)
@@ -376,11 +393,12 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
         hyper = (opt_state if cfg.ema_decay is None else opt_state[0]).hyperparams  # Adam's state
         lr = float(hyper["learning_rate"])
         hyper["learning_rate"] = jnp.asarray(cfg.learning_rate * pstate.scale)
-        improved = val_loss < float(state["best_val"]) - cfg.min_delta
+        score = cfg.monitored(val_loss, val_acc)
+        improved = score < float(state["best_val"]) - cfg.min_delta
         state = {"params": params, "opt_state": opt_state, "plateau": pstate,
                  "best_params": kept if improved else state["best_params"],
                  "epoch": jnp.asarray(epoch + 1),
-                 "best_val": jnp.asarray(val_loss) if improved else state["best_val"],
+                 "best_val": jnp.asarray(score) if improved else state["best_val"],
                  "since_best": jnp.asarray(0 if improved else int(state["since_best"]) + 1)}
         if improved:
             hist.best_epoch = epoch + 1

@@ -2,7 +2,7 @@
 max_epochs: 200
 batch_size: 64
 learning_rate: 1.0e-3
-patience: 20          # early stopping: epochs without a val-loss improvement of min_delta
+patience: 20          # early stopping: epochs without an improvement of min_delta in `monitor`
 min_delta: 1.0e-4
 lr_patience: 10       # reduce on plateau of the val loss ...
 lr_factor: 0.9        # ... by this factor
@@ -12,3 +12,4 @@ progress: true
 eval_batch_size: 1024
 devices: null          # data-parallel training over this many devices (null: all local devices)
 ema_decay: null       # validate and keep an exponential moving average of the weights (e.g. 0.999)
+monitor: val_loss     # what early stopping and the kept weights follow: val_loss | val_acc (error rate)
