@@ -430,6 +430,11 @@ def test_monitor_val_acc_keeps_the_first_most_accurate_epoch_and_stops_on_it(tmp
     assert h.best_epoch == best and by_acc.evaluate(Xv, yv)["accuracy"] == max(h.val_acc)
     assert h.stopped == "early stopping: no val_acc improvement for 4 epochs" and n == best + 4
     assert max(h.val_acc[best:]) <= h.val_acc[best - 1]
+    # replaying the rule on recorded curves gives what the run did, from either run's history
+    from auvjax.gate.train import TrainConfig, replay_early_stopping
+    rule = TrainConfig(patience=4, monitor="val_acc")
+    assert replay_early_stopping(h, rule) == replay_early_stopping(ref, rule) == (best, n)
+    assert replay_early_stopping(ref, TrainConfig(patience=100)) == (ref.best_epoch, None)
     json_hist = json.loads((tmp_path / "acc" / "history.json").read_text())
     assert json_hist["monitor"] == "val_acc"
     # a checkpoint that early-stops on the other quantity is not resumed under this one

@@ -81,6 +81,10 @@ class TrainConfig:
         error rate 1 − accuracy."""
         return val_loss if self.monitor == "val_loss" else 1.0 - val_acc
 
+    def improves(self, score: float, best: float) -> bool:
+        """Whether a monitored ``score`` counts as better than ``best`` (by more than ``min_delta``)."""
+        return score < best - self.min_delta
+
 
 MONITORS = ("val_loss", "val_acc")
 
@@ -197,6 +201,23 @@ def _metrics(predict, params, X, y) -> tuple[float, float]:
     logp = log_softmax_np(logits)
     loss = float(-np.take_along_axis(logp, np.asarray(y)[..., None], -1).mean())  # y: (n,) or (n, T)
     return loss, float((logits.argmax(-1) == y).mean())
+
+
+def replay_early_stopping(hist: History, cfg: TrainConfig) -> tuple[int, int | None]:
+    """``(best_epoch, stop_epoch)`` that ``cfg``'s early-stopping rule picks on the recorded
+    validation curves of ``hist``; ``stop_epoch`` is None when the rule would train past the
+    recorded epochs. The plateau rule follows the loss whatever ``cfg.monitor`` is, so for
+    a history of the same training setup this is what a run with ``cfg`` would have done."""
+    best, best_epoch, since = np.inf, 0, 0
+    for epoch, (loss, acc) in enumerate(zip(hist.val_loss, hist.val_acc), start=1):
+        score = cfg.monitored(loss, acc)
+        if cfg.improves(score, best):
+            best, best_epoch, since = score, epoch, 0
+        else:
+            since += 1
+        if since >= cfg.patience:
+            return best_epoch, epoch
+    return best_epoch, None
 
 
 # Data-parallel steps dispatched ahead of the devices at most. Unbounded, XLA:CPU host
@@ -394,7 +415,7 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
         lr = float(hyper["learning_rate"])
         hyper["learning_rate"] = jnp.asarray(cfg.learning_rate * pstate.scale)
         score = cfg.monitored(val_loss, val_acc)
-        improved = score < float(state["best_val"]) - cfg.min_delta
+        improved = cfg.improves(score, float(state["best_val"]))
         state = {"params": params, "opt_state": opt_state, "plateau": pstate,
                  "best_params": kept if improved else state["best_params"],
                  "epoch": jnp.asarray(epoch + 1),
