@@ -119,6 +119,12 @@ if [ "$mode" = quick ]; then
   XLA_FLAGS=--xla_force_host_platform_device_count=2 python -m auvjax.run experiment=ten_classes model=light_lstm \
     data.series_length=200 data.stride=10 data.eval_stride=200 'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' \
     train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=100 hydra.run.dir="$out/ten_classes_light_lstm_l200_s10/noise"
+  #    ... the same, early-stopped on validation accuracy (session 24, train.monitor=val_acc; ~35 min
+  #    beside a D100 run)
+  XLA_FLAGS=--xla_force_host_platform_device_count=2 python -m auvjax.run experiment=ten_classes model=light_lstm \
+    data.series_length=200 data.stride=10 data.eval_stride=200 'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' \
+    train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=100 train.monitor=val_acc \
+    hydra.run.dir="$out/ten_classes_light_lstm_l200_s10_acc/noise"
   #    D3 and D6 (Table III): every default method with the paper's windows (~25 and ~40 min), and the
   #    Light LSTM with stride-10 training windows.
   for e in three_classes six_classes; do
@@ -196,6 +202,12 @@ if [ "$mode" = quick ]; then
     model=light_lstm data.series_length=200 data.stride=20 data.eval_stride=200 \
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 \
     train.learning_rate=2e-3 train.max_epochs=100 hydra.run.dir="$out/hundred_classes_light_lstm_l200_s20/noise"
+  #    ... with averaged weights, early-stopped on validation accuracy (session 24, 4 host devices)
+  XLA_FLAGS=--xla_force_host_platform_device_count=4 python -m auvjax.run experiment=hundred_classes \
+    model=light_lstm data.series_length=200 data.stride=20 data.eval_stride=200 \
+    'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 \
+    train.learning_rate=2e-3 train.max_epochs=120 train.ema_decay=0.999 train.monitor=val_acc \
+    hydra.run.dir="$out/hundred_classes_light_lstm_l200_s20_ema_acc/noise"
   python -m auvjax.monitor hydra.run.dir="$out/monitor"
   python -m auvjax.monitor stream_training.init_gate=$out/ten_classes_light_lstm_l100_s10/clean/gates/light_lstm \
     +stream_training.train.learning_rate=1e-3 'gate_training=[stream]' hydra.run.dir="$out/monitor_finetuned"
@@ -213,6 +225,7 @@ if [ "$mode" = quick ]; then
   python -m auvjax.collect "$out" --out "$out/comparison"
   python experiments/context_twins.py "$out"/hundred_classes_light_lstm_l100_s{10,25}/{clean,noise} \
     "$out"/hundred_classes_light_lstm_l200_s20/{clean,noise} "$out"/hundred_classes/{clean,noise} --out "$out/context_twins"
+  python experiments/stopping_rules.py "$out" --out "$out/stopping_rules"
 else
   # 2. Every class count with all its models and both noise conditions (Tables II-IV, Figs. 3 and 5).
   for e in three_classes six_classes ten_classes hundred_classes; do

@@ -4,6 +4,7 @@ import json
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -440,6 +441,30 @@ def test_monitor_val_acc_keeps_the_first_most_accurate_epoch_and_stops_on_it(tmp
     # a checkpoint that early-stops on the other quantity is not resumed under this one
     with pytest.raises(GateError, match="early-stops on val_acc, this run on train.monitor=val_loss"):
         fit(X, y, Xv, yv, max_epochs=40, patience=4, workdir=tmp_path / "acc", **kw)
+
+
+def test_stopping_rules_script_replays_both_rules_on_recorded_histories(tmp_path):
+    import importlib.util
+
+    from auvjax.gate.train import History
+
+    spec = importlib.util.spec_from_file_location("stopping_rules", Path(ROOT) / "experiments" / "stopping_rules.py")
+    rules = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(rules)
+    # loss lowest at epoch 2, accuracy highest (first of two equal) at epoch 4; 30 epochs recorded
+    acc = [0.5, 0.6, 0.7, 0.9, 0.9] + [0.8] * 25
+    loss = [1.0, 0.2] + [0.5] * 28
+    run = tmp_path / "results" / "sweep" / "3_data.series_length=20,model=lstm"
+    run.mkdir(parents=True)
+    (run / "history_lstm.json").write_text(json.dumps(History(val_loss=loss, val_acc=acc, epoch=list(range(1, 31)))
+                                                      .as_dict()))
+    rules.main([str(tmp_path / "results"), "--out", str(tmp_path / "out")])
+    (row,) = json.loads((tmp_path / "out" / "stopping_rules.json").read_text())
+    assert row["run"] == "sweep/3_data.series_length=20" and row["model"] == "lstm" and row["epochs"] == 30
+    assert row["val_loss"] == {"best_epoch": 2, "stop_epoch": 22, "val_acc": 0.6, "val_loss": 0.2}
+    assert row["val_acc"] == {"best_epoch": 4, "stop_epoch": 24, "val_acc": 0.9, "val_loss": 0.5}
+    assert "| sweep/3_data.series_length=20 | lstm | 30 | 2 (0.6000), 22 | 4 (0.9000), 24 |" in \
+        (tmp_path / "out" / "stopping_rules.md").read_text()
 
 
 def test_resume_after_kill_matches_uninterrupted_run(tmp_path):
