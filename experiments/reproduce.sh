@@ -183,6 +183,12 @@ if [ "$mode" = quick ]; then
     model=light_lstm data.stride=25 data.eval_stride=100 'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' \
     train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=160 train.ema_decay=0.999 \
     hydra.run.dir="$out/hundred_classes_light_lstm_l100_s25_ema_e160/noise"
+  #    ... the same from scratch, early-stopped on validation accuracy (session 24, 75 min beside the
+  #    l = 200 run; bit-identical to the run above through its epoch 143, then on to the 160-epoch cap)
+  XLA_FLAGS=--xla_force_host_platform_device_count=2 python -m auvjax.run experiment=hundred_classes \
+    model=light_lstm data.stride=25 data.eval_stride=100 'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' \
+    train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=160 train.ema_decay=0.999 train.monitor=val_acc \
+    hydra.run.dir="$out/hundred_classes_light_lstm_l100_s25_ema_acc/noise"
   #    The same at training stride 10 (session 14; data-parallel on the two cores)
   XLA_FLAGS=--xla_force_host_platform_device_count=2 python -m auvjax.run experiment=hundred_classes \
     model=light_lstm data.stride=10 data.eval_stride=100 train.batch_size=128 train.learning_rate=2e-3 \
@@ -224,7 +230,9 @@ if [ "$mode" = quick ]; then
     --out "$out/multicontext_d100_light_lstm_s25"
   python -m auvjax.collect "$out" --out "$out/comparison"
   python experiments/context_twins.py "$out"/hundred_classes_light_lstm_l100_s{10,25}/{clean,noise} \
-    "$out"/hundred_classes_light_lstm_l200_s20/{clean,noise} "$out"/hundred_classes/{clean,noise} --out "$out/context_twins"
+    "$out"/hundred_classes_light_lstm_l200_s20/{clean,noise} "$out"/hundred_classes/{clean,noise} \
+    "$out"/hundred_classes_light_lstm_l200_s20_ema_acc/noise "$out"/hundred_classes_light_lstm_l100_s25_ema_acc/noise \
+    --out "$out/context_twins"
   python experiments/stopping_rules.py "$out" --out "$out/stopping_rules"
 else
   # 2. Every class count with all its models and both noise conditions (Tables II-IV, Figs. 3 and 5).
