@@ -46,7 +46,7 @@ from auvjax.errors import ConfigError
 from auvjax.files import write_text_atomic
 from auvjax.gate import Gate, cached_gate, fit, fit_or_load, load
 from auvjax.gate.streaming import streaming_gate, train_streaming_gate
-from auvjax.gate.train import TrainConfig
+from auvjax.gate.train import LATER_KEYS, TrainConfig
 from auvjax.generate import cache_key, cached_dataset, default_cache_dir
 from auvjax.missions import (
     SUMMARY_KEYS,
@@ -64,11 +64,9 @@ from auvjax.windows import add_noise, make_splits
 
 def gate_cache_dir(data: DataConfig, vehicle, model: str, train: TrainConfig, noise: Any, options: dict) -> Path:
     """Where the default gate of this data, vehicle and training config is cached."""
-    # ema_decay and monitor only when not at their defaults, so caches made before the keys
-    # existed stay valid
-    defaults = {"ema_decay": None, "monitor": "val_loss"}
-    train_dict = {k: v for k, v in dataclasses.asdict(train).items()
-                  if k not in ("progress", "resume") and not (k in defaults and v == defaults[k])}
+    # the later keys only when set, so caches made before they existed stay valid
+    train_dict = {**{k: v for k, v in dataclasses.asdict(train).items()
+                     if k not in ("progress", "resume", *LATER_KEYS)}, **train.later_settings()}
     blob = json.dumps({"dataset": cache_key(data, vehicle), "series_length": data.series_length,
                        "stride": data.stride, "features": list(data.features), "model": model,
                        "train": train_dict, "noise": noise, "options": options,

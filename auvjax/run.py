@@ -57,7 +57,7 @@ from auvjax.errors import ConfigError
 from auvjax.files import write_text_atomic
 from auvjax.gate import MODELS, NEURAL, fit, load
 from auvjax.gate.baselines import warm_up_minirocket
-from auvjax.gate.train import TrainConfig
+from auvjax.gate.train import LATER_KEYS, TrainConfig
 from auvjax.generate import cached_dataset, dataset_path, resolved_yaml
 from auvjax.vehicle import load_vehicle
 from auvjax.windows import make_splits, resolve_strides, spread_windows
@@ -65,8 +65,8 @@ from auvjax.windows import make_splits, resolve_strides, spread_windows
 NOISE_CONDITIONS = ("clean", "noise")
 # config keys added after results were committed, with the default that reproduces what runs did
 # before them: left out of the config hash at that default, so those results still count as completed
-ADDED_KEYS = {("data", "train_noise"): "fixed", ("data", "eval_stride"): None, ("train", "ema_decay"): None,
-              ("train", "monitor"): "val_loss",
+ADDED_KEYS = {("data", "train_noise"): "fixed", ("data", "eval_stride"): None,
+              **{("train", f.name): f.default for f in dataclasses.fields(TrainConfig) if f.name in LATER_KEYS},
               ("model", "svm", "eval_windows_per_class"): None, ("model", "svm_window", "eval_windows_per_class"): None}
 # keys that do not change what a job computes: where files go, progress output, the settings of
 # another entry point (auvjax.identify's sysid group) and the vehicle's provenance text
@@ -156,10 +156,8 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
             "test_confusion_matrix": test["confusion_matrix"],
             "test_per_class_recall": test["per_class_recall"],
         }
-        if name in NEURAL and train_cfg.ema_decay is not None:
-            row["ema_decay"] = train_cfg.ema_decay  # scored with the averaged weights
-        if name in NEURAL and train_cfg.monitor != "val_loss":
-            row["monitor"] = train_cfg.monitor  # the kept epoch is the most accurate one on validation
+        if name in NEURAL:  # e.g. ema_decay: scored with the averaged weights
+            row.update(train_cfg.later_settings())
         if gate.info.get("best") is not None:
             row["selected"] = gate.info["best"]
         if per_class is not None:

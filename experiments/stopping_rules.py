@@ -21,9 +21,8 @@ import json
 from pathlib import Path
 
 from auvjax.files import write_text_atomic
+from auvjax.gate.models import TEMPORAL
 from auvjax.gate.train import History, TrainConfig, replay_early_stopping
-
-NEURAL = ("lstm", "light_lstm")
 
 
 def replay(path: Path, root: Path) -> dict:
@@ -58,7 +57,7 @@ def main(argv=None) -> None:
     ap.add_argument("results", nargs="?", type=Path, default=Path("experiments/results"))
     ap.add_argument("--out", type=Path, default=Path("experiments/results/stopping_rules"))
     args = ap.parse_args(argv)
-    paths = sorted(p for m in NEURAL for p in args.results.rglob(f"history_{m}.json"))
+    paths = sorted(p for m in TEMPORAL for p in args.results.rglob(f"history_{m}.json"))
     if not paths:
         raise SystemExit(f"stopping_rules: no history_lstm.json or history_light_lstm.json under {args.results}")
     rows = [replay(p, args.results) for p in paths]

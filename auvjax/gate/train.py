@@ -23,7 +23,7 @@ from __future__ import annotations
 import functools
 import json
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -38,6 +38,12 @@ from tqdm.auto import tqdm
 from auvjax.errors import ConfigError, GateError
 from auvjax.files import write_text_atomic
 from auvjax.gate.models import batch_draw, init_input
+
+
+MONITORS = ("val_loss", "val_acc")
+# keys added after results were committed and gates cached: at their defaults they reproduce
+# what those runs did, so hashes and records leave them out there (TrainConfig.later_settings)
+LATER_KEYS = ("ema_decay", "monitor")
 
 
 @dataclass
@@ -76,6 +82,11 @@ class TrainConfig:
             raise ConfigError(f"train.monitor must be one of {', '.join(MONITORS)}, got {self.monitor!r}")
         return self
 
+    def later_settings(self) -> dict[str, Any]:
+        """The ``LATER_KEYS`` this config sets away from their defaults."""
+        return {f.name: getattr(self, f.name) for f in fields(self)
+                if f.name in LATER_KEYS and getattr(self, f.name) != f.default}
+
     def monitored(self, val_loss: float, val_acc: float) -> float:
         """The quantity early stopping minimises: the validation loss, or the validation
         error rate 1 − accuracy."""
@@ -85,8 +96,6 @@ class TrainConfig:
         """Whether a monitored ``score`` counts as better than ``best`` (by more than ``min_delta``)."""
         return score < best - self.min_delta
 
-
-MONITORS = ("val_loss", "val_acc")
 
 
 @dataclass
