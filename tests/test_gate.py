@@ -1,6 +1,7 @@
 """Context gates: windows protocol, models, training loop, baselines and the fit/load API."""
 
 import json
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -369,6 +370,31 @@ def test_resuming_with_more_epochs_extends_the_run(tmp_path):
     # the resumed run's training time includes the epochs the first run trained
     assert short.history.resumed_from == 0 and longer.history.resumed_from == 2
     assert longer.train_time_s >= sum(longer.history.epoch_s) > sum(longer.history.epoch_s[2:])
+
+
+def test_a_kill_between_the_checkpoint_and_history_json_loses_no_epoch(tmp_path):
+    """The history travels inside each orbax step, so a kill after a step is committed but
+    before history.json is rewritten resumes with every epoch recorded."""
+    X, y = toy(n_per_class=10)
+    Xv, yv = toy(n_per_class=5, seed=1)
+    kw = dict(model="light_lstm", batch_size=16, progress=False, patience=100, seed=2)
+    fit(X, y, Xv, yv, max_epochs=3, workdir=tmp_path / "run", **kw)
+    hist_json = tmp_path / "run" / "history.json"
+    stale = json.loads(hist_json.read_text())
+    for k in ("epoch", "train_loss", "train_acc", "val_loss", "val_acc", "lr", "epoch_s"):
+        stale[k] = stale[k][:2]  # history.json as it was when step 3 was committed
+    hist_json.write_text(json.dumps(stale))
+    resumed = fit(X, y, Xv, yv, max_epochs=5, workdir=tmp_path / "run", **kw)
+    at_once = fit(X, y, Xv, yv, max_epochs=5, **kw)
+    assert resumed.history.epoch == [1, 2, 3, 4, 5] and resumed.history.resumed_from == 3
+    assert resumed.history.val_loss == at_once.history.val_loss
+    assert json.loads(hist_json.read_text())["epoch"] == [1, 2, 3, 4, 5]
+    # a step without the history item (checkpoints written before it existed) resumes from history.json
+    for step in (tmp_path / "run" / "checkpoints").iterdir():
+        shutil.rmtree(step / "history")
+    longer = fit(X, y, Xv, yv, max_epochs=6, workdir=tmp_path / "run", **kw)
+    assert longer.history.epoch == [1, 2, 3, 4, 5, 6]
+    assert longer.history.val_loss == fit(X, y, Xv, yv, max_epochs=6, **kw).history.val_loss
 
 
 def test_params_ema_keeps_the_polyak_average_of_the_iterates():

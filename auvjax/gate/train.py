@@ -8,8 +8,8 @@
   ``monitor="val_acc"``, accuracy) did not improve by more than ``min_delta`` (1e-4); the
   best weights are kept. The plateau rule always follows the loss.
 * Per-epoch history (train/val loss and accuracy, learning rate, epoch seconds).
-* An orbax checkpoint every epoch in ``workdir``; a new call with the same
-  ``workdir`` resumes from the last one. Shuffling and dropout keys derive from
+* An orbax checkpoint every epoch in ``workdir`` (the state and the history, committed
+  together); a new call with the same ``workdir`` resumes from the last one. Shuffling and dropout keys derive from
   (seed, epoch), so a resumed run reproduces an uninterrupted one exactly on CPU.
 * Optional noise augmentation: fresh Gaussian noise on every training batch, drawn
   inside the step from the same (seed, epoch, step) keys.
@@ -44,6 +44,8 @@ MONITORS = ("val_loss", "val_acc")
 # keys added after results were committed and gates cached: at their defaults they reproduce
 # what those runs did, so hashes and records leave them out there (TrainConfig.later_settings)
 LATER_KEYS = ("ema_decay", "monitor")
+# the items of a checkpoint step: the training state and the history of its epochs
+CHECKPOINT_ITEMS = ("default", "history")
 
 
 @dataclass
@@ -349,19 +351,27 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
     if workdir is not None:
         workdir = Path(workdir).absolute()
         workdir.mkdir(parents=True, exist_ok=True)
-        mgr = ocp.CheckpointManager(workdir / "checkpoints",
+        # each step holds the state and the history of its epochs ("history"), committed together,
+        # so a kill at any moment resumes with both; history.json is the readable copy
+        mgr = ocp.CheckpointManager(workdir / "checkpoints", item_names=CHECKPOINT_ITEMS,
                                     options=ocp.CheckpointManagerOptions(max_to_keep=2, create=True))
         last = mgr.latest_step()
         if last is not None and cfg.resume:
+            items = {"default": ocp.args.StandardRestore(state)}
+            if (workdir / "checkpoints" / str(last) / "history").exists():  # absent before the item existed
+                items["history"] = ocp.args.JsonRestore()
             try:
-                state = mgr.restore(last, args=ocp.args.StandardRestore(state))
+                restored = mgr.restore(last, args=ocp.args.Composite(**items))
             except ValueError as err:  # orbax: the saved tree is not this run's state
                 raise GateError(f"the checkpoint in {workdir / 'checkpoints'} was written by another training "
                                 "setup (model, class count or train.ema_decay); delete it, use another output "
                                 "directory or set train.resume=false") from err
+            state = restored["default"]
             hist_path = workdir / "history.json"
-            if hist_path.exists():
-                hist = History(**json.loads(hist_path.read_text()))
+            saved = (restored["history"] if "history" in items
+                     else json.loads(hist_path.read_text()) if hist_path.exists() else None)
+            if saved is not None:
+                hist = History(**saved)
                 if hist.monitor != cfg.monitor:  # best_val and since_best measure another quantity
                     raise GateError(f"the checkpoint in {workdir / 'checkpoints'} early-stops on {hist.monitor}, "
                                     f"this run on train.monitor={cfg.monitor}; delete it, use another output "
@@ -438,7 +448,8 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
             getattr(hist, k).append(v)
         bar.set_postfix(loss=f"{train_loss:.3f}", val_acc=f"{val_acc:.3f}", lr=f"{lr:.2e}")
         if mgr is not None:
-            mgr.save(epoch + 1, args=ocp.args.StandardSave(state))
+            mgr.save(epoch + 1, args=ocp.args.Composite(default=ocp.args.StandardSave(state),
+                                                         history=ocp.args.JsonSave(hist.as_dict())))
             mgr.wait_until_finished()
             write_text_atomic(workdir / "history.json", json.dumps(hist.as_dict(), indent=1))
     else:
