@@ -227,6 +227,7 @@ def test_data_parallel_training_on_two_devices_matches_one_device(tmp_path):
         kw = dict(model="light_lstm", max_epochs=3, batch_size=16, progress=False, seed=2)
         two = fit(X, y, Xv, yv, devices=2, **kw)
         np.savez(sys.argv[1], val_loss=two.history.val_loss, *map(np.asarray, jax.tree.leaves(two.params)))
+        two.save(sys.argv[2])  # its arrays replicated over the two devices
         try:
             fit(X, y, Xv, yv, devices=2, **{**kw, "batch_size": 15})
         except ConfigError as exc:
@@ -241,8 +242,8 @@ def test_data_parallel_training_on_two_devices_matches_one_device(tmp_path):
             raise AssertionError("3 devices accepted")
         print("ok")
     """)
-    r = subprocess.run([sys.executable, "-c", script, str(tmp_path / "two.npz")], cwd=ROOT, capture_output=True,
-                       text=True, timeout=600)
+    r = subprocess.run([sys.executable, "-c", script, str(tmp_path / "two.npz"), str(tmp_path / "gate")], cwd=ROOT,
+                       capture_output=True, text=True, timeout=600)
     assert r.returncode == 0 and "ok" in r.stdout, r.stdout + r.stderr[-3000:]
     # the one-device run, in this process (one device)
     assert jax.device_count() == 1
@@ -254,6 +255,11 @@ def test_data_parallel_training_on_two_devices_matches_one_device(tmp_path):
     err = max(float(np.abs(np.asarray(p) - two[f"arr_{i}"]).max()) for i, p in enumerate(a))
     assert err < 1e-4, err
     np.testing.assert_allclose(one.history.val_loss, two["val_loss"], rtol=1e-4)
+    # the gate saved on two devices loads in this one-device process (orbax's topology mismatch before)
+    from auvjax.gate import load
+
+    for i, p in enumerate(jax.tree.leaves(load(tmp_path / "gate").params)):
+        np.testing.assert_array_equal(np.asarray(p), two[f"arr_{i}"])
 
 
 def test_dataset_cache_never_serves_a_partial_file(tmp_path):

@@ -199,7 +199,11 @@ def load(directory: str | Path) -> Gate:
         base = POOLED.get(meta["model"], meta["model"])
         model = build_model(base, meta["num_classes"], **meta["model_kwargs"])
         x0 = init_input(model, scaler.mean.shape[0])
-        abstract = jax.eval_shape(lambda: model.init(jax.random.key(0), x0)["params"])
+        # onto this process's first device, whatever devices the gate was trained and saved on
+        # (data-parallel training saves arrays replicated over several)
+        here = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
+        abstract = jax.tree.map(lambda a: jax.ShapeDtypeStruct(a.shape, a.dtype, sharding=here),
+                                jax.eval_shape(lambda: model.init(jax.random.key(0), x0)["params"]))
         with ocp.StandardCheckpointer() as ckpt:
             params = ckpt.restore(d / "params", abstract)
         return Gate(meta["model"], meta["num_classes"], scaler, model, params=params, history=hist,
