@@ -26,6 +26,11 @@ Rerunning a job into the same folder (``hydra.run.dir=``, or a sweep with the sa
 ``hydra.sweep.dir=``) skips it when its ``results.json`` says it completed with the
 same config, and says so; a job killed partway reuses the gates it had finished and
 resumes the interrupted one from its checkpoint (``skip_completed=false`` redoes it).
+``distributed.enabled=true`` (with ``distributed.coordinator_address``, ``num_processes``
+and ``process_id``, or on SLURM from the environment) runs one job over several processes
+(:mod:`auvjax.distributed`): the neural gates train data-parallel on the devices of all of
+them; process 0 makes the dataset, fits the other models and writes the files. Every
+process needs the same ``hydra.run.dir`` on shared storage.
 Experiments: smoke, three_classes, six_classes, ten_classes, hundred_classes.
 ``python -m auvjax.run --help`` shows the config.
 """
@@ -53,6 +58,14 @@ from auvjax._cli import (
     output_dir,
 )
 from auvjax.config import DataConfig, load_data_config, structured
+from auvjax.distributed import (
+    check_same_on_all,
+    init_distributed,
+    is_primary,
+    label_process_logs,
+    multiprocess,
+    sync_processes,
+)
 from auvjax.errors import ConfigError
 from auvjax.files import write_text_atomic
 from auvjax.gate import MODELS, NEURAL, fit, load
@@ -71,7 +84,7 @@ ADDED_KEYS = {("data", "train_noise"): "fixed", ("data", "eval_stride"): None,
 # keys that do not change what a job computes: where files go, progress output, the settings of
 # another entry point (auvjax.identify's sysid group) and the vehicle's provenance text
 UNHASHED_KEYS = (("data", "cache_dir"), ("data", "path"), ("train", "progress"), ("train", "resume"),
-                 ("skip_completed",), ("sysid",), ("vehicle", "source"), ("vehicle", "notes"))
+                 ("skip_completed",), ("sysid",), ("vehicle", "source"), ("vehicle", "notes"), ("distributed",))
 
 
 def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
@@ -94,11 +107,18 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
     # gates a killed run of this config finished and saved: reused, not trained again
     reusable = {name for name in models if prev is not None and name in prev["models"]
                 and (workdir / "gates" / name / "gate.json").exists()}
-    if "minirocket" in models and "minirocket" not in reusable:
+    # several processes: all train the neural gates together; process 0 alone makes the
+    # dataset, fits the other models and writes every file but the joint checkpoints
+    primary = is_primary()
+    if "minirocket" in models and "minirocket" not in reusable and primary:
         warm_up_minirocket(len(data.features))  # its numba kernels compile while the rest runs
     vehicle = load_vehicle(OmegaConf.to_container(cfg.vehicle, resolve=True))
     check_free_space(workdir, data, vehicle, len(models))
+    if not primary:
+        sync_processes("dataset")  # process 0 has it cached
     ds, path, reused = cached_dataset(data, vehicle, config_yaml=resolved_yaml(cfg))
+    if primary and multiprocess():
+        sync_processes("dataset")
     log.info("%s dataset %s: %s", "reusing cached" if reused else "generated", path, ds.states.shape)
     # resampled noise: the neural gates train on clean windows plus a fresh draw every batch
     resample = data.train_noise == "resample" and np.any(np.asarray(data.noise_std, float) > 0)
@@ -115,6 +135,8 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
                                "dataset": str(path), "config_hash": config_hash, "complete": False, "models": {}}
     gates = {}
     for name in models:
+        if not primary and (name not in NEURAL or name in reusable):
+            continue
         if name in reusable:
             log.info("reusing %s from the interrupted run in %s", name, workdir)
             gates[name], results["models"][name] = load(workdir / "gates" / name), prev["models"][name]
@@ -138,6 +160,8 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
                      len(tr_eval.y), len(va.y), len(te.y))
         gate = fit(tr.X, tr.y, va.X, va.y, model=name,
                    workdir=workdir / "checkpoints" / name if name in NEURAL else None, **opts)
+        if not primary:
+            continue
         gates[name] = gate
         test = gate.evaluate(te.X, te.y)  # also the warm-up: compilation is not prediction time
         t0 = time.perf_counter()
@@ -172,9 +196,10 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
         log.info("%s: train %.3f val %.3f test %.3f (%.1f s)", name, row["train_acc"], row["val_acc"],
                  row["test_acc"], row["train_time_s"])
         _write_results(workdir, results)  # after every model: nothing lost if the job is killed
-    plot_results(workdir, results, gates)
-    results["complete"] = True
-    _write_results(workdir, results)
+    if primary:
+        plot_results(workdir, results, gates)
+        results["complete"] = True
+        _write_results(workdir, results)
     return results
 
 
@@ -300,6 +325,12 @@ def plot_results(workdir: Path, results: dict[str, Any], gates: dict[str, Any]) 
 @clean_errors
 def main(cfg: DictConfig) -> float | None:
     out = output_dir()
+    dist = cfg.get("distributed") or {}
+    if dist.get("enabled"):
+        init_distributed(dist.get("coordinator_address"), dist.get("num_processes"), dist.get("process_id"))
+        label_process_logs()
+        # the joint checkpoints need one shared folder (Hydra's default is a per-process timestamp)
+        check_same_on_all(str(out.absolute()), "output folders (set hydra.run.dir to one shared path)")
     t0 = time.perf_counter()
     noise = cfg.get("noise")
     if noise not in (None, "both"):
@@ -308,7 +339,8 @@ def main(cfg: DictConfig) -> float | None:
         summary = {}
         for cond in NOISE_CONDITIONS:
             summary[cond] = train_and_evaluate(condition_config(cfg, cond), out / cond)
-        write_text_atomic(out / "results.json", json.dumps({"conditions": summary}, indent=1))
+        if is_primary():
+            write_text_atomic(out / "results.json", json.dumps({"conditions": summary}, indent=1))
         result = summary["clean"]
     else:
         result = train_and_evaluate(cfg, out)

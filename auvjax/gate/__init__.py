@@ -42,6 +42,7 @@ import jax
 import numpy as np
 import orbax.checkpoint as ocp
 
+from auvjax.distributed import multiprocess, process_local_checkpointing
 from auvjax.errors import GateError
 from auvjax.files import write_text_atomic
 from auvjax.gate.baselines import fit_baseline, fit_minirocket, pool_log_proba
@@ -171,13 +172,14 @@ class Gate:
                 "model_kwargs": self.model_kwargs, "train_time_s": self.train_time_s,
                 "num_params": self.num_params, "format": "auvjax.gate", "format_version": 1}
         if self.params is not None:
-            with ocp.StandardCheckpointer() as ckpt:
+            with ocp.StandardCheckpointer(**process_local_checkpointing()) as ckpt:
                 target = d / "params"
                 if target.exists():
                     import shutil
 
                     shutil.rmtree(target)
-                ckpt.save(target, self.params)
+                # with several processes, orbax saves host-local arrays only as NumPy ones
+                ckpt.save(target, jax.device_get(self.params) if multiprocess() else self.params)
         else:
             (d / "estimator.pkl").write_bytes(pickle.dumps(self.estimator))
         write_text_atomic(d / "gate.json", json.dumps(meta, indent=1))  # last: it marks a whole save
@@ -204,7 +206,7 @@ def load(directory: str | Path) -> Gate:
         here = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
         abstract = jax.tree.map(lambda a: jax.ShapeDtypeStruct(a.shape, a.dtype, sharding=here),
                                 jax.eval_shape(lambda: model.init(jax.random.key(0), x0)["params"]))
-        with ocp.StandardCheckpointer() as ckpt:
+        with ocp.StandardCheckpointer(**process_local_checkpointing()) as ckpt:
             params = ckpt.restore(d / "params", abstract)
         return Gate(meta["model"], meta["num_classes"], scaler, model, params=params, history=hist,
                     info=meta["info"], model_kwargs=meta["model_kwargs"], train_time_s=meta["train_time_s"])

@@ -37,6 +37,7 @@ from tqdm.auto import tqdm
 
 from auvjax.errors import ConfigError, GateError
 from auvjax.files import write_text_atomic
+from auvjax.distributed import global_put, is_primary, local_replica, multiprocess
 from auvjax.gate.models import batch_draw, init_input
 
 
@@ -238,9 +239,17 @@ MAX_IN_FLIGHT = 2
 
 
 def data_mesh(devices: int | None):
-    """A 1-D ``data`` mesh over the first ``devices`` local devices (None: all); None for one."""
+    """A 1-D ``data`` mesh over the first ``devices`` local devices (None: all); None for one.
+
+    In a job of several processes (:mod:`auvjax.distributed`) the mesh spans the devices of
+    all of them, and ``devices`` must be left at None."""
     from jax.sharding import Mesh
 
+    if multiprocess():
+        if devices is not None and devices != jax.device_count():
+            raise ConfigError(f"train.devices = {devices}: a job of {jax.process_count()} processes trains on "
+                              f"all {jax.device_count()} of their devices; leave train.devices null")
+        return Mesh(np.asarray(jax.devices()), ("data",))
     devs = jax.local_devices()[: devices or None]
     return Mesh(np.asarray(devs), ("data",)) if len(devs) > 1 else None
 
@@ -392,14 +401,14 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
             raise ConfigError(f"train.batch_size = {bs} must be divisible by the {ndev} devices of data-parallel "
                               f"training (or set train.devices)")
         replicated, batched = data_shardings(mesh)
-        state = jax.device_put(state, replicated)
+        state = global_put(state, replicated)
         train_step = make_train_step(model, tx, mesh, augment_std)
     else:  # the training set lives on the device; each step gathers its batch there
         X_dev, y_dev = jnp.asarray(X_train), jnp.asarray(y_train)
         train_step = make_gather_step(model, tx, augment_std)
     steps = max(1, n // bs)  # full batches only: one compiled shape
     start = int(state["epoch"])
-    bar = tqdm(range(start, cfg.max_epochs), desc=desc, disable=not cfg.progress, leave=False,
+    bar = tqdm(range(start, cfg.max_epochs), desc=desc, disable=not (cfg.progress and is_primary()), leave=False,
                initial=start, total=cfg.max_epochs)
     params, opt_state = state["params"], state["opt_state"]
     for epoch in bar:
@@ -417,15 +426,15 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
                 params, opt_state, loss, acc = train_step(params, opt_state, X_dev, y_dev, order_dev, ekey, s)
             else:
                 idx = order[s]
-                params, opt_state, loss, acc = train_step(params, opt_state, jax.device_put(X_train[idx], batched),
-                                                          jax.device_put(y_train[idx], batched), ekey, s)
+                params, opt_state, loss, acc = train_step(params, opt_state, global_put(X_train[idx], batched),
+                                                          global_put(y_train[idx], batched), ekey, s)
             losses.append(loss), accs.append(acc)
             if mesh is not None and s >= MAX_IN_FLIGHT:
                 losses[s - MAX_IN_FLIGHT].block_until_ready()
         train_loss, train_acc = (float(np.mean(v)) for v in jax.device_get((losses, accs)))
         # the weights to validate and keep: the average when the optimiser keeps one
         kept = params if cfg.ema_decay is None else opt_state[-1].ema
-        val_loss, val_acc = _metrics(predict, kept, X_val, y_val)
+        val_loss, val_acc = _metrics(predict, local_replica(kept), X_val, y_val)
         # reduce-on-plateau of the validation loss: one optax plateau step per epoch
         # its state does not depend on the updates: none are passed, so the compiled step
         # does not scale (and copy) every parameter each epoch
@@ -440,6 +449,9 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
                  "epoch": jnp.asarray(epoch + 1),
                  "best_val": jnp.asarray(score) if improved else state["best_val"],
                  "since_best": jnp.asarray(0 if improved else int(state["since_best"]) + 1)}
+        if multiprocess():  # the new leaves (scores, learning rate) as global arrays, as jit and orbax need
+            state = global_put(state, replicated)
+            params, opt_state = state["params"], state["opt_state"]
         if improved:
             hist.best_epoch = epoch + 1
         for k, v in (("epoch", epoch + 1), ("train_loss", train_loss), ("train_acc", train_acc),
@@ -451,12 +463,14 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
             mgr.save(epoch + 1, args=ocp.args.Composite(default=ocp.args.StandardSave(state),
                                                          history=ocp.args.JsonSave(hist.as_dict())))
             mgr.wait_until_finished()
-            write_text_atomic(workdir / "history.json", json.dumps(hist.as_dict(), indent=1))
+            if is_primary():
+                write_text_atomic(workdir / "history.json", json.dumps(hist.as_dict(), indent=1))
     else:
         if not hist.stopped:
             hist.stopped = f"max_epochs ({cfg.max_epochs})"
     bar.close()
     if mgr is not None:
-        write_text_atomic(workdir / "history.json", json.dumps(hist.as_dict(), indent=1))
+        if is_primary():
+            write_text_atomic(workdir / "history.json", json.dumps(hist.as_dict(), indent=1))
         mgr.close()
-    return state["best_params"], hist
+    return local_replica(state["best_params"]), hist

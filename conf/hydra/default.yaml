@@ -8,4 +8,5 @@ job:
   chdir: false
   config:
     override_dirname:
-      exclude_keys: [data.path, data.cache_dir, train.resume]
+      exclude_keys: [data.path, data.cache_dir, train.resume, distributed.enabled, distributed.coordinator_address,
+                     distributed.num_processes, distributed.process_id]  # one folder for all processes of a job

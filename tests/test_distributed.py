@@ -1,0 +1,121 @@
+"""One job over several processes (auvjax.distributed): two local processes, one CPU device
+each, joined through JAX's distributed service and gloo, must train the gate that one
+process trains on two devices, bit for bit."""
+
+import json
+import os
+import socket
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+
+from .conftest import ROOT
+
+FIT = textwrap.dedent(f"""
+    import json, sys
+    import numpy as np
+    sys.path.insert(0, {str(ROOT)!r})
+    n, pid, port, workdir, out, epochs = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], sys.argv[4], sys.argv[5], \\
+        int(sys.argv[6])
+    if n > 1:
+        from auvjax.distributed import init_distributed
+        init_distributed(f"127.0.0.1:{{port}}", n, pid)
+    import jax
+    from auvjax.errors import ConfigError
+    from auvjax.gate import fit
+    from tests.test_gate import toy
+    X, y = toy(n_per_class=12)
+    Xv, yv = toy(n_per_class=5, seed=1)
+    kw = dict(model="light_lstm", batch_size=8, progress=False, patience=100, seed=3)
+    if n > 1:
+        try:
+            fit(X, y, Xv, yv, max_epochs=1, devices=1, **kw)
+        except ConfigError as exc:
+            assert "leave train.devices null" in str(exc)
+        else:
+            raise AssertionError("train.devices=1 accepted in a job of two processes")
+    gate = fit(X, y, Xv, yv, max_epochs=epochs, workdir=workdir, **kw)
+    np.save(out + ".npy", gate.predict_proba(Xv))
+    json.dump(gate.history.as_dict(), open(out + ".json", "w"))
+    """)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def two_processes(args_of, timeout=300):
+    """Start processes 0 and 1 with ``args_of(pid)`` and wait for both."""
+    procs = [subprocess.Popen(args_of(pid), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+             for pid in (0, 1)]
+    outs = [p.communicate(timeout=timeout)[0] for p in procs]
+    return [p.returncode for p in procs], outs
+
+
+def two_devices_env():
+    return {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
+
+
+def test_two_processes_train_and_resume_the_gate_of_one_process_on_two_devices(tmp_path):
+    script = tmp_path / "fit.py"
+    script.write_text(FIT)
+    shared = tmp_path / "shared"  # the joint checkpoint folder
+
+    def job(epochs, port):
+        return lambda pid: [sys.executable, str(script), "2", str(pid), str(port), str(shared),
+                            str(tmp_path / f"p{pid}_{epochs}"), str(epochs)]
+
+    rcs, outs = two_processes(job(3, free_port()))
+    assert rcs == [0, 0], "\n".join(o[-3000:] for o in outs)
+    rcs, outs = two_processes(job(5, free_port()))  # resumes from the joint checkpoint of epoch 3
+    assert rcs == [0, 0], "\n".join(o[-3000:] for o in outs)
+    ref = subprocess.run([sys.executable, str(script), "1", "0", "0", str(tmp_path / "ref"), str(tmp_path / "ref"),
+                          "5"], cwd=ROOT, env=two_devices_env(), capture_output=True, text=True, timeout=300)
+    assert ref.returncode == 0, ref.stderr[-3000:]
+    h0, h1, href = (json.loads((tmp_path / f"{k}.json").read_text()) for k in ("p0_5", "p1_5", "ref"))
+    assert h0["epoch"] == [1, 2, 3, 4, 5] and h0["resumed_from"] == 3
+    assert h0["val_loss"] == h1["val_loss"] == href["val_loss"]
+    p0, p1, pref = (np.load(tmp_path / f"{k}.npy") for k in ("p0_5", "p1_5", "ref"))
+    np.testing.assert_array_equal(p0, p1)
+    np.testing.assert_array_equal(p0, pref)
+    # process 0 alone wrote the readable history: the one of the resumed run
+    assert json.loads((shared / "history.json").read_text())["val_loss"] == h0["val_loss"]
+
+
+def test_run_over_two_processes_matches_one_process_on_two_devices(tmp_path):
+    cache = tmp_path / "cache"  # empty: process 0 generates the dataset, process 1 waits for it
+    common = ["experiment=smoke", "model=[light_lstm,rf]", f"data.cache_dir={cache}"]
+
+    def job(port, folder):
+        return lambda pid: [sys.executable, "-m", "auvjax.run", *common, "distributed.enabled=true",
+                            f"distributed.coordinator_address=127.0.0.1:{port}", "distributed.num_processes=2",
+                            f"distributed.process_id={pid}", f"hydra.run.dir={folder(pid)}"]
+
+    rcs, outs = two_processes(job(free_port(), lambda pid: tmp_path / "two"))
+    assert rcs == [0, 0], "\n".join(o[-3000:] for o in outs)
+    ref = subprocess.run([sys.executable, "-m", "auvjax.run", *common, f"hydra.run.dir={tmp_path / 'one'}"], cwd=ROOT,
+                         env=two_devices_env(), capture_output=True, text=True, timeout=300)
+    assert ref.returncode == 0, ref.stderr[-3000:]
+    two, one = (json.loads((tmp_path / k / "results.json").read_text()) for k in ("two", "one"))
+    assert two["complete"] and two["config_hash"] == one["config_hash"]  # the setting is not part of the result
+    for name in ("light_lstm", "rf"):
+        for key in ("train_acc", "val_acc", "test_acc", "epochs", "test_confusion_matrix"):
+            assert two["models"][name][key] == one["models"][name][key], (name, key)
+    assert json.loads((tmp_path / "two" / "history_light_lstm.json").read_text())["val_loss"] == \
+        json.loads((tmp_path / "one" / "history_light_lstm.json").read_text())["val_loss"]
+    assert "generated dataset" in outs[0] and "reusing cached dataset" in outs[1]
+    assert "training rf" in outs[0] and "training rf" not in outs[1]  # the sample baselines: process 0
+    assert "[process 1] training light_lstm" in outs[1]  # its lines in the shared log say whose they are
+    # the gate saved by process 0 loads in an ordinary process
+    from auvjax.gate import load
+
+    assert load(tmp_path / "two" / "gates" / "light_lstm").num_params == one["models"]["light_lstm"]["num_params"]
+    # processes that would write to different folders stop with one line, before any work
+    rcs, outs = two_processes(job(free_port(), lambda pid: tmp_path / f"apart{pid}"))
+    assert rcs == [2, 2], "\n".join(o[-3000:] for o in outs)
+    for out in outs:
+        assert "processes of the job have different output folders" in out and "Traceback" not in out
