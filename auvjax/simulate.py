@@ -294,15 +294,16 @@ def _check_chunk(bad: np.ndarray, t: np.ndarray, descriptions: Sequence[str] | N
 
 
 def context_sharding(num_contexts: int, ndim: int = 1, axis: int = 0):
-    """A NamedSharding of the context axis ``axis`` of ``ndim``-d arrays over all devices.
+    """A NamedSharding of the context axis ``axis`` of ``ndim``-d arrays over the local devices.
 
-    None for one device. With several devices (GPUs, or CPU cores exposed by
+    None for one device. (Local: in a job of several processes, :mod:`auvjax.distributed`,
+    one process simulates the dataset on its own devices while the others wait.) With several devices (GPUs, or CPU cores exposed by
     ``XLA_FLAGS=--xla_force_host_platform_device_count=N``) the integration is
     partitioned along contexts; each device integrates its share. Used when the number
     of contexts divides evenly; the result equals the single-device one up to float
     reduction order.
     """
-    devices = jax.devices()
+    devices = jax.local_devices()
     if len(devices) < 2 or num_contexts % len(devices):
         return None
     from jax.sharding import Mesh, NamedSharding, PartitionSpec
@@ -431,7 +432,7 @@ def simulate(
     # over (one device on a multi-core CPU) that copy also does the (T, F, C) -> (C, T, F)
     # transpose, off the integrating core; otherwise the device transposes.
     host_transpose = (not adaptive and jax.default_backend() == "cpu"
-                      and (os.cpu_count() or 1) > len(jax.devices()))
+                      and (os.cpu_count() or 1) > jax.local_device_count())
     pending = None
     for k0 in range(0, T, chunk):
         ys, y, bad = dispatch(k0, y)

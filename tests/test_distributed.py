@@ -88,7 +88,8 @@ def test_two_processes_train_and_resume_the_gate_of_one_process_on_two_devices(t
 
 def test_run_over_two_processes_matches_one_process_on_two_devices(tmp_path):
     cache = tmp_path / "cache"  # empty: process 0 generates the dataset, process 1 waits for it
-    common = ["experiment=smoke", "model=[light_lstm,rf]", f"data.cache_dir={cache}"]
+    # 4 contexts: a number the 2 devices of the job divide, which process 0 alone must not shard over
+    common = ["experiment=smoke", "model=[light_lstm,rf]", "data.num_contexts=4", f"data.cache_dir={cache}"]
 
     def job(port, folder):
         return lambda pid: [sys.executable, "-m", "auvjax.run", *common, "distributed.enabled=true",
