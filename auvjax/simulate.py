@@ -297,7 +297,8 @@ def context_sharding(num_contexts: int, ndim: int = 1, axis: int = 0):
     """A NamedSharding of the context axis ``axis`` of ``ndim``-d arrays over the local devices.
 
     None for one device. (Local: in a job of several processes, :mod:`auvjax.distributed`,
-    one process simulates the dataset on its own devices while the others wait.) With several devices (GPUs, or CPU cores exposed by
+    one process simulates the dataset on its own devices while the others wait.)
+    With several devices (GPUs, or CPU cores exposed by
     ``XLA_FLAGS=--xla_force_host_platform_device_count=N``) the integration is
     partitioned along contexts; each device integrates its share. Used when the number
     of contexts divides evenly; the result equals the single-device one up to float
