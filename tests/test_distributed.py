@@ -30,13 +30,15 @@ FIT = textwrap.dedent(f"""
     Xv, yv = toy(n_per_class=5, seed=1)
     kw = dict(model="light_lstm", batch_size=8, progress=False, patience=100, seed=3)
     if n > 1:
-        try:
-            fit(X, y, Xv, yv, max_epochs=1, devices=1, **kw)
-        except ConfigError as exc:
-            assert "leave train.devices null" in str(exc)
-        else:
-            raise AssertionError("train.devices=1 accepted in a job of two processes")
+        for devices in (1, 3):
+            try:
+                fit(X, y, Xv, yv, max_epochs=1, devices=devices, **kw)
+            except ConfigError as exc:
+                assert "a job of 2 processes trains on all 2 of their devices; leave train.devices null" in str(exc)
+            else:
+                raise AssertionError(f"train.devices={{devices}} accepted in a job of two processes")
     gate = fit(X, y, Xv, yv, max_epochs=epochs, workdir=workdir, **kw)
+    gate.save(out + "_gate")  # process 0 alone writes
     np.save(out + ".npy", gate.predict_proba(Xv))
     json.dump(gate.history.as_dict(), open(out + ".json", "w"))
     """)
@@ -82,8 +84,9 @@ def test_two_processes_train_and_resume_the_gate_of_one_process_on_two_devices(t
     p0, p1, pref = (np.load(tmp_path / f"{k}.npy") for k in ("p0_5", "p1_5", "ref"))
     np.testing.assert_array_equal(p0, p1)
     np.testing.assert_array_equal(p0, pref)
-    # process 0 alone wrote the readable history: the one of the resumed run
+    # process 0 alone wrote the readable history (the one of the resumed run) and the gate
     assert json.loads((shared / "history.json").read_text())["val_loss"] == h0["val_loss"]
+    assert (tmp_path / "p0_5_gate" / "gate.json").exists() and not (tmp_path / "p1_5_gate").exists()
 
 
 def test_run_over_two_processes_matches_one_process_on_two_devices(tmp_path):

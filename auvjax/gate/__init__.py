@@ -42,7 +42,7 @@ import jax
 import numpy as np
 import orbax.checkpoint as ocp
 
-from auvjax.distributed import multiprocess, process_local_checkpointing
+from auvjax.distributed import is_primary, multiprocess, process_local_checkpointing
 from auvjax.errors import GateError
 from auvjax.files import write_text_atomic
 from auvjax.gate.baselines import fit_baseline, fit_minirocket, pool_log_proba
@@ -164,7 +164,11 @@ class Gate:
                 "per_class_recall": recall.tolist(), "samples": int(len(truth))}
 
     def save(self, directory: str | Path) -> Path:
+        """Write the gate to ``directory`` (``gate.json`` last); :func:`load` reads it back.
+        In a job of several processes only process 0 writes (all hold the same gate)."""
         d = Path(directory).absolute()
+        if not is_primary():
+            return d
         d.mkdir(parents=True, exist_ok=True)
         meta = {"model": self.model, "num_classes": self.num_classes,
                 "scaler": {"mean": self.scaler.mean.tolist(), "std": self.scaler.std.tolist()},

@@ -74,7 +74,8 @@ class TrainConfig:
                 raise ConfigError(f"train.{key} must be >= 1, got {getattr(self, key)}")
         if not self.learning_rate > 0:
             raise ConfigError(f"train.learning_rate must be positive, got {self.learning_rate}")
-        if self.devices is not None and not 1 <= self.devices <= jax.local_device_count():
+        # (several processes: data_mesh says that the job trains on all their devices)
+        if self.devices is not None and not multiprocess() and not 1 <= self.devices <= jax.local_device_count():
             raise ConfigError(f"train.devices must be in 1..{jax.local_device_count()} (the local devices), "
                               f"got {self.devices}")
         if not 0 < self.lr_factor <= 1:
