@@ -9,8 +9,11 @@
   best weights are kept. The plateau rule always follows the loss.
 * Per-epoch history (train/val loss and accuracy, learning rate, epoch seconds).
 * An orbax checkpoint every epoch in ``workdir`` (the state and the history, committed
-  together); a new call with the same ``workdir`` resumes from the last one. Shuffling and dropout keys derive from
-  (seed, epoch), so a resumed run reproduces an uninterrupted one exactly on CPU.
+  together); a new call with the same ``workdir`` resumes from the last one. Shuffling
+  and dropout keys derive from (seed, epoch), so a resumed run reproduces an
+  uninterrupted one exactly on CPU.
+* Data-parallel over several devices, also over the devices of several processes
+  (:mod:`auvjax.distributed`).
 * Optional noise augmentation: fresh Gaussian noise on every training batch, drawn
   inside the step from the same (seed, epoch, step) keys.
 * Optional weight averaging (``ema_decay``): an exponential moving average of the
@@ -35,9 +38,9 @@ import optax
 import orbax.checkpoint as ocp
 from tqdm.auto import tqdm
 
+from auvjax.distributed import global_put, is_primary, local_replica, multiprocess
 from auvjax.errors import ConfigError, GateError
 from auvjax.files import write_text_atomic
-from auvjax.distributed import global_put, is_primary, local_replica, multiprocess
 from auvjax.gate.models import batch_draw, init_input
 
 
