@@ -32,7 +32,8 @@ def init_distributed(coordinator_address: str | None = None, num_processes: int 
     """Join this process to a multi-process JAX job (``jax.distributed.initialize``).
 
     ``coordinator_address`` is ``host:port`` of process 0. On CPUs the cross-process
-    collectives are gloo's (JAX has no other CPU implementation)."""
+    collectives are gloo's (JAX's default for CPUs has none). Must come before any JAX
+    computation: the backend reads the setting when it starts."""
     if num_processes is not None and num_processes < 1:
         raise ConfigError(f"num_processes must be at least 1, got {num_processes}")
     if process_id is not None and num_processes is not None and not 0 <= process_id < num_processes:
