@@ -1,6 +1,8 @@
 """One job over several processes (auvjax.distributed): two local processes, one CPU device
-each, joined through JAX's distributed service and gloo, must train the gate that one
-process trains on two devices, bit for bit."""
+each, joined through JAX's distributed service and gloo, must train the same gate, bit for
+bit, and the gate that one process trains on two devices, to float rounding (across
+processes the step all-reduces one flat vector instead of one per leaf, which changes
+XLA's fusion of the gradient reductions: about 1e-9 in the validation loss)."""
 
 import json
 import os
@@ -80,10 +82,11 @@ def test_two_processes_train_and_resume_the_gate_of_one_process_on_two_devices(t
     assert ref.returncode == 0, ref.stderr[-3000:]
     h0, h1, href = (json.loads((tmp_path / f"{k}.json").read_text()) for k in ("p0_5", "p1_5", "ref"))
     assert h0["epoch"] == [1, 2, 3, 4, 5] and h0["resumed_from"] == 3
-    assert h0["val_loss"] == h1["val_loss"] == href["val_loss"]
+    assert h0["val_loss"] == h1["val_loss"]
+    np.testing.assert_allclose(h0["val_loss"], href["val_loss"], rtol=1e-6)
     p0, p1, pref = (np.load(tmp_path / f"{k}.npy") for k in ("p0_5", "p1_5", "ref"))
     np.testing.assert_array_equal(p0, p1)
-    np.testing.assert_array_equal(p0, pref)
+    np.testing.assert_allclose(p0, pref, atol=1e-6)
     # process 0 alone wrote the readable history (the one of the resumed run) and the gate
     assert json.loads((shared / "history.json").read_text())["val_loss"] == h0["val_loss"]
     assert (tmp_path / "p0_5_gate" / "gate.json").exists() and not (tmp_path / "p1_5_gate").exists()
@@ -109,8 +112,9 @@ def test_run_over_two_processes_matches_one_process_on_two_devices(tmp_path):
     for name in ("light_lstm", "rf"):
         for key in ("train_acc", "val_acc", "test_acc", "epochs", "test_confusion_matrix"):
             assert two["models"][name][key] == one["models"][name][key], (name, key)
-    assert json.loads((tmp_path / "two" / "history_light_lstm.json").read_text())["val_loss"] == \
-        json.loads((tmp_path / "one" / "history_light_lstm.json").read_text())["val_loss"]
+    np.testing.assert_allclose(json.loads((tmp_path / "two" / "history_light_lstm.json").read_text())["val_loss"],
+                               json.loads((tmp_path / "one" / "history_light_lstm.json").read_text())["val_loss"],
+                               rtol=1e-6)
     assert "generated dataset" in outs[0] and "reusing cached dataset" in outs[1]
     assert "training rf" in outs[0] and "training rf" not in outs[1]  # the sample baselines: process 0
     assert "[process 1] training light_lstm" in outs[1]  # its lines in the shared log say whose they are

@@ -32,6 +32,7 @@ from typing import Any, NamedTuple
 
 import flax.linen as nn
 import jax
+import jax.flatten_util
 import jax.numpy as jnp
 import numpy as np
 import optax
@@ -305,6 +306,7 @@ def make_gather_step(model: nn.Module, tx: optax.GradientTransformation, augment
 
 def _step_fn(model: nn.Module, tx: optax.GradientTransformation, axis: str | None, augment_std=None):
     scale = None if augment_std is None else jnp.asarray(augment_std, jnp.float32)
+    across_processes = multiprocess()
 
     def step(params, opt_state, xb, yb, key, i):
         step_key = jax.random.fold_in(key, i)
@@ -318,7 +320,13 @@ def _step_fn(model: nn.Module, tx: optax.GradientTransformation, axis: str | Non
 
         (loss, logits), grads = jax.value_and_grad(loss_fn, has_aux=True)(params)
         acc = (logits.argmax(-1) == yb).mean()
-        if axis is not None:  # equal shards: the mean of the shard means is the batch mean
+        if axis is not None and across_processes:
+            # one all-reduce of one flat vector, not one per leaf: across processes each costs a
+            # round trip (gloo on a CPU: 0.8 ms, against 0.16 ms between the devices of one
+            # process, where the per-leaf form stays: it keeps earlier runs bit-reproducible)
+            flat, unflatten = jax.flatten_util.ravel_pytree((grads, loss, acc))
+            grads, loss, acc = unflatten(jax.lax.pmean(flat, axis))
+        elif axis is not None:  # equal shards: the mean of the shard means is the batch mean
             grads, loss, acc = jax.lax.pmean((grads, loss, acc), axis)
         updates, opt_state = tx.update(grads, opt_state, params)
         return optax.apply_updates(params, updates), opt_state, loss, acc
