@@ -63,7 +63,6 @@ from auvjax.distributed import (
     init_distributed,
     is_primary,
     label_process_logs,
-    multiprocess,
     sync_processes,
 )
 from auvjax.errors import ConfigError
@@ -117,8 +116,8 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
     if not primary:
         sync_processes("dataset")  # process 0 has it cached
     ds, path, reused = cached_dataset(data, vehicle, config_yaml=resolved_yaml(cfg))
-    if primary and multiprocess():
-        sync_processes("dataset")
+    if primary:
+        sync_processes("dataset")  # (a no-op in one process)
     log.info("%s dataset %s: %s", "reusing cached" if reused else "generated", path, ds.states.shape)
     # resampled noise: the neural gates train on clean windows plus a fresh draw every batch
     resample = data.train_noise == "resample" and np.any(np.asarray(data.noise_std, float) > 0)

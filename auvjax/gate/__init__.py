@@ -42,7 +42,7 @@ import jax
 import numpy as np
 import orbax.checkpoint as ocp
 
-from auvjax.distributed import is_primary, multiprocess, process_local_checkpointing
+from auvjax.distributed import is_primary, process_local_checkpointing
 from auvjax.errors import GateError
 from auvjax.files import write_text_atomic
 from auvjax.gate.baselines import fit_baseline, fit_minirocket, pool_log_proba
@@ -182,8 +182,9 @@ class Gate:
                     import shutil
 
                     shutil.rmtree(target)
-                # with several processes, orbax saves host-local arrays only as NumPy ones
-                ckpt.save(target, jax.device_get(self.params) if multiprocess() else self.params)
+                # as NumPy arrays: no device layout is saved (load puts them on its own device),
+                # and with several processes orbax saves host-local arrays only in this form
+                ckpt.save(target, jax.device_get(self.params))
         else:
             (d / "estimator.pkl").write_bytes(pickle.dumps(self.estimator))
         write_text_atomic(d / "gate.json", json.dumps(meta, indent=1))  # last: it marks a whole save

@@ -369,6 +369,11 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
     hist = History(monitor=cfg.monitor)
 
     mgr = None
+
+    def write_history() -> None:  # the readable copy; process 0 writes it for all
+        if is_primary():
+            write_text_atomic(workdir / "history.json", json.dumps(hist.as_dict(), indent=1))
+
     if workdir is not None:
         workdir = Path(workdir).absolute()
         workdir.mkdir(parents=True, exist_ok=True)
@@ -475,14 +480,12 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
             mgr.save(epoch + 1, args=ocp.args.Composite(default=ocp.args.StandardSave(state),
                                                          history=ocp.args.JsonSave(hist.as_dict())))
             mgr.wait_until_finished()
-            if is_primary():
-                write_text_atomic(workdir / "history.json", json.dumps(hist.as_dict(), indent=1))
+            write_history()
     else:
         if not hist.stopped:
             hist.stopped = f"max_epochs ({cfg.max_epochs})"
     bar.close()
     if mgr is not None:
-        if is_primary():
-            write_text_atomic(workdir / "history.json", json.dumps(hist.as_dict(), indent=1))
+        write_history()
         mgr.close()
     return local_replica(state["best_params"]), hist
