@@ -36,7 +36,7 @@ def output_dir() -> Path:
     return Path(HydraConfig.get().runtime.output_dir)
 
 
-def check_writable(folder: Path) -> None:
+def check_writable(folder: Path, what: str = "output folder") -> None:
     """Fail early, before hours of work, if results could not be written to ``folder``."""
     import tempfile
 
@@ -47,7 +47,7 @@ def check_writable(folder: Path) -> None:
         with tempfile.NamedTemporaryFile(dir=folder, prefix=".write-test-"):
             pass
     except OSError as exc:
-        raise ConfigError(f"output folder {folder} is not writable: {exc}") from None
+        raise ConfigError(f"{what} {folder} is not writable: {exc}") from None
 
 
 def existing_ancestor(path: Path) -> Path:

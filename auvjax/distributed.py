@@ -19,12 +19,16 @@ arguments are read from the environment and may be left out.
 from __future__ import annotations
 
 import hashlib
-from typing import Any
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 import jax
 import numpy as np
 
-from auvjax.errors import ConfigError
+from auvjax.errors import ConfigError, DistributedError
+
+T = TypeVar("T")
+_MESSAGE_BYTES = 1024  # of process 0's error, as the others report it
 
 
 def init_distributed(coordinator_address: str | None = None, num_processes: int | None = None,
@@ -80,12 +84,40 @@ def local_replica(tree: Any) -> Any:
     return jax.tree.map(lambda x: x.addressable_data(0) if isinstance(x, jax.Array) else x, tree)
 
 
-def sync_processes(tag: str) -> None:
-    """Wait until every process of the job has reached the point named ``tag`` (a no-op in one)."""
-    if multiprocess():
-        from jax.experimental import multihost_utils
+def primary_alone(what: str, work: Callable[[], T]) -> T | None:
+    """Run ``work()`` in process 0 alone while the other processes wait for it to end.
 
-        multihost_utils.sync_global_devices(tag)
+    In one process this is ``work()``. In a job of several, process 0 then tells the
+    others whether it went through. If it raised, they raise a :class:`DistributedError`
+    that names ``what`` and process 0's error, instead of waiting in their next collective
+    for a peer that has gone (JAX aborts them minutes later, with a traceback of its own).
+    ``what`` reads after "while", e.g. ``"making the dataset"``. Returns ``work()``'s value
+    in process 0 and None in the others."""
+    if not multiprocess():
+        return work()
+    if not is_primary():  # (if process 0 is killed, JAX's distributed service aborts this one)
+        failure = _from_primary("")
+        if failure:
+            raise DistributedError(f"process 0 failed while {what} ({failure}); its log has the details")
+        return None
+    try:
+        result = work()
+    except BaseException as err:
+        _from_primary(f"{type(err).__name__}: {err}")
+        raise
+    _from_primary("")
+    return result
+
+
+def _from_primary(message: str) -> str:
+    """Process 0's ``message`` in every process (a collective: all of them must call it)."""
+    from jax.experimental import multihost_utils
+
+    raw = np.zeros(_MESSAGE_BYTES, np.uint8)
+    encoded = message.encode()[:_MESSAGE_BYTES]
+    raw[:len(encoded)] = np.frombuffer(encoded, np.uint8)
+    raw = np.asarray(multihost_utils.broadcast_one_to_all(raw))
+    return raw.tobytes().rstrip(b"\0").decode(errors="replace")
 
 
 def check_same_on_all(value: str, what: str) -> None:

@@ -38,3 +38,7 @@ class SimulationDivergedError(AuvjaxError, FloatingPointError):
 
 class GateError(AuvjaxError, ValueError):
     """Bad input to a context gate (shape, labels, NaN, missing class)."""
+
+
+class DistributedError(AuvjaxError, RuntimeError):
+    """Another process of a multi-process job failed, or this one lost contact with it."""

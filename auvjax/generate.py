@@ -125,6 +125,8 @@ def cached_dataset(data: DataConfig, vehicle: Vehicle, *, config_yaml: str = "",
                         "regenerating", path, ds.cache_key, key)
         except DatasetError as exc:
             log.warning("cached dataset unusable, regenerating: %s", exc)
+    where = "the folder of data.path" if data.path else "the dataset cache (data.cache_dir)"
+    check_writable(path.parent, where)  # before the simulation, not after it
     ds = build_dataset(data, vehicle, config_yaml=config_yaml, progress=progress)
     ds.cache_key = key
     write_dataset(path, ds)

@@ -38,6 +38,7 @@ Experiments: smoke, three_classes, six_classes, ten_classes, hundred_classes.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import shutil
@@ -63,7 +64,7 @@ from auvjax.distributed import (
     init_distributed,
     is_primary,
     label_process_logs,
-    sync_processes,
+    primary_alone,
 )
 from auvjax.errors import ConfigError
 from auvjax.files import write_text_atomic
@@ -107,17 +108,19 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
     reusable = {name for name in models if prev is not None and name in prev["models"]
                 and (workdir / "gates" / name / "gate.json").exists()}
     # several processes: all train the neural gates together; process 0 alone makes the
-    # dataset, fits the other models and writes every file but the joint checkpoints
+    # dataset, fits the other models and writes every file but the joint checkpoints, and
+    # the others wait for each of those steps (primary_alone), so that its failure stops them
     primary = is_primary()
     if "minirocket" in models and "minirocket" not in reusable and primary:
         warm_up_minirocket(len(data.features))  # its numba kernels compile while the rest runs
     vehicle = load_vehicle(OmegaConf.to_container(cfg.vehicle, resolve=True))
     check_free_space(workdir, data, vehicle, len(models))
-    if not primary:
-        sync_processes("dataset")  # process 0 has it cached
-    ds, path, reused = cached_dataset(data, vehicle, config_yaml=resolved_yaml(cfg))
-    if primary:
-        sync_processes("dataset")  # (a no-op in one process)
+
+    def dataset():
+        return cached_dataset(data, vehicle, config_yaml=resolved_yaml(cfg))
+
+    made = primary_alone("making the dataset", dataset)
+    ds, path, reused = made if primary else dataset()  # the others read process 0's cached file
     log.info("%s dataset %s: %s", "reusing cached" if reused else "generated", path, ds.states.shape)
     # resampled noise: the neural gates train on clean windows plus a fresh draw every batch
     resample = data.train_noise == "resample" and np.any(np.asarray(data.noise_std, float) > 0)
@@ -133,12 +136,17 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
                                "stride": stride, "eval_stride": eval_stride, "train_noise": data.train_noise,
                                "dataset": str(path), "config_hash": config_hash, "complete": False, "models": {}}
     gates = {}
+
+    def reuse(name):
+        log.info("reusing %s from the interrupted run in %s", name, workdir)
+        gates[name], results["models"][name] = load(workdir / "gates" / name), prev["models"][name]
+
     for name in models:
-        if not primary and (name not in NEURAL or name in reusable):
-            continue
         if name in reusable:
-            log.info("reusing %s from the interrupted run in %s", name, workdir)
-            gates[name], results["models"][name] = load(workdir / "gates" / name), prev["models"][name]
+            primary_alone(f"loading {name}", functools.partial(reuse, name))
+            continue
+        if name not in NEURAL and not primary:
+            primary_alone(f"fitting {name}", lambda: None)  # process 0 fits it alone: wait for it
             continue
         opts = OmegaConf.to_container(cfg.model[name], resolve=True) or {}
         opts.pop("name", None)
@@ -157,49 +165,65 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
             tr_eval, va, te = (spread_windows(x, int(per_class)) for x in (tr_eval, va, te))
             log.info("%s: scored on %d windows per class (train %d, val %d, test %d)", name, per_class,
                      len(tr_eval.y), len(va.y), len(te.y))
-        gate = fit(tr.X, tr.y, va.X, va.y, model=name,
-                   workdir=workdir / "checkpoints" / name if name in NEURAL else None, **opts)
-        if not primary:
-            continue
-        gates[name] = gate
-        test = gate.evaluate(te.X, te.y)  # also the warm-up: compilation is not prediction time
-        t0 = time.perf_counter()
-        gate.predict(te.X)
-        predict_s = (time.perf_counter() - t0) / len(te.y)
-        row = {
-            "train_acc": gate.evaluate(tr_eval.X, tr_eval.y)["accuracy"],
-            "val_acc": gate.evaluate(va.X, va.y)["accuracy"],
-            "test_acc": test["accuracy"],
-            "epochs": len(gate.history.epoch) if gate.history else None,
-            "train_time_s": gate.train_time_s,
-            "predict_time_per_window_s": predict_s,
-            "num_params": gate.num_params,
-            "per_sample": not gate.temporal,
-            "train_noise": "resample" if fresh_noise else "fixed",
-            "test_confusion_matrix": test["confusion_matrix"],
-            "test_per_class_recall": test["per_class_recall"],
-        }
-        if name in NEURAL:  # e.g. ema_decay: scored with the averaged weights
-            row.update(train_cfg.later_settings())
-        if gate.info.get("best") is not None:
-            row["selected"] = gate.info["best"]
-        if per_class is not None:
-            row["eval_windows"] = {"per_class": int(per_class), "train": len(tr_eval.y), "val": len(va.y),
-                                   "test": len(te.y)}
-        if "train_samples_used" in gate.info:
-            row["train_samples_used"] = gate.info["train_samples_used"]
-        results["models"][name] = row
-        if gate.history:
-            write_text_atomic(workdir / f"history_{name}.json", json.dumps(gate.history.as_dict(), indent=1))
-        gate.save(workdir / "gates" / name)
-        log.info("%s: train %.3f val %.3f test %.3f (%.1f s)", name, row["train_acc"], row["val_acc"],
-                 row["test_acc"], row["train_time_s"])
-        _write_results(workdir, results)  # after every model: nothing lost if the job is killed
-    if primary:
+
+        train = functools.partial(fit, tr.X, tr.y, va.X, va.y, model=name,
+                                  workdir=workdir / "checkpoints" / name if name in NEURAL else None, **opts)
+        score = functools.partial(_score, name=name, splits=(tr_eval, va, te), workdir=workdir, results=results,
+                                  gates=gates, train_noise="resample" if fresh_noise else "fixed",
+                                  later_settings=train_cfg.later_settings() if name in NEURAL else {},
+                                  eval_windows_per_class=per_class)
+        if name in NEURAL:  # every process trains it, process 0 scores it
+            primary_alone(f"scoring {name}", functools.partial(score, train()))
+        else:
+            primary_alone(f"fitting {name}", lambda score=score, train=train: score(train()))
+
+    def finish():
         plot_results(workdir, results, gates)
         results["complete"] = True
         _write_results(workdir, results)
+
+    primary_alone("writing the results", finish)
     return results
+
+
+def _score(gate, *, name: str, splits, workdir: Path, results: dict[str, Any], gates: dict[str, Any],
+           train_noise: str, later_settings: dict[str, Any], eval_windows_per_class: int | None) -> None:
+    """Score a trained gate on the (train, val, test) ``splits``, save it with its history,
+    and rewrite ``results.json`` with its row: nothing is lost if the job is killed later."""
+    tr, va, te = splits
+    gates[name] = gate
+    test = gate.evaluate(te.X, te.y)  # also the warm-up: compilation is not prediction time
+    t0 = time.perf_counter()
+    gate.predict(te.X)
+    predict_s = (time.perf_counter() - t0) / len(te.y)
+    row = {
+        "train_acc": gate.evaluate(tr.X, tr.y)["accuracy"],
+        "val_acc": gate.evaluate(va.X, va.y)["accuracy"],
+        "test_acc": test["accuracy"],
+        "epochs": len(gate.history.epoch) if gate.history else None,
+        "train_time_s": gate.train_time_s,
+        "predict_time_per_window_s": predict_s,
+        "num_params": gate.num_params,
+        "per_sample": not gate.temporal,
+        "train_noise": train_noise,
+        "test_confusion_matrix": test["confusion_matrix"],
+        "test_per_class_recall": test["per_class_recall"],
+        **later_settings,  # e.g. ema_decay: scored with the averaged weights
+    }
+    if gate.info.get("best") is not None:
+        row["selected"] = gate.info["best"]
+    if eval_windows_per_class is not None:
+        row["eval_windows"] = {"per_class": int(eval_windows_per_class), "train": len(tr.y), "val": len(va.y),
+                               "test": len(te.y)}
+    if "train_samples_used" in gate.info:
+        row["train_samples_used"] = gate.info["train_samples_used"]
+    results["models"][name] = row
+    if gate.history:
+        write_text_atomic(workdir / f"history_{name}.json", json.dumps(gate.history.as_dict(), indent=1))
+    gate.save(workdir / "gates" / name)
+    log.info("%s: train %.3f val %.3f test %.3f (%.1f s)", name, row["train_acc"], row["val_acc"],
+             row["test_acc"], row["train_time_s"])
+    _write_results(workdir, results)
 
 
 def condition_config(cfg: DictConfig, cond: str) -> DictConfig:

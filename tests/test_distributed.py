@@ -10,6 +10,7 @@ import socket
 import subprocess
 import sys
 import textwrap
+import time
 
 import numpy as np
 
@@ -127,3 +128,27 @@ def test_run_over_two_processes_matches_one_process_on_two_devices(tmp_path):
     assert rcs == [2, 2], "\n".join(o[-3000:] for o in outs)
     for out in outs:
         assert "processes of the job have different output folders" in out and "Traceback" not in out
+
+
+def test_a_failure_of_process_0_alone_stops_the_others_with_one_line(tmp_path):
+    """Process 0 makes the dataset while the others wait (auvjax.distributed.primary_alone): when
+    it fails there, they stop at once and say why, instead of waiting for a peer that has gone."""
+    blocked = tmp_path / "a_file"
+    blocked.write_text("")
+
+    def job(pid):  # only process 0's dataset cache cannot be written
+        cache = blocked / "cache" if pid == 0 else tmp_path / "cache"
+        return [sys.executable, "-m", "auvjax.run", "experiment=smoke", "model=[light_lstm]", "data.num_contexts=4",
+                f"data.cache_dir={cache}", "distributed.enabled=true",
+                f"distributed.coordinator_address=127.0.0.1:{port}", "distributed.num_processes=2",
+                f"distributed.process_id={pid}", f"hydra.run.dir={tmp_path / 'run'}"]
+
+    port = free_port()
+    t0 = time.perf_counter()
+    rcs, outs = two_processes(job, timeout=120)  # JAX's own heartbeat timeout alone is 100 s
+    assert time.perf_counter() - t0 < 90
+    assert rcs == [2, 2], "\n".join(o[-3000:] for o in outs)
+    assert "auvjax: error: the dataset cache (data.cache_dir)" in outs[0] and "is not writable" in outs[0]
+    assert ("auvjax: error: process 0 failed while making the dataset (ConfigError: the dataset cache "
+            "(data.cache_dir)") in outs[1]
+    assert all("Traceback" not in out for out in outs)
