@@ -4,7 +4,9 @@ Each process (one per host, or per GPU) runs the same program on the same data; 
 ``data`` mesh of :func:`auvjax.gate.train.data_mesh` then spans the devices of all of them,
 every step all-reduces the gradients across processes, and each process ends with the
 same gate. Checkpoints are written jointly by orbax (the folder must be shared);
-``history.json`` and other files are written by process 0 only (:func:`is_primary`).
+``history.json`` and other files are written by process 0 only (:func:`is_primary`);
+work that process 0 does alone while the others wait (making the dataset, fitting a
+non-neural model) goes through :func:`primary_alone`, so that its failure stops them too.
 
 ``init_distributed`` is called once per process, before anything else touches JAX::
 
