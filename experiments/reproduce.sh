@@ -109,6 +109,11 @@ if [ "$mode" = quick ]; then
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 train.learning_rate=1e-3 \
     train.max_epochs=75 train.ema_decay=0.999 train.monitor=val_acc \
     hydra.run.dir="$out/ten_classes_lstm_l100_s10_lr1e-3_ema_acc/noise"
+  #    ... and its seed 1 (session 26, 59 min on the AMD EPYC; early stop at epoch 67, best epoch 47)
+  python -m auvjax.run experiment=ten_classes model=lstm data.stride=10 data.eval_stride=100 \
+    'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.seed=1 train.batch_size=128 \
+    train.learning_rate=1e-3 train.max_epochs=80 train.ema_decay=0.999 train.monitor=val_acc \
+    hydra.run.dir="$out/ten_classes_lstm_l100_s10_lr1e-3_seed1_ema_acc/noise"
   #    ... and the Light LSTM the same way (session 23, 16 min; to the 100-epoch cap, best epoch 98)
   python -m auvjax.run experiment=ten_classes model=light_lstm data.stride=10 data.eval_stride=100 \
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 train.learning_rate=2e-3 \
@@ -226,6 +231,13 @@ if [ "$mode" = quick ]; then
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 \
     train.learning_rate=2e-3 train.max_epochs=120 train.ema_decay=0.999 train.monitor=val_acc \
     hydra.run.dir="$out/hundred_classes_light_lstm_l200_s20_ema_acc/noise"
+  #    ... and at l = 400, stride 40 (session 26, 8 host devices: at this length the fastest count,
+  #    benchmarks/results/train_epoch_devices_l400_session26.json; a rerun resumes from the checkpoint)
+  XLA_FLAGS=--xla_force_host_platform_device_count=8 python -m auvjax.run experiment=hundred_classes \
+    model=light_lstm data.series_length=400 data.stride=40 data.eval_stride=400 \
+    'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 \
+    train.learning_rate=2e-3 train.max_epochs=120 train.ema_decay=0.999 train.monitor=val_acc \
+    hydra.run.dir="$out/hundred_classes_light_lstm_l400_s40_ema_acc/noise"
   python -m auvjax.monitor hydra.run.dir="$out/monitor"
   python -m auvjax.monitor stream_training.init_gate=$out/ten_classes_light_lstm_l100_s10/clean/gates/light_lstm \
     +stream_training.train.learning_rate=1e-3 'gate_training=[stream]' hydra.run.dir="$out/monitor_finetuned"
