@@ -41,4 +41,4 @@ class GateError(AuvjaxError, ValueError):
 
 
 class DistributedError(AuvjaxError, RuntimeError):
-    """Another process of a multi-process job failed, or this one lost contact with it."""
+    """Another process of a multi-process job failed (see :func:`auvjax.distributed.primary_alone`)."""
