@@ -175,7 +175,7 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
         if name in NEURAL:  # every process trains it, process 0 scores it
             primary_alone(f"scoring {name}", functools.partial(score, train()))
         else:
-            primary_alone(f"fitting {name}", lambda score=score, train=train: score(train()))
+            primary_alone(f"fitting {name}", lambda: score(train()))  # called at once: this model's partials
 
     def finish():
         plot_results(workdir, results, gates)
