@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 import logging
 import sys
+import traceback
 from pathlib import Path
 
 from auvjax.errors import AuvjaxError
@@ -16,7 +17,11 @@ logging.getLogger("absl").setLevel(logging.WARNING)  # orbax logs every save at 
 
 
 def clean_errors(fn):
-    """Report an :class:`AuvjaxError` as one readable line and exit 2, no traceback."""
+    """Report an :class:`AuvjaxError` as one readable line and exit 2, no traceback.
+
+    In a job of several processes (:mod:`auvjax.distributed`) every failure also ends the
+    process at once (:func:`~auvjax.distributed.leave_job`), so that the others stop at once
+    instead of waiting for it; one that another process's stop caused is one line too."""
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
@@ -24,9 +29,36 @@ def clean_errors(fn):
             return fn(*args, **kwargs)
         except AuvjaxError as exc:
             print(f"auvjax: error: {exc}", file=sys.stderr)
+            _leave_if_in_job(2)
             raise SystemExit(2) from None
+        except Exception as exc:
+            if not _in_job():
+                raise
+            from auvjax.distributed import peer_failure
+
+            if peer_failure(exc):
+                first = str(exc).strip().splitlines()[0]
+                print(f"auvjax: error: another process of the job has stopped ({first}); its log says why",
+                      file=sys.stderr)
+                _leave_if_in_job(2)
+            traceback.print_exc()
+            _leave_if_in_job(1)
+            raise
 
     return wrapper
+
+
+def _in_job() -> bool:
+    """Whether this process is one of several in a JAX job (without starting JAX for it)."""
+    jax = sys.modules.get("jax")
+    return jax is not None and jax.distributed.is_initialized() and jax.process_count() > 1
+
+
+def _leave_if_in_job(code: int) -> None:
+    if _in_job():
+        from auvjax.distributed import leave_job
+
+        leave_job(code)
 
 
 def output_dir() -> Path:

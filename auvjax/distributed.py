@@ -7,6 +7,9 @@ same gate. Checkpoints are written jointly by orbax (the folder must be shared);
 ``history.json`` and other files are written by process 0 only (:func:`is_primary`);
 work that process 0 does alone while the others wait (making the dataset, fitting a
 non-neural model) goes through :func:`primary_alone`, so that its failure stops them too.
+A process that fails in work they do together (a training step) ends at once through
+:func:`leave_job`, so that the others' next collective fails at once too, and
+:func:`peer_failure` tells that failure apart from their own.
 
 ``init_distributed`` is called once per process, before anything else touches JAX::
 
@@ -21,8 +24,11 @@ arguments are read from the environment and may be left out.
 from __future__ import annotations
 
 import hashlib
+import logging
+import os
+import sys
 from collections.abc import Callable
-from typing import Any, TypeVar
+from typing import Any, NoReturn, TypeVar
 
 import jax
 import numpy as np
@@ -120,6 +126,26 @@ def _from_primary(message: str) -> str:
     raw[:len(encoded)] = np.frombuffer(encoded, np.uint8)
     raw = np.asarray(multihost_utils.broadcast_one_to_all(raw))
     return raw.tobytes().rstrip(b"\0").decode(errors="replace")
+
+
+def peer_failure(err: BaseException) -> bool:
+    """Whether ``err`` is a collective across processes that failed (gloo's connection to a
+    peer reset or closed, a peer timed out): in a job, almost always another process that
+    stopped, whose own log says why."""
+    return multiprocess() and "Gloo" in str(err)
+
+
+def leave_job(code: int) -> NoReturn:
+    """End this process of a job now, with exit status ``code``, after flushing its output.
+
+    A process that merely exits waits in JAX's shutdown barrier for the others, for up to
+    5 min, while they wait in their next collective for its share (measured: 5 min 7 s,
+    then a C++ abort in every process). Ending without that barrier (``os._exit``) closes
+    its gloo connections, so that the others' next collective fails at once and they stop
+    too (:func:`peer_failure`). ``atexit`` handlers do not run."""
+    logging.shutdown()  # Hydra's log file among them
+    sys.stdout.flush(), sys.stderr.flush()
+    os._exit(code)
 
 
 def check_same_on_all(value: str, what: str) -> None:

@@ -152,3 +152,42 @@ def test_a_failure_of_process_0_alone_stops_the_others_with_one_line(tmp_path):
     assert ("auvjax: error: process 0 failed while making the dataset (ConfigError: the dataset cache "
             "(data.cache_dir)") in outs[1]
     assert all("Traceback" not in out for out in outs)
+
+
+FAIL_IN_TRAINING = textwrap.dedent("""
+    import runpy, sys
+    import auvjax.gate.train as train
+    metrics, calls = train._metrics, []
+
+    def second_validation_fails(*args, **kwargs):  # in process 1 only, while both train
+        calls.append(1)
+        if len(calls) == 2 and "distributed.process_id=1" in sys.argv:
+            raise MemoryError("simulated: out of memory")
+        return metrics(*args, **kwargs)
+
+    train._metrics = second_validation_fails
+    sys.argv = ["auvjax.run", *sys.argv[1:]]
+    runpy.run_module("auvjax.run", run_name="__main__", alter_sys=True)
+    """)
+
+
+def test_a_process_failing_in_joint_training_stops_the_job_at_once(tmp_path):
+    """Process 1 fails between two training steps, while process 0 is in the next step's
+    all-reduce: it ends at once (auvjax.distributed.leave_job) instead of waiting minutes in
+    JAX's shutdown barrier, and process 0's collective fails and says so in one line."""
+    script = tmp_path / "fail.py"
+    script.write_text(FAIL_IN_TRAINING)
+    port = free_port()
+
+    def job(pid):
+        return [sys.executable, str(script), "experiment=smoke", "model=[light_lstm]", "data.num_contexts=4",
+                f"data.cache_dir={tmp_path / 'cache'}", "train.max_epochs=5", "distributed.enabled=true",
+                f"distributed.coordinator_address=127.0.0.1:{port}", "distributed.num_processes=2",
+                f"distributed.process_id={pid}", f"hydra.run.dir={tmp_path / 'run'}"]
+
+    t0 = time.perf_counter()
+    rcs, outs = two_processes(job, timeout=200)
+    assert time.perf_counter() - t0 < 90  # JAX's heartbeat timeout alone is 100 s, its shutdown barrier 300 s
+    assert rcs == [2, 1], "\n".join(o[-3000:] for o in outs)
+    assert "MemoryError: simulated: out of memory" in outs[1]  # the failing process: its own traceback
+    assert "auvjax: error: another process of the job has stopped (" in outs[0] and "Traceback" not in outs[0]
