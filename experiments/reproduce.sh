@@ -232,11 +232,12 @@ if [ "$mode" = quick ]; then
     train.learning_rate=2e-3 train.max_epochs=120 train.ema_decay=0.999 train.monitor=val_acc \
     hydra.run.dir="$out/hundred_classes_light_lstm_l200_s20_ema_acc/noise"
   #    ... and at l = 400, stride 40 (session 26, 8 host devices: at this length the fastest count,
-  #    benchmarks/results/train_epoch_devices_l400_session26.json; a rerun resumes from the checkpoint)
+  #    benchmarks/results/train_epoch_devices_l400_session26.json; a rerun resumes from the checkpoint;
+  #    session 27 resumed it from the 120-epoch cap to 160, and early stopping fired at epoch 126)
   XLA_FLAGS=--xla_force_host_platform_device_count=8 python -m auvjax.run experiment=hundred_classes \
     model=light_lstm data.series_length=400 data.stride=40 data.eval_stride=400 \
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 \
-    train.learning_rate=2e-3 train.max_epochs=120 train.ema_decay=0.999 train.monitor=val_acc \
+    train.learning_rate=2e-3 train.max_epochs=160 train.ema_decay=0.999 train.monitor=val_acc \
     hydra.run.dir="$out/hundred_classes_light_lstm_l400_s40_ema_acc/noise"
   python -m auvjax.monitor hydra.run.dir="$out/monitor"
   python -m auvjax.monitor stream_training.init_gate=$out/ten_classes_light_lstm_l100_s10/clean/gates/light_lstm \

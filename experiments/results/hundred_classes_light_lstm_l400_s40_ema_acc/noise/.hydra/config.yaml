@@ -91,7 +91,7 @@ sysid:
   seed: 0
   progress: true
 train:
-  max_epochs: 120
+  max_epochs: 160
   batch_size: 128
   learning_rate: 0.002
   patience: 20

@@ -121,14 +121,14 @@ hydra:
     - data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]
     - train.batch_size=128
     - train.learning_rate=2e-3
-    - train.max_epochs=120
+    - train.max_epochs=160
     - train.ema_decay=0.999
     - train.monitor=val_acc
     - train.progress=false
   job:
     name: run
     chdir: false
-    override_dirname: data.eval_stride=400,data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2],data.series_length=400,data.stride=40,experiment=hundred_classes,model=light_lstm,train.batch_size=128,train.ema_decay=0.999,train.learning_rate=2e-3,train.max_epochs=120,train.monitor=val_acc,train.progress=false
+    override_dirname: data.eval_stride=400,data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2],data.series_length=400,data.stride=40,experiment=hundred_classes,model=light_lstm,train.batch_size=128,train.ema_decay=0.999,train.learning_rate=2e-3,train.max_epochs=160,train.monitor=val_acc,train.progress=false
     id: ???
     num: ???
     config_name: config

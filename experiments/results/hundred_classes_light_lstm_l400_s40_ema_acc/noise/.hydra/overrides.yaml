@@ -6,7 +6,7 @@
 - data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]
 - train.batch_size=128
 - train.learning_rate=2e-3
-- train.max_epochs=120
+- train.max_epochs=160
 - train.ema_decay=0.999
 - train.monitor=val_acc
 - train.progress=false
