@@ -257,7 +257,7 @@ if [ "$mode" = quick ]; then
   python experiments/context_twins.py "$out"/hundred_classes_light_lstm_l100_s{10,25}/{clean,noise} \
     "$out"/hundred_classes_light_lstm_l200_s20/{clean,noise} "$out"/hundred_classes/{clean,noise} \
     "$out"/hundred_classes_light_lstm_l200_s20_ema_acc/noise "$out"/hundred_classes_light_lstm_l100_s25_ema_acc/noise \
-    --out "$out/context_twins"
+    "$out"/hundred_classes_light_lstm_l400_s40_ema_acc/noise --out "$out/context_twins"
   python experiments/stopping_rules.py "$out" --out "$out/stopping_rules"
 else
   # 2. Every class count with all its models and both noise conditions (Tables II-IV, Figs. 3 and 5).
