@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import functools
 import logging
+import os
 import sys
 import traceback
 from pathlib import Path
+
+from omegaconf import OmegaConf
 
 from auvjax.errors import AuvjaxError
 
@@ -14,6 +17,18 @@ log = logging.getLogger("auvjax")
 # JAX logs its backend probing (TPU, CUDA) at INFO; under Hydra that reads as an error
 logging.getLogger("jax._src.xla_bridge").setLevel(logging.WARNING)
 logging.getLogger("absl").setLevel(logging.WARNING)  # orbax logs every save at INFO
+
+
+def _hydra_subdir(enabled: bool, process_id: int | str | None) -> str | None:
+    """``hydra.output_subdir`` (``conf/hydra/default.yaml``): ``.hydra``, except in the
+    processes after the first of a job (``distributed.*``), which share process 0's folder
+    and leave its record of the job (its overrides among it) to process 0 alone."""
+    if enabled and process_id is None:  # the cluster's environment names it (JAX reads the same)
+        process_id = os.environ.get("SLURM_PROCID") or os.environ.get("OMPI_COMM_WORLD_RANK")
+    return None if enabled and process_id is not None and int(process_id) != 0 else ".hydra"
+
+
+OmegaConf.register_new_resolver("auvjax.hydra_subdir", _hydra_subdir, replace=True)
 
 
 def clean_errors(fn):
@@ -92,8 +107,6 @@ def existing_ancestor(path: Path) -> Path:
 def precheck_output_dirs(argv: list[str]) -> None:
     """Hydra creates ``hydra.run.dir`` / ``hydra.sweep.dir`` before the job starts and fails
     with a traceback when it cannot: check those overrides first and exit with one line."""
-    import os
-
     for arg in argv:
         key, _, value = arg.partition("=")
         if key.lstrip("+") not in ("hydra.run.dir", "hydra.sweep.dir") or not value:

@@ -11,6 +11,7 @@ import subprocess
 import sys
 import textwrap
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -119,6 +120,8 @@ def test_run_over_two_processes_matches_one_process_on_two_devices(tmp_path):
     assert "generated dataset" in outs[0] and "reusing cached dataset" in outs[1]
     assert "training rf" in outs[0] and "training rf" not in outs[1]  # the sample baselines: process 0
     assert "[process 1] training light_lstm" in outs[1]  # its lines in the shared log say whose they are
+    # process 0 alone records the job's config and overrides in the shared folder
+    assert "distributed.process_id=0" in (tmp_path / "two" / ".hydra" / "overrides.yaml").read_text()
     # the gate saved by process 0 loads in an ordinary process
     from auvjax.gate import load
 
@@ -191,3 +194,23 @@ def test_a_process_failing_in_joint_training_stops_the_job_at_once(tmp_path):
     assert rcs == [2, 1], "\n".join(o[-3000:] for o in outs)
     assert "MemoryError: simulated: out of memory" in outs[1]  # the failing process: its own traceback
     assert "auvjax: error: another process of the job has stopped (" in outs[0] and "Traceback" not in outs[0]
+
+
+def test_only_process_0_of_a_job_writes_the_hydra_record(monkeypatch):
+    """The processes share one folder; the others leave .hydra (config, overrides) to process 0."""
+    import auvjax._cli  # noqa: F401  (registers the resolver, as every entry point does)
+    from hydra import compose, initialize_config_dir
+
+    monkeypatch.delenv("SLURM_PROCID", raising=False)
+    monkeypatch.delenv("OMPI_COMM_WORLD_RANK", raising=False)
+
+    def subdir(*overrides):
+        with initialize_config_dir(version_base="1.3", config_dir=str(Path(ROOT) / "conf")):
+            cfg = compose(config_name="config", overrides=list(overrides), return_hydra_config=True)
+        return cfg.hydra.output_subdir
+
+    on = "distributed.enabled=true"
+    assert subdir() == ".hydra" and subdir("distributed.process_id=1") == ".hydra"  # not a job
+    assert subdir(on, "distributed.process_id=0") == ".hydra" and subdir(on, "distributed.process_id=1") is None
+    monkeypatch.setenv("SLURM_PROCID", "3")  # left to the cluster's environment
+    assert subdir(on) is None and subdir() == ".hydra"

@@ -1,4 +1,6 @@
 # Outputs go under ${hydra:runtime.output_dir}; the job does not change directory.
+# the processes after the first of a multi-process job share process 0's folder: only it writes .hydra
+output_subdir: ${auvjax.hydra_subdir:${oc.select:distributed.enabled,false},${oc.select:distributed.process_id,null}}
 run:
   dir: outputs/${hydra.job.name}/${now:%Y-%m-%d_%H-%M-%S}
 sweep:
