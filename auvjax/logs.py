@@ -7,7 +7,8 @@ and a time column ``t`` in seconds (otherwise ``sample_period_s`` sets it, 0.25 
 default, as for the Dagon logs). Runs are kept apart: nothing is ever integrated or
 differenced across a run boundary.
 
-HDF5 logs hold one 1-D dataset per column, at the root or under ``/log``.
+HDF5 logs hold one 1-D dataset per column, at the root or under ``/log``. Other columns
+(a timestamp string, a mode label, another sensor) are neither read nor checked.
 
 Every problem (missing column, NaN or inf, non-numeric cell, a run too short, time
 going backwards, an empty file) raises :class:`~auvjax.errors.LogError` naming the
@@ -86,7 +87,9 @@ class Log:
         return np.concatenate([getattr(r, field) for r in self.runs], axis=0)
 
 
-def _read_csv(path: Path) -> dict[str, np.ndarray]:
+def _read_csv(path: Path, wanted: set[str]) -> tuple[dict[str, np.ndarray], list[str]]:
+    """The ``wanted`` columns the file has, as floats, and every column name in its header
+    (other columns may hold anything, e.g. a timestamp string or a mode label)."""
     try:
         with path.open(newline="", encoding="utf-8") as fh:
             reader = csv.reader(fh)
@@ -101,26 +104,30 @@ def _read_csv(path: Path) -> dict[str, np.ndarray]:
         raise LogError(f"{path}: duplicate column names in header {header}")
     if not rows:
         raise LogError(f"{path}: no data rows")
-    data = np.empty((len(rows), len(header)))
+    used = [j for j, name in enumerate(header) if name in wanted]
+    data = np.empty((len(rows), len(used)))
     for i, row in enumerate(rows):
         if len(row) != len(header):
             raise LogError(f"{path}: row {i + 1} has {len(row)} fields, the header has {len(header)}")
-        for j, cell in enumerate(row):
+        for k, j in enumerate(used):
             try:
-                data[i, j] = float(cell)
+                data[i, k] = float(row[j])
             except ValueError:
-                raise LogError(f"{path}: column {header[j]!r}, row {i + 1}: not a number: {cell!r}") from None
-    return {name: data[:, j] for j, name in enumerate(header)}
+                raise LogError(f"{path}: column {header[j]!r}, row {i + 1}: not a number: {row[j]!r}") from None
+    return {header[j]: data[:, k] for k, j in enumerate(used)}, header
 
 
-def _read_hdf5(path: Path) -> dict[str, np.ndarray]:
+def _read_hdf5(path: Path, wanted: set[str]) -> tuple[dict[str, np.ndarray], list[str]]:
+    """The ``wanted`` 1-D datasets of the file (or of its ``log`` group), and every dataset name."""
     try:
         with h5py.File(path, "r") as f:
             group = f["log"] if "log" in f else f
+            names = [name for name, item in group.items() if isinstance(item, h5py.Dataset)]
             out = {}
-            for name, item in group.items():
-                if not isinstance(item, h5py.Dataset):
+            for name in names:
+                if name not in wanted:
                     continue
+                item = group[name]
                 if item.ndim != 1:
                     raise LogError(f"{path}: column {name!r} must be 1-D, has shape {item.shape}")
                 if item.dtype.kind not in "fiub":
@@ -130,14 +137,14 @@ def _read_hdf5(path: Path) -> dict[str, np.ndarray]:
         raise
     except (OSError, KeyError, ValueError, TypeError) as exc:
         raise LogError(f"{path}: not a readable HDF5 log: {exc}") from None
-    if not out:
+    if not names:
         raise LogError(f"{path}: no columns found")
     lengths = {k: v.shape[0] for k, v in out.items()}
-    if len(set(lengths.values())) != 1:
+    if len(set(lengths.values())) > 1:
         raise LogError(f"{path}: columns have different lengths: {lengths}")
-    if next(iter(lengths.values())) == 0:
+    if lengths and next(iter(lengths.values())) == 0:
         raise LogError(f"{path}: no data rows")
-    return out
+    return out, names
 
 
 def load_log(
@@ -163,16 +170,17 @@ def load_log(
         raise LogError(f"{path}: no such log file")
     if not sample_period_s > 0:
         raise LogError(f"sample_period_s must be positive, got {sample_period_s}")
+    needed = list(velocity_columns) + list(command_columns)
+    wanted = {*needed, *(accel_columns or ()), run_column, time_column}  # other columns are not read
     if path.suffix.lower() in (".h5", ".hdf5", ".hdf"):
-        cols = _read_hdf5(path)
+        cols, present = _read_hdf5(path, wanted)
     else:
         if path.stat().st_size == 0:
             raise LogError(f"{path}: empty file")
-        cols = _read_csv(path)
-    needed = list(velocity_columns) + list(command_columns)
+        cols, present = _read_csv(path, wanted)
     missing = [c for c in needed if c not in cols]
     if missing:
-        raise LogError(f"{path}: missing required column(s) {missing}; columns present: {sorted(cols)}")
+        raise LogError(f"{path}: missing required column(s) {missing}; columns present: {sorted(present)}")
     use_acc = accel_columns is not None and all(c in cols for c in accel_columns)
     checked = needed + (list(accel_columns) if use_acc else [])
     checked += [c for c in (run_column, time_column) if c in cols]

@@ -103,3 +103,26 @@ def test_hdf5_logs(tmp_path):
         f["u"], f["v"] = np.arange(3.0), np.arange(4.0)
     with pytest.raises(LogError, match="different lengths"):
         load_log(tmp_path / "ragged.h5")
+
+
+def test_columns_the_model_does_not_use_may_hold_anything(tmp_path):
+    """A user's log often carries more than u v r and the commands (a timestamp string, a mode
+    label, an image array): those columns are not read, so they neither fail nor slow the load."""
+    good = rows([(1, 4), (2, 5)])
+    csv_log = write_csv(tmp_path / "extra.csv", [[*r, "2026-12-20T05:00", "hover"] for r in good],
+                        header=HEADER + ",stamp,mode")
+    ref = load_log(write_csv(tmp_path / "plain.csv", good))
+    log = load_log(csv_log)
+    assert log.run_ids == [1, 2]
+    np.testing.assert_array_equal(log.runs[1].nu, ref.runs[1].nu)
+    with h5py.File(tmp_path / "extra.h5", "w") as f:
+        for j, name in enumerate(HEADER.split(",")):
+            f[name] = np.array([r[j] for r in good], float)
+        f["mode"] = np.array([b"hover"] * len(good))  # not numeric
+        f["camera"] = np.zeros((len(good), 2, 2))  # not 1-D
+    np.testing.assert_array_equal(load_log(tmp_path / "extra.h5").runs[1].cmd, ref.runs[1].cmd)
+    # a file without the required columns says so, whatever else it holds
+    other = tmp_path / "passwd.csv"
+    other.write_text("root:x:0:0:root:/root:/bin/bash\ndaemon:x:1:1:daemon:/usr/sbin:/usr/sbin/nologin\n")
+    with pytest.raises(LogError, match=r"missing required column\(s\) \['u', 'v', 'r', 'th1', 'th2', 'th3'\]"):
+        load_log(other)
