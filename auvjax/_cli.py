@@ -44,7 +44,7 @@ def clean_errors(fn):
             return fn(*args, **kwargs)
         except AuvjaxError as exc:
             print(f"auvjax: error: {exc}", file=sys.stderr)
-            _leave_if_in_job(2)
+            _leave_if_alone(exc, 2)
             raise SystemExit(2) from None
         except Exception as exc:
             if not _in_job():
@@ -55,9 +55,9 @@ def clean_errors(fn):
                 first = str(exc).strip().splitlines()[0]
                 print(f"auvjax: error: another process of the job has stopped ({first}); its log says why",
                       file=sys.stderr)
-                _leave_if_in_job(2)
+                _leave_if_alone(exc, 2)
             traceback.print_exc()
-            _leave_if_in_job(1)
+            _leave_if_alone(exc, 1)
             raise
 
     return wrapper
@@ -69,11 +69,13 @@ def _in_job() -> bool:
     return jax is not None and jax.distributed.is_initialized() and jax.process_count() > 1
 
 
-def _leave_if_in_job(code: int) -> None:
+def _leave_if_alone(exc: BaseException, code: int) -> None:
+    """End a process of a job at once, unless all its processes stop on ``exc`` together."""
     if _in_job():
-        from auvjax.distributed import leave_job
+        from auvjax.distributed import known_to_all, leave_job
 
-        leave_job(code)
+        if not known_to_all(exc):
+            leave_job(code)
 
 
 def output_dir() -> Path:

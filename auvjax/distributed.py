@@ -37,6 +37,7 @@ from auvjax.errors import ConfigError, DistributedError
 
 T = TypeVar("T")
 _MESSAGE_BYTES = 1024  # of process 0's error, as the others report it
+_shared_failures: list[BaseException] = []  # process 0's errors that primary_alone told the others of
 
 
 def init_distributed(coordinator_address: str | None = None, num_processes: int | None = None,
@@ -112,6 +113,7 @@ def primary_alone(what: str, work: Callable[[], T]) -> T | None:
         result = work()
     except BaseException as err:
         _from_primary(f"{type(err).__name__}: {err}")
+        _shared_failures.append(err)
         raise
     _from_primary("")
     return result
@@ -126,6 +128,14 @@ def _from_primary(message: str) -> str:
     raw[:len(encoded)] = np.frombuffer(encoded, np.uint8)
     raw = np.asarray(multihost_utils.broadcast_one_to_all(raw))
     return raw.tobytes().rstrip(b"\0").decode(errors="replace")
+
+
+def known_to_all(err: BaseException) -> bool:
+    """Whether every process of the job stops on ``err`` together: process 0's failure in
+    :func:`primary_alone`, or the others' :class:`DistributedError` about it. Those processes
+    may exit normally (JAX's shutdown barrier passes at once); any other failure is this
+    process's alone, and it should :func:`leave_job`."""
+    return isinstance(err, DistributedError) or any(err is e for e in _shared_failures)
 
 
 def peer_failure(err: BaseException) -> bool:
