@@ -15,9 +15,13 @@ A process that fails in work they do together (a training step) ends at once thr
 
     import auvjax.distributed
     auvjax.distributed.init_distributed("10.0.0.1:1234", num_processes=2, process_id=RANK)
-    gate = auvjax.gate.fit(X, y, Xv, yv, model="lstm", workdir="/shared/run")
+    try:
+        gate = auvjax.gate.fit(X, y, Xv, yv, model="lstm", workdir="/shared/run")
+    except Exception:
+        traceback.print_exc()
+        auvjax.distributed.leave_job(1)  # the others stop at once, instead of in 5 min
 
-On SLURM (and the other clusters ``jax.distributed.initialize`` knows), the three
+(``python -m auvjax.run`` does the same for every failure.) On SLURM (and the other clusters ``jax.distributed.initialize`` knows), the three
 arguments are read from the environment and may be left out.
 """
 
