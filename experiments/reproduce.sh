@@ -155,6 +155,11 @@ if [ "$mode" = quick ]; then
   python -m auvjax.run experiment=ten_classes 'model=[residual]' noise=both hydra.run.dir="$out/ten_classes_residual"
   python -m auvjax.run experiment=hundred_classes 'model=[residual,light_lstm]' noise=both \
     train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=40 hydra.run.dir="$out/hundred_classes"
+  #    ... its experts fitted on more of each context's training split, and on longer windows (session 27)
+  python -m auvjax.run -m experiment=hundred_classes 'model=[residual]' noise=both \
+    model.residual.fit_samples=2400,6000,24000 hydra.sweep.dir="$out/hundred_classes_residual_fit_samples"
+  python -m auvjax.run -m experiment=hundred_classes 'model=[residual]' noise=both model.residual.fit_samples=24000 \
+    data.series_length=200,400 hydra.sweep.dir="$out/hundred_classes_residual_lengths"
   #    D100 baselines for the comparison table: MiniRocket (~16 min per condition; with 10% bootstrap
   #    samples a forest had not finished its first fit after 18 min, hence the 2% below) ...
   python -m auvjax.run experiment=hundred_classes 'model=[minirocket]' noise=both hydra.run.dir="$out/hundred_classes_baselines"
@@ -257,7 +262,10 @@ if [ "$mode" = quick ]; then
   python experiments/context_twins.py "$out"/hundred_classes_light_lstm_l100_s{10,25}/{clean,noise} \
     "$out"/hundred_classes_light_lstm_l200_s20/{clean,noise} "$out"/hundred_classes/{clean,noise} \
     "$out"/hundred_classes_light_lstm_l200_s20_ema_acc/noise "$out"/hundred_classes_light_lstm_l100_s25_ema_acc/noise \
-    "$out"/hundred_classes_light_lstm_l400_s40_ema_acc/noise --out "$out/context_twins"
+    "$out"/hundred_classes_light_lstm_l400_s40_ema_acc/noise \
+    "$out/hundred_classes_residual_fit_samples/2_experiment=hundred_classes,model.residual.fit_samples=24000,model=[residual],noise=both/noise" \
+    "$out/hundred_classes_residual_lengths/1_data.series_length=400,experiment=hundred_classes,model.residual.fit_samples=24000,model=[residual],noise=both/noise" \
+    --out "$out/context_twins"
   python experiments/stopping_rules.py "$out" --out "$out/stopping_rules"
 else
   # 2. Every class count with all its models and both noise conditions (Tables II-IV, Figs. 3 and 5).

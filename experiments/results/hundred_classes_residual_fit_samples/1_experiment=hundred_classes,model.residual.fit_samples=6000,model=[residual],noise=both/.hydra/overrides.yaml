@@ -1,0 +1,4 @@
+- experiment=hundred_classes
+- model=[residual]
+- noise=both
+- model.residual.fit_samples=6000

@@ -1,0 +1,5 @@
+- experiment=hundred_classes
+- model=[residual]
+- noise=both
+- model.residual.fit_samples=24000
+- data.series_length=200
