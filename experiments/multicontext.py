@@ -1,9 +1,10 @@
 """The multi-context forward model on held-out D10 (or D100) data, clean and noisy.
 
-    python experiments/multicontext.py [--classes 10] [--gates-from RUN_DIR] [--out DIR]
+    python experiments/multicontext.py [--classes 10] [--gates-from RUN_DIR] [--fit-samples N]
+        [--conditions clean noise] [--out DIR]
 
 For each noise condition: the residual gate's experts (one planar model per context,
-from 600 s of its training data), gated by the residual gate and by the light LSTM
+from 600 s of its training data, or ``--fit-samples``), gated by the residual gate and by the light LSTM
 gate (the one ``python -m auvjax.monitor`` trains and caches; trained here if
 missing), scored on consecutive test windows against the single nominal model and the
 oracle (:mod:`auvjax.multimodel`). Writes ``results.json``, ``table.md`` and
@@ -37,6 +38,9 @@ def main() -> None:
     ap.add_argument("--lstm", default="light_lstm", help="the neural gate (cached by auvjax.monitor)")
     ap.add_argument("--gates-from", type=Path, default=None,
                     help="an auvjax.run noise=both output folder: use its saved {clean,noise}/gates/LSTM")
+    ap.add_argument("--fit-samples", type=int, default=None,
+                    help="samples a context for the experts (default: the monitor config's residual.fit_samples)")
+    ap.add_argument("--conditions", nargs="+", choices=("clean", "noise"), default=["clean", "noise"])
     ap.add_argument("--out", type=Path, default=None, help="default: experiments/results/multicontext[_dK]")
     args = ap.parse_args()
     if args.out is None:
@@ -49,8 +53,9 @@ def main() -> None:
     vehicle = load_vehicle("dagon")
     ds, _, _ = cached_dataset(data, vehicle, progress=False)
     args.out.mkdir(parents=True, exist_ok=True)
-    results = {"classes": args.classes, "conditions": {}}
-    for cond in ("clean", "noise"):
+    fit_samples = args.fit_samples or int(cfg.residual.fit_samples)
+    results = {"classes": args.classes, "fit_samples": fit_samples, "conditions": {}}
+    for cond in args.conditions:
         noise = list(data.noise_condition_std) if cond == "noise" else 0.0
         sp = make_splits(ds, args.classes, data.features, data.series_length, noise_std=noise,
                          noise_seed=data.noise_seed)
@@ -58,7 +63,7 @@ def main() -> None:
         tr, va, te = sp["train"], sp["val"], sp["test"]
         t0 = time.perf_counter()
         residual = fit(tr.X, tr.y, va.X, va.y, model="residual", features=list(data.features),
-                       fit_samples=int(cfg.residual.fit_samples))
+                       fit_samples=fit_samples)
         gates = {"residual": residual}
         if args.gates_from is not None:
             gates[args.lstm], loaded = load(args.gates_from / cond / "gates" / args.lstm), True

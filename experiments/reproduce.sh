@@ -258,6 +258,8 @@ if [ "$mode" = quick ]; then
     --out "$out/multicontext_light_lstm_s10"
   python experiments/multicontext.py --classes 100 --gates-from "$out/hundred_classes_light_lstm_l100_s25" \
     --out "$out/multicontext_d100_light_lstm_s25"
+  python experiments/multicontext.py --classes 100 --fit-samples 24000 --conditions noise \
+    --gates-from "$out/hundred_classes_light_lstm_l100_s25_ema_acc" --out "$out/multicontext_d100_fit24000"
   python -m auvjax.collect "$out" --out "$out/comparison"
   python experiments/context_twins.py "$out"/hundred_classes_light_lstm_l100_s{10,25}/{clean,noise} \
     "$out"/hundred_classes_light_lstm_l200_s20/{clean,noise} "$out"/hundred_classes/{clean,noise} \
