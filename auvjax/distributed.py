@@ -21,8 +21,9 @@ A process that fails in work they do together (a training step) ends at once thr
         traceback.print_exc()
         auvjax.distributed.leave_job(1)  # the others stop at once, instead of in 5 min
 
-(``python -m auvjax.run`` does the same for every failure.) On SLURM (and the other clusters ``jax.distributed.initialize`` knows), the three
-arguments are read from the environment and may be left out.
+(``python -m auvjax.run`` does the same for every failure.) On SLURM (and the other
+clusters ``jax.distributed.initialize`` knows), the three arguments are read from the
+environment and may be left out.
 """
 
 from __future__ import annotations
