@@ -194,8 +194,8 @@ def evaluate_missions(gates: dict[str, Gate], missions: Missions, cfg: DictConfi
         m["num_params"] = gate.num_params
         out[name] = (m, probs)
         log.info("%s (%s, k = %d, min_prob = %.2f): median delay %s s, p90 %s s, %d missed, %.2f false switches "
-                 "/ 10,000 s, step %.0f µs", name, gate.model, rule["k"], rule["min_prob"], m["median_delay_s"],
-                 m["p90_delay_s"], m["missed"], m["false_switches_per_10000s"], m["step_latency_us"])
+                 "/ 10,000 s, step %.0f µs", name, gate.model, rule["k"], rule["min_prob"], _fmt(m["median_delay_s"]),
+                 _fmt(m["p90_delay_s"]), m["missed"], m["false_switches_per_10000s"], m["step_latency_us"])
     return out
 
 
