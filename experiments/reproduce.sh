@@ -249,6 +249,10 @@ if [ "$mode" = quick ]; then
     +stream_training.train.learning_rate=1e-3 'gate_training=[stream]' hydra.run.dir="$out/monitor_finetuned"
   python -m auvjax.monitor noise=true hydra.run.dir="$out/monitor_noise"
   python -m auvjax.monitor data.num_contexts=100 'gate_training=[]' hydra.run.dir="$out/monitor_d100_residual"
+  python -m auvjax.monitor data.num_contexts=100 'gate_training=[]' residual.fit_samples=24000 \
+    hydra.run.dir="$out/monitor_d100_residual_fit24000"
+  python -m auvjax.monitor data.num_contexts=100 'gate_training=[]' noise=true residual.fit_samples=24000 \
+    hydra.run.dir="$out/monitor_d100_residual_noise_fit24000"
   python -m auvjax.monitor data.num_contexts=100 'gate_training=[stream]' \
     stream_training.init_gate=$out/hundred_classes_light_lstm_l100_s25/clean/gates/light_lstm \
     +stream_training.train.learning_rate=1e-3 hydra.run.dir="$out/monitor_d100_finetuned"

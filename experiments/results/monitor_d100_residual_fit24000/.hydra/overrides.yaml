@@ -1,0 +1,3 @@
+- data.num_contexts=100
+- gate_training=[]
+- residual.fit_samples=24000

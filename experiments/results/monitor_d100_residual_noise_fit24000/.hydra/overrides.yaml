@@ -1,0 +1,4 @@
+- data.num_contexts=100
+- gate_training=[]
+- noise=true
+- residual.fit_samples=24000
