@@ -87,9 +87,10 @@ class Log:
         return np.concatenate([getattr(r, field) for r in self.runs], axis=0)
 
 
-def _read_csv(path: Path, wanted: set[str]) -> tuple[dict[str, np.ndarray], list[str]]:
+def _read_csv(path: Path, wanted: set[str], required: Sequence[str]) -> tuple[dict[str, np.ndarray], list[str]]:
     """The ``wanted`` columns the file has, as floats, and every column name in its header
-    (other columns may hold anything, e.g. a timestamp string or a mode label)."""
+    (other columns may hold anything, e.g. a timestamp string or a mode label). A header
+    without the ``required`` columns returns no columns: its rows are not worth a message."""
     try:
         with path.open(newline="", encoding="utf-8") as fh:
             reader = csv.reader(fh)
@@ -102,6 +103,8 @@ def _read_csv(path: Path, wanted: set[str]) -> tuple[dict[str, np.ndarray], list
         raise LogError(f"{path}: not UTF-8 text: {exc}") from None
     if len(set(header)) != len(header):
         raise LogError(f"{path}: duplicate column names in header {header}")
+    if any(c not in header for c in required):
+        return {}, header
     if not rows:
         raise LogError(f"{path}: no data rows")
     used = [j for j, name in enumerate(header) if name in wanted]
@@ -177,7 +180,7 @@ def load_log(
     else:
         if path.stat().st_size == 0:
             raise LogError(f"{path}: empty file")
-        cols, present = _read_csv(path, wanted)
+        cols, present = _read_csv(path, wanted, needed)
     missing = [c for c in needed if c not in cols]
     if missing:
         raise LogError(f"{path}: missing required column(s) {missing}; columns present: {sorted(present)}")

@@ -123,6 +123,7 @@ def test_columns_the_model_does_not_use_may_hold_anything(tmp_path):
     np.testing.assert_array_equal(load_log(tmp_path / "extra.h5").runs[1].cmd, ref.runs[1].cmd)
     # a file without the required columns says so, whatever else it holds
     other = tmp_path / "passwd.csv"
-    other.write_text("root:x:0:0:root:/root:/bin/bash\ndaemon:x:1:1:daemon:/usr/sbin:/usr/sbin/nologin\n")
+    other.write_text("root:x:0:0:root:/root:/bin/bash\ndaemon:x:1:1:daemon:/usr/sbin:/usr/sbin/nologin\n"
+                     "user:x:1000:1000:A User,Room 1,,:/home/user:/bin/bash\n")  # ragged rows too
     with pytest.raises(LogError, match=r"missing required column\(s\) \['u', 'v', 'r', 'th1', 'th2', 'th3'\]"):
         load_log(other)
