@@ -643,6 +643,10 @@ def split_logs(log: Log, eval_log: Log | None, cfg: SysIdConfig) -> tuple[Log, L
         r for r in log.run_ids if r not in (cfg.eval_runs or [])]
     if cfg.val_runs is not None:
         val_ids = list(cfg.val_runs)
+        outside = sorted(set(val_ids) - set(fit_ids))
+        if outside:  # an eval run there would early-stop on the data the report calls unseen
+            raise ConfigError(f"sysid.val_runs {outside} are not among the fit runs {fit_ids}: the early-stopping "
+                              "runs are taken out of sysid.fit_runs")
     else:
         val_ids = [fit_ids[-1]] if len(fit_ids) > 1 else []
     train_ids = [r for r in fit_ids if r not in val_ids]

@@ -12,6 +12,7 @@ import pytest
 
 from auvjax.contexts import context_table, stack_contexts
 from auvjax.dynamics import planar_feature_weights
+from auvjax.errors import ConfigError
 from auvjax.inputs import draw_excitations
 from auvjax.logs import Log, Run
 from auvjax.simulate import simulate
@@ -24,6 +25,7 @@ from auvjax.sysid import (
     make_windows,
     shift_commands,
     sim_loss,
+    split_logs,
     _weights_fn,
 )
 from auvjax.vehicle import load_vehicle, to_planar, vehicle_from_dict, vehicle_to_dict
@@ -281,3 +283,16 @@ def test_config_validation():
     with pytest.raises(Exception, match="eq_weight"):
         SysIdConfig(eq_weight=-1.0).validate()
     assert dataclasses.asdict(SysIdConfig())["window_s"] == 20.0
+
+
+def test_the_runs_split_never_lets_the_eval_runs_steer_the_fit():
+    runs = tuple(Run(k, np.arange(8) * 0.25, np.zeros((8, 3)), np.zeros((8, 3)), None) for k in range(1, 7))
+    log = Log(runs, "six runs", 0.25, ("th1", "th2", "th3"))
+    train, val, ev = split_logs(log, None, SysIdConfig(fit_runs=[1, 2, 3, 4, 5], eval_runs=[6]))
+    assert (train.run_ids, val.run_ids, ev.run_ids) == ([1, 2, 3, 4], [5], [6])
+    train, val, _ = split_logs(log, None, SysIdConfig(fit_runs=[1, 2, 3, 4, 5], val_runs=[2], eval_runs=[6]))
+    assert (train.run_ids, val.run_ids) == ([1, 3, 4, 5], [2])
+    with pytest.raises(ConfigError, match=r"sysid.val_runs \[6\] are not among the fit runs"):
+        split_logs(log, None, SysIdConfig(fit_runs=[1, 2, 3, 4, 5], val_runs=[6], eval_runs=[6]))
+    with pytest.raises(ConfigError, match=r"runs \[5\] are both fitted and evaluated"):
+        split_logs(log, None, SysIdConfig(fit_runs=[1, 2, 3, 4, 5], eval_runs=[5]))
