@@ -15,6 +15,9 @@ and writes, as Markdown, CSV and PNG:
 * ``comparison`` — every method, per-sample and window-level, against D3/D6/D10/D100
   without and with noise (test accuracy at the best validation series length), with
   fit time, prediction time per window and parameter count of its largest clean run.
+
+Runs whose vehicle (``vehicle.name``) is not the one most of the runs used appear as
+methods of their own, e.g. ``residual (dagon_asymmetric)``.
 """
 
 from __future__ import annotations
@@ -76,7 +79,23 @@ def load_rows(sweep: Path) -> list[dict[str, Any]]:
                          "eval_windows_per_class": (r.get("eval_windows") or {}).get("per_class"),
                          # the weight average only the neural gates train with
                          "ema_decay": r.get("ema_decay", hydra_ema if model in ("lstm", "light_lstm") else None),
-                         "monitor": r.get("monitor", hydra_monitor if model in ("lstm", "light_lstm") else None)})
+                         "monitor": r.get("monitor", hydra_monitor if model in ("lstm", "light_lstm") else None),
+                         "vehicle": (hydra.get("vehicle") or {}).get("name")})
+    return _name_other_vehicles(rows)
+
+
+def _name_other_vehicles(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Runs on another vehicle's data than most of the sweep's are another experiment, not
+    another try of the same method: their model reads ``residual (dagon_asymmetric)``, so
+    that no table cell chooses between the two."""
+    counts: dict[str, int] = defaultdict(int)
+    for r in rows:
+        counts[r["vehicle"]] += 1
+    if len(counts) > 1:
+        usual = max(counts, key=lambda v: (counts[v], v is not None))
+        for r in rows:
+            if r["vehicle"] not in (usual, None):
+                r["model"] = f"{r['model']} ({r['vehicle']})"
     return rows
 
 

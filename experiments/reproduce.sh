@@ -160,6 +160,9 @@ if [ "$mode" = quick ]; then
     model.residual.fit_samples=2400,6000,24000 hydra.sweep.dir="$out/hundred_classes_residual_fit_samples"
   python -m auvjax.run -m experiment=hundred_classes 'model=[residual]' noise=both model.residual.fit_samples=24000 \
     data.series_length=200,400 hydra.sweep.dir="$out/hundred_classes_residual_lengths"
+  #    ... and on data simulated with the asymmetric thrusters, outside the experts' model class
+  python -m auvjax.run -m experiment=hundred_classes vehicle=dagon_asymmetric 'model=[residual]' noise=both \
+    model.residual.fit_samples=24000 data.series_length=100,400 hydra.sweep.dir="$out/hundred_classes_residual_mismatch"
   #    D100 baselines for the comparison table: MiniRocket (~16 min per condition; with 10% bootstrap
   #    samples a forest had not finished its first fit after 18 min, hence the 2% below) ...
   python -m auvjax.run experiment=hundred_classes 'model=[minirocket]' noise=both hydra.run.dir="$out/hundred_classes_baselines"

@@ -150,6 +150,23 @@ def test_collect_names_validation_ties(tmp_path):
     assert "c_worse" not in comparison
 
 
+def test_collect_keeps_runs_on_another_vehicle_out_of_the_cells_of_the_rest(tmp_path):
+    """A run on another vehicle's dataset is another experiment: it gets a row of its own,
+    even with the better validation score."""
+    from auvjax.collect import collect
+
+    for job, vehicle, val in (("a", "dagon", 0.95), ("b", "dagon", 0.96), ("mismatch", "dagon_asymmetric", 0.99)):
+        res = {"experiment": "hundred_classes", "num_classes": 100, "series_length": 100, "noise_std": 0.0,
+               "stride": 100, "models": {"residual": {"train_acc": 1.0, "val_acc": val, "test_acc": val}}}
+        (tmp_path / job / ".hydra").mkdir(parents=True)
+        (tmp_path / job / "results.json").write_text(json.dumps(res))
+        (tmp_path / job / ".hydra" / "config.yaml").write_text(f"vehicle:\n  name: {vehicle}\n")
+    collect(tmp_path, tmp_path / "out")
+    rows = {line.split(" | ")[0]: line.split(" | ") for line in
+            (tmp_path / "out" / "comparison.md").read_text().splitlines() if line.startswith("| residual")}
+    assert rows["| residual"][8] == "0.960" and rows["| residual (dagon_asymmetric)"][8] == "0.990"
+
+
 def test_config_hash_of_the_default_training_noise_is_that_of_older_configs():
     """Committed results (from before data.train_noise and train.ema_decay existed) still count
     as completed."""

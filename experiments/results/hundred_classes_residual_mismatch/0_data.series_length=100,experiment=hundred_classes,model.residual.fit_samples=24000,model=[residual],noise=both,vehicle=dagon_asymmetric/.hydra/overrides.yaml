@@ -1,0 +1,6 @@
+- experiment=hundred_classes
+- vehicle=dagon_asymmetric
+- model=[residual]
+- noise=both
+- model.residual.fit_samples=24000
+- data.series_length=100
