@@ -155,6 +155,8 @@ if [ "$mode" = quick ]; then
   python -m auvjax.run experiment=ten_classes 'model=[residual]' noise=both hydra.run.dir="$out/ten_classes_residual"
   python -m auvjax.run experiment=hundred_classes 'model=[residual,light_lstm]' noise=both \
     train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=40 hydra.run.dir="$out/hundred_classes"
+  python -m auvjax.run -m experiment=three_classes,six_classes 'model=[residual]' noise=both \
+    model.residual.fit_samples=600,24000 hydra.sweep.dir="$out/d3_d6_residual"
   #    ... its experts fitted on more of each context's training split, and on longer windows (session 27)
   python -m auvjax.run -m experiment=hundred_classes 'model=[residual]' noise=both \
     model.residual.fit_samples=2400,6000,24000 hydra.sweep.dir="$out/hundred_classes_residual_fit_samples"

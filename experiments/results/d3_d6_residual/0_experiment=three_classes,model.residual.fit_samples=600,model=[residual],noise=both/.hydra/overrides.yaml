@@ -1,0 +1,4 @@
+- experiment=three_classes
+- model=[residual]
+- noise=both
+- model.residual.fit_samples=600

@@ -1,0 +1,4 @@
+- experiment=six_classes
+- model=[residual]
+- noise=both
+- model.residual.fit_samples=24000
