@@ -40,6 +40,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import diffrax
@@ -637,6 +638,13 @@ class Identification:
     eval_sim: np.ndarray  # (N, K, 3) the identified model's simulation of them
 
 
+def _same_file(a: str, b: str) -> bool:
+    try:
+        return Path(a).resolve() == Path(b).resolve()
+    except OSError:
+        return False
+
+
 def split_logs(log: Log, eval_log: Log | None, cfg: SysIdConfig) -> tuple[Log, Log, Log]:
     """(fit, validation, eval) logs from the config's run lists."""
     fit_ids = cfg.fit_runs if cfg.fit_runs is not None else [
@@ -654,11 +662,14 @@ def split_logs(log: Log, eval_log: Log | None, cfg: SysIdConfig) -> tuple[Log, L
         raise ConfigError(f"no runs left to fit on (fit_runs={fit_ids}, val_runs={val_ids})")
     train = log.select(train_ids)
     val = log.select(val_ids) if val_ids else train
-    if eval_log is None:
-        eval_ids = cfg.eval_runs if cfg.eval_runs is not None else []
-        overlap = set(eval_ids) & set(fit_ids)
+    same_file = eval_log is not None and _same_file(eval_log.source, log.source)
+    if eval_log is None or same_file:  # then the eval runs must be runs the fit never sees
+        eval_ids = cfg.eval_runs if cfg.eval_runs is not None else ([] if eval_log is None else eval_log.run_ids)
+        overlap = sorted(set(eval_ids) & set(fit_ids))
         if overlap:
-            raise ConfigError(f"runs {sorted(overlap)} are both fitted and evaluated")
+            raise ConfigError(f"runs {overlap} are both fitted and evaluated"
+                              + (" (sysid.eval_data is the fitted log)" if same_file else ""))
+    if eval_log is None:
         eval_log = log.select(eval_ids) if eval_ids else val
     else:
         eval_log = eval_log.select(cfg.eval_runs) if cfg.eval_runs is not None else eval_log

@@ -296,3 +296,10 @@ def test_the_runs_split_never_lets_the_eval_runs_steer_the_fit():
         split_logs(log, None, SysIdConfig(fit_runs=[1, 2, 3, 4, 5], val_runs=[6], eval_runs=[6]))
     with pytest.raises(ConfigError, match=r"runs \[5\] are both fitted and evaluated"):
         split_logs(log, None, SysIdConfig(fit_runs=[1, 2, 3, 4, 5], eval_runs=[5]))
+    # sysid.eval_data naming the fitted log itself is held to the same rule
+    with pytest.raises(ConfigError, match=r"runs \[1, 2, 3, 4, 5\] are both fitted and evaluated \(sysid.eval_data"):
+        split_logs(log, log, SysIdConfig(fit_runs=[1, 2, 3, 4, 5], eval_runs=None))
+    assert split_logs(log, log, SysIdConfig(fit_runs=[1, 2, 3, 4, 5], eval_runs=[6]))[2].run_ids == [6]
+    other = Log(runs, "another vehicle's log", 0.25, ("th1", "th2", "th3"))
+    _, _, ev = split_logs(log, other, SysIdConfig(fit_runs=[1, 2, 3, 4, 5], eval_runs=None))
+    assert ev.run_ids == [1, 2, 3, 4, 5, 6]  # another file's runs 1-5 are other runs
