@@ -129,6 +129,9 @@ def prepare_gates(cfg: DictConfig, data: DataConfig, vehicle, noise_std) -> dict
         if g.num_features != len(data.features):
             raise ConfigError(f"{name} gate expects {g.num_features} features, data.features has "
                               f"{len(data.features)}")
+        if g.num_classes < K:
+            raise ConfigError(f"{name} gate tells {g.num_classes} contexts apart, the missions switch among {K} "
+                              "(data.num_contexts, or num_classes)")
     return gates
 
 

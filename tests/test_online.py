@@ -281,6 +281,11 @@ def test_monitor_replays_a_log_through_a_saved_gate(tmp_path):
     assert changes and changes[-1]["context"] == int(ms.after[0])
     assert 0 <= changes[-1]["t_s"] - ms.switch[0] <= 30
     assert (out2 / "log_replay.png").exists()
+    # the same 4-context gate on missions among 6 contexts: one line, before any mission
+    r = run(["auvjax.monitor", *SMALL, f"gate={tmp_path / 'residual_gate'}", "data.num_contexts=6",
+             f"hydra.run.dir={tmp_path / 'six'}", f"data.cache_dir={tmp_path / 'cache'}"])
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert "residual gate tells 4 contexts apart, the missions switch among 6" in r.stderr
 
 
 def test_streaming_training_fine_tunes_a_window_gate(vehicle, splits):
