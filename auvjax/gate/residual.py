@@ -12,7 +12,8 @@ and the gate's probabilities are the normalised likelihoods (a flat prior). σ_d
 the residual standard deviation of the experts on their own fitting data (floored, so
 noise-free data does not give infinite confidence). No network is trained, the
 decision is explained by the residual per context, and a new context needs one
-trajectory.
+trajectory. With sensor noise the regressors are noisy too, so an expert fitted on more
+samples (``fit_samples``) tells near contexts apart far better than one short trajectory.
 """
 
 from __future__ import annotations
