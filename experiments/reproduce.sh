@@ -254,6 +254,9 @@ if [ "$mode" = quick ]; then
     +stream_training.train.learning_rate=1e-3 'gate_training=[stream]' hydra.run.dir="$out/monitor_finetuned"
   python -m auvjax.monitor noise=true hydra.run.dir="$out/monitor_noise"
   python -m auvjax.monitor data.num_contexts=100 'gate_training=[]' hydra.run.dir="$out/monitor_d100_residual"
+  python -m auvjax.monitor 'gate_training=[]' residual.fit_samples=24000 hydra.run.dir="$out/monitor_residual_fit24000"
+  python -m auvjax.monitor 'gate_training=[]' noise=true residual.fit_samples=24000 \
+    hydra.run.dir="$out/monitor_noise_residual_fit24000"
   python -m auvjax.monitor data.num_contexts=100 'gate_training=[]' residual.fit_samples=24000 \
     hydra.run.dir="$out/monitor_d100_residual_fit24000"
   python -m auvjax.monitor data.num_contexts=100 'gate_training=[]' noise=true residual.fit_samples=24000 \

@@ -1,0 +1,3 @@
+- gate_training=[]
+- noise=true
+- residual.fit_samples=24000

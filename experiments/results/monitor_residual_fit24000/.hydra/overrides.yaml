@@ -1,0 +1,2 @@
+- gate_training=[]
+- residual.fit_samples=24000
