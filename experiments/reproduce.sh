@@ -249,6 +249,14 @@ if [ "$mode" = quick ]; then
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 \
     train.learning_rate=2e-3 train.max_epochs=160 train.ema_decay=0.999 train.monitor=val_acc \
     hydra.run.dir="$out/hundred_classes_light_lstm_l400_s40_ema_acc/noise"
+  #    ... and at l = 800, stride 40 (session 27: epochs 1-14 on 8 host devices with glibc's malloc,
+  #    the rest resumed on 2 with tcmalloc, 4x faster an epoch; see "How many host devices")
+  LD_PRELOAD=/usr/lib/x86_64-linux-gnu/libtcmalloc_minimal.so.4 XLA_FLAGS=--xla_force_host_platform_device_count=2 \
+    python -m auvjax.run experiment=hundred_classes \
+    model=light_lstm data.series_length=800 data.stride=40 data.eval_stride=800 \
+    'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 \
+    train.learning_rate=2e-3 train.max_epochs=200 train.ema_decay=0.999 train.monitor=val_acc \
+    hydra.run.dir="$out/hundred_classes_light_lstm_l800_s40_ema_acc/noise"
   python -m auvjax.monitor hydra.run.dir="$out/monitor"
   python -m auvjax.monitor stream_training.init_gate=$out/ten_classes_light_lstm_l100_s10/clean/gates/light_lstm \
     +stream_training.train.learning_rate=1e-3 'gate_training=[stream]' hydra.run.dir="$out/monitor_finetuned"
@@ -279,7 +287,7 @@ if [ "$mode" = quick ]; then
     "$out"/hundred_classes_light_lstm_l400_s40_ema_acc/noise \
     "$out/hundred_classes_residual_fit_samples/2_experiment=hundred_classes,model.residual.fit_samples=24000,model=[residual],noise=both/noise" \
     "$out/hundred_classes_residual_lengths/1_data.series_length=400,experiment=hundred_classes,model.residual.fit_samples=24000,model=[residual],noise=both/noise" \
-    --out "$out/context_twins"
+    "$out"/hundred_classes_light_lstm_l800_s40_ema_acc/noise --out "$out/context_twins"
   python experiments/stopping_rules.py "$out" --out "$out/stopping_rules"
 else
   # 2. Every class count with all its models and both noise conditions (Tables II-IV, Figs. 3 and 5).
