@@ -85,9 +85,9 @@ def load_rows(sweep: Path) -> list[dict[str, Any]]:
 
 
 def _name_other_vehicles(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Runs on another vehicle's data than most of the sweep's are another experiment, not
-    another try of the same method: their model reads ``residual (dagon_asymmetric)``, so
-    that no table cell chooses between the two."""
+    """A run on another vehicle's data than most runs of the sweep is another experiment, not
+    another try of the same method: its model reads ``residual (dagon_asymmetric)``, so that
+    no table cell chooses between the two datasets."""
     counts: dict[str, int] = defaultdict(int)
     for r in rows:
         counts[r["vehicle"]] += 1
