@@ -64,9 +64,12 @@ def clean_errors(fn):
 
 
 def _in_job() -> bool:
-    """Whether this process is one of several in a JAX job (without starting JAX for it)."""
-    jax = sys.modules.get("jax")
-    return jax is not None and jax.distributed.is_initialized() and jax.process_count() > 1
+    """Whether this process is one of several in a JAX job (without importing JAX for it)."""
+    if "jax" not in sys.modules:
+        return False
+    from auvjax.distributed import multiprocess
+
+    return multiprocess()
 
 
 def _leave_if_alone(exc: BaseException, code: int) -> None:

@@ -64,8 +64,8 @@ def init_distributed(coordinator_address: str | None = None, num_processes: int 
 
 
 def multiprocess() -> bool:
-    """Whether this process is one of several in a JAX job."""
-    return jax.process_count() > 1
+    """Whether this process is one of several in a JAX job (never starts a backend for it)."""
+    return jax.distributed.is_initialized() and jax.process_count() > 1
 
 
 def is_primary() -> bool:
