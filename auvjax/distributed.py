@@ -8,8 +8,10 @@ same gate. Checkpoints are written jointly by orbax (the folder must be shared);
 work that process 0 does alone while the others wait (making the dataset, fitting a
 non-neural model) goes through :func:`primary_alone`, so that its failure stops them too.
 A process that fails in work they do together (a training step) ends at once through
-:func:`leave_job`, so that the others' next collective fails at once too, and
-:func:`peer_failure` tells that failure apart from their own.
+:func:`leave_job`, which also posts why to the others through JAX's coordination service:
+each process watches for that post in a thread of its own and stops at once, wherever it
+waits (a gloo collective, an orbax checkpoint barrier). A collective that fails first says
+so too, and :func:`peer_failure` tells that failure apart from the process's own.
 
 ``init_distributed`` is called once per process, before anything else touches JAX::
 
@@ -17,9 +19,9 @@ A process that fails in work they do together (a training step) ends at once thr
     auvjax.distributed.init_distributed("10.0.0.1:1234", num_processes=2, process_id=RANK)
     try:
         gate = auvjax.gate.fit(X, y, Xv, yv, model="lstm", workdir="/shared/run")
-    except Exception:
+    except Exception as err:
         traceback.print_exc()
-        auvjax.distributed.leave_job(1)  # the others stop at once, instead of in 5 min
+        auvjax.distributed.leave_job(1, why=repr(err))  # the others stop at once, not in minutes
 
 (``python -m auvjax.run`` does the same for every failure.) On SLURM (and the other
 clusters ``jax.distributed.initialize`` knows), the three arguments are read from the
@@ -28,10 +30,12 @@ environment and may be left out.
 
 from __future__ import annotations
 
+import atexit
 import hashlib
 import logging
 import os
 import sys
+import threading
 from collections.abc import Callable
 from typing import Any, NoReturn, TypeVar
 
@@ -43,6 +47,9 @@ from auvjax.errors import ConfigError, DistributedError
 T = TypeVar("T")
 _MESSAGE_BYTES = 1024  # of process 0's error, as the others report it
 _shared_failures: list[BaseException] = []  # process 0's errors that primary_alone told the others of
+_STOPPED_KEY = "auvjax/stopped"  # in the coordination service's key-value store: who left the job, and why
+_WATCH_MS = 1000  # one wait for that key; a normal exit waits at most this long for the watcher to end
+_leaving = threading.Event()  # set once this process leaves the job, or ends normally
 
 
 def init_distributed(coordinator_address: str | None = None, num_processes: int | None = None,
@@ -61,6 +68,35 @@ def init_distributed(coordinator_address: str | None = None, num_processes: int 
         jax.distributed.initialize(coordinator_address, num_processes, process_id)
     except (RuntimeError, ValueError) as err:
         raise ConfigError(f"could not start the distributed job: {err}") from err
+    if jax.process_count() > 1:
+        watcher = threading.Thread(target=_watch_for_a_stopped_peer, name="auvjax-peer-watch", daemon=True)
+        watcher.start()
+        # ended before JAX's own exit handler shuts the job down: a thread still inside the
+        # service's client when Python finalises aborts the process ("exception not rethrown")
+        atexit.register(lambda: (_leaving.set(), watcher.join()))
+
+
+def _coordination_client():
+    from jax._src import distributed  # JAX's handle on the job's coordination service
+
+    return distributed.global_state.client
+
+
+def _watch_for_a_stopped_peer() -> None:
+    """End this process at once when another one posts that it has left the job
+    (:func:`leave_job`). Runs in a daemon thread; the wait releases the GIL."""
+    while not _leaving.is_set():
+        try:
+            why = _coordination_client().blocking_key_value_get(_STOPPED_KEY, _WATCH_MS)
+        except Exception as err:  # noqa: BLE001  (any other error: the job, or its service, is ending)
+            if "DEADLINE_EXCEEDED" in str(err):
+                continue
+            return
+        if _leaving.is_set():  # this process's own post, or its normal end
+            return
+        print(f"auvjax: error: another process of the job has stopped ({why}); its log says why",
+              file=sys.stderr)
+        leave_job(2, why="another process of the job stopped")
 
 
 def multiprocess() -> bool:
@@ -150,14 +186,24 @@ def peer_failure(err: BaseException) -> bool:
     return multiprocess() and "Gloo" in str(err)
 
 
-def leave_job(code: int) -> NoReturn:
+def leave_job(code: int, why: str | None = None) -> NoReturn:
     """End this process of a job now, with exit status ``code``, after flushing its output.
 
     A process that merely exits waits in JAX's shutdown barrier for the others, for up to
     5 min, while they wait in their next collective for its share (measured: 5 min 7 s,
     then a C++ abort in every process). Ending without that barrier (``os._exit``) closes
-    its gloo connections, so that the others' next collective fails at once and they stop
-    too (:func:`peer_failure`). ``atexit`` handlers do not run."""
+    its gloo connections, so that the others' next collective fails at once too
+    (:func:`peer_failure`). Before it ends, it posts ``why`` (e.g. its error) for the others'
+    watchers, which end them at once wherever they wait: a peer in an orbax checkpoint
+    barrier would otherwise wait for JAX's heartbeat timeout (measured: 103 s, then a
+    C++ abort). The first post of a job stands. ``atexit`` handlers do not run."""
+    if multiprocess():
+        _leaving.set()
+        post = f"process {jax.process_index()}: {why or f'exit status {code}'}"
+        try:
+            _coordination_client().key_value_set(_STOPPED_KEY, post[:_MESSAGE_BYTES])
+        except Exception:  # noqa: BLE001  (another process posted first, or the service is gone)
+            pass
     logging.shutdown()  # Hydra's log file among them
     sys.stdout.flush(), sys.stderr.flush()
     os._exit(code)

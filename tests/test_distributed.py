@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from .conftest import ROOT
 
@@ -158,32 +159,42 @@ def test_a_failure_of_process_0_alone_stops_the_others_with_one_line(tmp_path):
 
 
 FAIL_IN_TRAINING = textwrap.dedent("""
-    import runpy, sys
-    import auvjax.gate.train as train
-    metrics, calls = train._metrics, []
+    import functools, importlib, runpy, sys
+    module, path = sys.argv.pop(1), sys.argv.pop(1).split(".")  # what fails: auvjax.gate.train _metrics
+    owner = functools.reduce(getattr, path[:-1], importlib.import_module(module))
+    name = path[-1]
+    target, calls = getattr(owner, name), []
 
-    def second_validation_fails(*args, **kwargs):  # in process 1 only, while both train
+    def second_call_fails(*args, **kwargs):  # in process 1 only, while both train
         calls.append(1)
         if len(calls) == 2 and "distributed.process_id=1" in sys.argv:
             raise MemoryError("simulated: out of memory")
-        return metrics(*args, **kwargs)
+        return target(*args, **kwargs)
 
-    train._metrics = second_validation_fails
+    setattr(owner, name, second_call_fails)
     sys.argv = ["auvjax.run", *sys.argv[1:]]
     runpy.run_module("auvjax.run", run_name="__main__", alter_sys=True)
     """)
 
 
-def test_a_process_failing_in_joint_training_stops_the_job_at_once(tmp_path):
-    """Process 1 fails between two training steps, while process 0 is in the next step's
-    all-reduce: it ends at once (auvjax.distributed.leave_job) instead of waiting minutes in
-    JAX's shutdown barrier, and process 0's collective fails and says so in one line."""
+@pytest.mark.parametrize("module, attribute", [
+    # between two training steps: process 0 is in the next step's gloo all-reduce
+    ("auvjax.gate.train", "_metrics"),
+    # after the epoch's checkpoint is saved: process 0 is in orbax's barrier of the coordination
+    # service, which alone would wait for JAX's heartbeat timeout (measured: 103 s, then a C++ abort)
+    ("orbax.checkpoint", "CheckpointManager.wait_until_finished"),
+])
+def test_a_process_failing_in_joint_training_stops_the_job_at_once(tmp_path, module, attribute):
+    """Process 1 fails while both train: it ends at once (auvjax.distributed.leave_job)
+    instead of waiting minutes in JAX's shutdown barrier, posts why, and process 0 stops on
+    that post (or on its failed collective) and says so in one line."""
     script = tmp_path / "fail.py"
     script.write_text(FAIL_IN_TRAINING)
     port = free_port()
 
     def job(pid):
-        return [sys.executable, str(script), "experiment=smoke", "model=[light_lstm]", "data.num_contexts=4",
+        return [sys.executable, str(script), module, attribute, "experiment=smoke", "model=[light_lstm]",
+                "data.num_contexts=4",
                 f"data.cache_dir={tmp_path / 'cache'}", "train.max_epochs=5", "distributed.enabled=true",
                 f"distributed.coordinator_address=127.0.0.1:{port}", "distributed.num_processes=2",
                 f"distributed.process_id={pid}", f"hydra.run.dir={tmp_path / 'run'}"]
