@@ -68,12 +68,14 @@ def init_distributed(coordinator_address: str | None = None, num_processes: int 
         jax.distributed.initialize(coordinator_address, num_processes, process_id)
     except (RuntimeError, ValueError) as err:
         raise ConfigError(f"could not start the distributed job: {err}") from err
-    if jax.process_count() > 1:
+    from jax._src import distributed
+
+    if distributed.global_state.num_processes > 1:  # (jax.process_count() would start the backend)
         watcher = threading.Thread(target=_watch_for_a_stopped_peer, name="auvjax-peer-watch", daemon=True)
         watcher.start()
         # ended before JAX's own exit handler shuts the job down: a thread still inside the
         # service's client when Python finalises aborts the process ("exception not rethrown")
-        atexit.register(lambda: (_leaving.set(), watcher.join()))
+        atexit.register(lambda: (_leaving.set(), watcher.join(timeout=10)))
 
 
 def _coordination_client():
