@@ -98,6 +98,9 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
     if unknown:
         raise ConfigError(f"unknown model(s) {unknown}; valid models: {list(MODELS)}")
     num_classes = int(cfg.get("num_classes") or data.num_contexts)
+    if not 2 <= num_classes <= data.num_contexts:
+        raise ConfigError(f"num_classes must be in [2, data.num_contexts = {data.num_contexts}] (a gate tells "
+                          f"contexts apart), got {num_classes}")
     check_writable(workdir)
     config_hash = _config_hash(cfg)
     prev = _previous_results(workdir, config_hash) if cfg.get("skip_completed", True) else None

@@ -261,6 +261,9 @@ def test_bad_inputs_give_clear_errors():
         fit(X[y != 1], y[y != 1], X, y)
     with pytest.raises(GateError, match="labels out of range"):
         fit(X, y, X, y + 1)
+    for model in ("svm", "light_lstm"):  # one class: the SVM's own error was sklearn's traceback
+        with pytest.raises(GateError, match="one class only"):
+            fit(X[y == 0], y[y == 0], X[y == 0], y[y == 0], model=model)
     with pytest.raises(GateError, match="unknown model"):
         fit(X, y, X, y, model="transformer")
     with pytest.raises(GateError, match="unknown options"):

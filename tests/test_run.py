@@ -255,6 +255,8 @@ def test_bad_config_is_rejected_with_a_clear_message(tmp_path, override, message
     ("data.sample_rate_hz=0", "sample_rate_hz must be positive"),
     ("train.batch_size=0", "batch_size must be >= 1"),
     ("data.train_noise=fresh", "train_noise must be one of"),
+    ("data.num_contexts=1", r"num_classes must be in \[2, data.num_contexts = 1\]"),  # was sklearn's traceback
+    ("num_classes=12", r"num_classes must be in \[2, data.num_contexts = "),
 ])
 def test_bad_config_values_raise_config_errors(tmp_path, cache, override, message):
     """The job's checks, in process (the CLI turns a ConfigError into one line, above)."""

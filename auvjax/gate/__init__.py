@@ -260,6 +260,8 @@ def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: s
     X_train, y_train = _check_inputs(X_train, y_train, name="X_train")
     classes = np.unique(y_train)
     K = int(classes.max()) + 1
+    if K < 2:
+        raise GateError("the training labels hold one class only; a gate needs at least two")
     missing = sorted(set(range(K)) - set(classes.tolist()))
     if missing:
         raise GateError(f"classes {missing} are missing from the training labels (classes must be 0..K-1)")
