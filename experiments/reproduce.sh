@@ -197,6 +197,12 @@ if [ "$mode" = quick ]; then
   #    ... and the paper's protocol to 40 epochs, as the Light LSTM's run above (session 20; ~80 min a condition)
   python -m auvjax.run experiment=hundred_classes model=lstm noise=both train.batch_size=128 \
     train.learning_rate=2e-3 train.max_epochs=40 hydra.run.dir="$out/hundred_classes_lstm"
+  #    ... with noise, at training stride 25, averaged weights kept at the most accurate validation epoch
+  #    (session 28, ~100 min with tcmalloc on one device: LD_PRELOAD=/usr/lib/x86_64-linux-gnu/libtcmalloc_minimal.so.4)
+  python -m auvjax.run experiment=hundred_classes model=lstm data.stride=25 data.eval_stride=100 \
+    'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 \
+    train.learning_rate=2e-3 train.max_epochs=48 train.ema_decay=0.999 train.monitor=val_acc \
+    hydra.run.dir="$out/hundred_classes_lstm_l100_s25_ema_acc/noise"
   python -m auvjax.run experiment=hundred_classes model=light_lstm data.stride=25 data.eval_stride=100 \
     train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=120 hydra.run.dir="$out/hundred_classes_light_lstm_l100_s25/clean"
   python -m auvjax.run experiment=hundred_classes model=light_lstm data.stride=25 data.eval_stride=100 \
@@ -292,7 +298,8 @@ if [ "$mode" = quick ]; then
     "$out"/hundred_classes_light_lstm_l400_s40_ema_acc/noise \
     "$out/hundred_classes_residual_fit_samples/2_experiment=hundred_classes,model.residual.fit_samples=24000,model=[residual],noise=both/noise" \
     "$out/hundred_classes_residual_lengths/1_data.series_length=400,experiment=hundred_classes,model.residual.fit_samples=24000,model=[residual],noise=both/noise" \
-    "$out"/hundred_classes_light_lstm_l800_s40_ema_acc/noise --out "$out/context_twins"
+    "$out"/hundred_classes_light_lstm_l800_s40_ema_acc/noise "$out"/hundred_classes_lstm_l100_s25_ema_acc/noise \
+    --out "$out/context_twins"
   python experiments/stopping_rules.py "$out" --out "$out/stopping_rules"
 else
   # 2. Every class count with all its models and both noise conditions (Tables II-IV, Figs. 3 and 5).
