@@ -78,8 +78,8 @@ def _leave_if_alone(exc: BaseException, code: int) -> None:
         from auvjax.distributed import known_to_all, leave_job
 
         if not known_to_all(exc):
-            what = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
-            leave_job(code, why=what if isinstance(exc, AuvjaxError) else f"{type(exc).__name__}: {what}")
+            first = (str(exc).strip().splitlines() or [""])[0]  # posted for the other processes
+            leave_job(code, why=first if isinstance(exc, AuvjaxError) else f"{type(exc).__name__}: {first}")
 
 
 def output_dir() -> Path:

@@ -194,8 +194,8 @@ def test_a_process_failing_in_joint_training_stops_the_job_at_once(tmp_path, mod
 
     def job(pid):
         return [sys.executable, str(script), module, attribute, "experiment=smoke", "model=[light_lstm]",
-                "data.num_contexts=4",
-                f"data.cache_dir={tmp_path / 'cache'}", "train.max_epochs=5", "distributed.enabled=true",
+                "data.num_contexts=4", f"data.cache_dir={tmp_path / 'cache'}", "train.max_epochs=5",
+                "distributed.enabled=true",
                 f"distributed.coordinator_address=127.0.0.1:{port}", "distributed.num_processes=2",
                 f"distributed.process_id={pid}", f"hydra.run.dir={tmp_path / 'run'}"]
 
