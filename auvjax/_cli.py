@@ -49,12 +49,10 @@ def clean_errors(fn):
         except Exception as exc:
             if not _in_job():
                 raise
-            from auvjax.distributed import peer_failure
+            from auvjax.distributed import peer_failure, report_stopped_peer
 
             if peer_failure(exc):
-                first = str(exc).strip().splitlines()[0]
-                print(f"auvjax: error: another process of the job has stopped ({first}); its log says why",
-                      file=sys.stderr)
+                report_stopped_peer(_first_line(exc))
                 _leave_if_alone(exc, 2)
             traceback.print_exc()
             _leave_if_alone(exc, 1)
@@ -78,8 +76,12 @@ def _leave_if_alone(exc: BaseException, code: int) -> None:
         from auvjax.distributed import known_to_all, leave_job
 
         if not known_to_all(exc):
-            first = (str(exc).strip().splitlines() or [""])[0]  # posted for the other processes
+            first = _first_line(exc)  # posted for the other processes
             leave_job(code, why=first if isinstance(exc, AuvjaxError) else f"{type(exc).__name__}: {first}")
+
+
+def _first_line(exc: BaseException) -> str:
+    return (str(exc).strip().splitlines() or [""])[0]
 
 
 def output_dir() -> Path:

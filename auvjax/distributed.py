@@ -68,20 +68,25 @@ def init_distributed(coordinator_address: str | None = None, num_processes: int 
         jax.distributed.initialize(coordinator_address, num_processes, process_id)
     except (RuntimeError, ValueError) as err:
         raise ConfigError(f"could not start the distributed job: {err}") from err
-    from jax._src import distributed
-
-    if distributed.global_state.num_processes > 1:  # (jax.process_count() would start the backend)
+    if _jax_job().num_processes > 1:  # (jax.process_count() would start the backend)
         watcher = threading.Thread(target=_watch_for_a_stopped_peer, name="auvjax-peer-watch", daemon=True)
         watcher.start()
-        # ended before JAX's own exit handler shuts the job down: a thread still inside the
-        # service's client when Python finalises aborts the process ("exception not rethrown")
-        atexit.register(lambda: (_leaving.set(), watcher.join(timeout=10)))
+
+        def stop_watching() -> None:
+            # before JAX's own exit handler shuts the job down: a thread still inside the
+            # service's client when Python finalises aborts the process ("exception not rethrown")
+            _leaving.set()
+            watcher.join(timeout=10)
+
+        atexit.register(stop_watching)
 
 
-def _coordination_client():
-    from jax._src import distributed  # JAX's handle on the job's coordination service
+def _jax_job():
+    """JAX's state of the job: its process count and the client of its coordination service
+    (JAX has no public handle on that client)."""
+    from jax._src import distributed
 
-    return distributed.global_state.client
+    return distributed.global_state
 
 
 def _watch_for_a_stopped_peer() -> None:
@@ -89,16 +94,20 @@ def _watch_for_a_stopped_peer() -> None:
     (:func:`leave_job`). Runs in a daemon thread; the wait releases the GIL."""
     while not _leaving.is_set():
         try:
-            why = _coordination_client().blocking_key_value_get(_STOPPED_KEY, _WATCH_MS)
+            why = _jax_job().client.blocking_key_value_get(_STOPPED_KEY, _WATCH_MS)
         except Exception as err:  # noqa: BLE001  (any other error: the job, or its service, is ending)
             if "DEADLINE_EXCEEDED" in str(err):
                 continue
             return
         if _leaving.is_set():  # this process's own post, or its normal end
             return
-        print(f"auvjax: error: another process of the job has stopped ({why}); its log says why",
-              file=sys.stderr)
-        leave_job(2, why="another process of the job stopped")
+        report_stopped_peer(why)
+        leave_job(2)
+
+
+def report_stopped_peer(why: str) -> None:
+    """Say in one line that another process of the job has stopped, and ``why``."""
+    print(f"auvjax: error: another process of the job has stopped ({why}); its log says why", file=sys.stderr)
 
 
 def multiprocess() -> bool:
@@ -203,7 +212,7 @@ def leave_job(code: int, why: str | None = None) -> NoReturn:
         _leaving.set()
         post = f"process {jax.process_index()}: {why or f'exit status {code}'}"
         try:
-            _coordination_client().key_value_set(_STOPPED_KEY, post[:_MESSAGE_BYTES])
+            _jax_job().client.key_value_set(_STOPPED_KEY, post[:_MESSAGE_BYTES])
         except Exception:  # noqa: BLE001  (another process posted first, or the service is gone)
             pass
     logging.shutdown()  # Hydra's log file among them
