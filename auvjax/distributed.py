@@ -53,19 +53,25 @@ _leaving = threading.Event()  # set once this process leaves the job, or ends no
 
 
 def init_distributed(coordinator_address: str | None = None, num_processes: int | None = None,
-                     process_id: int | None = None) -> None:
+                     process_id: int | None = None, heartbeat_timeout_s: int = 100) -> None:
     """Join this process to a multi-process JAX job (``jax.distributed.initialize``).
 
     ``coordinator_address`` is ``host:port`` of process 0. On CPUs the cross-process
-    collectives are gloo's (JAX's default for CPUs has none). Must come before any JAX
-    computation: the backend reads the setting when it starts."""
+    collectives are gloo's (JAX's default for CPUs has none). ``heartbeat_timeout_s`` (s,
+    JAX's default 100) is how long the job's service waits for a process that has stopped
+    answering, e.g. one killed outright, before it stops the others: a killed process cannot
+    post why it left (:func:`leave_job`). Must come before any JAX computation: the backend
+    reads the setting when it starts."""
+    if isinstance(heartbeat_timeout_s, bool) or not isinstance(heartbeat_timeout_s, int) or heartbeat_timeout_s < 1:
+        raise ConfigError(f"heartbeat_timeout_s must be a whole number of seconds >= 1, got {heartbeat_timeout_s!r}")
     if num_processes is not None and num_processes < 1:
         raise ConfigError(f"num_processes must be at least 1, got {num_processes}")
     if process_id is not None and num_processes is not None and not 0 <= process_id < num_processes:
         raise ConfigError(f"process_id must be in [0, {num_processes}), got {process_id}")
     jax.config.update("jax_cpu_collectives_implementation", "gloo")
     try:
-        jax.distributed.initialize(coordinator_address, num_processes, process_id)
+        jax.distributed.initialize(coordinator_address, num_processes, process_id,
+                                   heartbeat_timeout_seconds=heartbeat_timeout_s)
     except (RuntimeError, ValueError) as err:
         raise ConfigError(f"could not start the distributed job: {err}") from err
     if _jax_job().num_processes > 1:  # (jax.process_count() would start the backend)

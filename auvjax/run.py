@@ -353,7 +353,8 @@ def main(cfg: DictConfig) -> float | None:
     out = output_dir()
     dist = cfg.get("distributed") or {}
     if dist.get("enabled"):
-        init_distributed(dist.get("coordinator_address"), dist.get("num_processes"), dist.get("process_id"))
+        init_distributed(dist.get("coordinator_address"), dist.get("num_processes"), dist.get("process_id"),
+                         dist.get("heartbeat_timeout_s", 100))
         label_process_logs()
         # the joint checkpoints need one shared folder (Hydra's default is a per-process timestamp)
         check_same_on_all(str(out.absolute()), "output folders (set hydra.run.dir to one shared path)")

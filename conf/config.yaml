@@ -19,3 +19,4 @@ distributed:          # one job over several processes (hosts): auvjax.distribut
   coordinator_address: null   # host:port of process 0 (null: from the cluster's environment, e.g. SLURM)
   num_processes: null
   process_id: null
+  heartbeat_timeout_s: 100   # s before the others stop when a process stops answering (killed outright)

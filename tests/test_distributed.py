@@ -55,10 +55,10 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def two_processes(args_of, timeout=300):
-    """Start processes 0 and 1 with ``args_of(pid)`` and wait for both."""
-    procs = [subprocess.Popen(args_of(pid), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-             for pid in (0, 1)]
+def two_processes(args_of, timeout=300, env=None):
+    """Start processes 0 and 1 with ``args_of(pid)`` (in ``env``) and wait for both."""
+    procs = [subprocess.Popen(args_of(pid), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                              env=env) for pid in (0, 1)]
     outs = [p.communicate(timeout=timeout)[0] for p in procs]
     return [p.returncode for p in procs], outs
 
@@ -159,7 +159,7 @@ def test_a_failure_of_process_0_alone_stops_the_others_with_one_line(tmp_path):
 
 
 FAIL_IN_TRAINING = textwrap.dedent("""
-    import functools, importlib, runpy, sys
+    import functools, importlib, os, runpy, signal, sys
     module, path = sys.argv.pop(1), sys.argv.pop(1).split(".")  # what fails: auvjax.gate.train _metrics
     owner = functools.reduce(getattr, path[:-1], importlib.import_module(module))
     name = path[-1]
@@ -168,6 +168,8 @@ FAIL_IN_TRAINING = textwrap.dedent("""
     def second_call_fails(*args, **kwargs):  # in process 1 only, while both train
         calls.append(1)
         if len(calls) == 2 and "distributed.process_id=1" in sys.argv:
+            if os.environ.get("AUVJAX_TEST_KILL"):  # killed outright (the OOM killer): no chance to post
+                os.kill(os.getpid(), signal.SIGKILL)
             raise MemoryError("simulated: out of memory")
         return target(*args, **kwargs)
 
@@ -205,6 +207,37 @@ def test_a_process_failing_in_joint_training_stops_the_job_at_once(tmp_path, mod
     assert rcs == [2, 1], "\n".join(o[-3000:] for o in outs)
     assert "MemoryError: simulated: out of memory" in outs[1]  # the failing process: its own traceback
     assert "auvjax: error: another process of the job has stopped (" in outs[0] and "Traceback" not in outs[0]
+
+
+def test_a_process_killed_outright_stops_the_others_after_the_heartbeat_timeout(tmp_path):
+    """A process killed with SIGKILL cannot post why it left: the others, in an orbax barrier,
+    wait for the job service's heartbeat timeout (distributed.heartbeat_timeout_s; JAX's
+    default of 100 s measured: 103 s), which then stops them."""
+    script = tmp_path / "fail.py"
+    script.write_text(FAIL_IN_TRAINING)
+    port = free_port()
+
+    def job(pid):
+        return [sys.executable, str(script), "orbax.checkpoint", "CheckpointManager.wait_until_finished",
+                "experiment=smoke", "model=[light_lstm]", "data.num_contexts=4", f"data.cache_dir={tmp_path / 'cache'}",
+                "train.max_epochs=5", "distributed.enabled=true", "distributed.heartbeat_timeout_s=5",
+                f"distributed.coordinator_address=127.0.0.1:{port}", "distributed.num_processes=2",
+                f"distributed.process_id={pid}", f"hydra.run.dir={tmp_path / 'run'}"]
+
+    t0 = time.perf_counter()
+    rcs, outs = two_processes(job, timeout=200, env={**os.environ, "AUVJAX_TEST_KILL": "1"})
+    assert time.perf_counter() - t0 < 75
+    assert rcs[1] == -9 and rcs[0] != 0, "\n".join(o[-3000:] for o in outs)
+    assert "heartbeat" in outs[0]  # the service names the cause
+
+
+def test_a_bad_heartbeat_timeout_is_refused_before_the_job_starts():
+    from auvjax.distributed import init_distributed
+    from auvjax.errors import ConfigError
+
+    for bad in (0, -3, 2.5, "10", True):
+        with pytest.raises(ConfigError, match="heartbeat_timeout_s must be a whole number of seconds >= 1"):
+            init_distributed("127.0.0.1:1", 2, 0, heartbeat_timeout_s=bad)
 
 
 def test_only_process_0_of_a_job_writes_the_hydra_record(monkeypatch):
