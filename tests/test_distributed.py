@@ -55,10 +55,10 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def two_processes(args_of, timeout=300, env=None):
-    """Start processes 0 and 1 with ``args_of(pid)`` (in ``env``) and wait for both."""
+def two_processes(args_of, timeout=300, env_of=lambda pid: None):
+    """Start processes 0 and 1 with ``args_of(pid)`` (in the environment ``env_of(pid)``) and wait for both."""
     procs = [subprocess.Popen(args_of(pid), cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                              env=env) for pid in (0, 1)]
+                              env=env_of(pid)) for pid in (0, 1)]
     outs = [p.communicate(timeout=timeout)[0] for p in procs]
     return [p.returncode for p in procs], outs
 
@@ -132,6 +132,33 @@ def test_run_over_two_processes_matches_one_process_on_two_devices(tmp_path):
     assert rcs == [2, 2], "\n".join(o[-3000:] for o in outs)
     for out in outs:
         assert "processes of the job have different output folders" in out and "Traceback" not in out
+
+
+def test_on_slurm_distributed_enabled_alone_joins_the_job(tmp_path):
+    """Under SLURM (its variables, set here for two tasks on this host), `distributed.enabled=true`
+    needs no address, count or rank: JAX reads them from the environment, and the run's own
+    per-process choices (the log labels, the .hydra record of process 0 alone) follow."""
+    for job_id in np.random.default_rng().permutation(2**12):  # JAX's port: 61440 + job id mod 4096
+        with socket.socket() as s:
+            try:
+                s.bind(("127.0.0.1", 61440 + int(job_id)))
+                break
+            except OSError:
+                continue
+
+    def job(pid):
+        return [sys.executable, "-m", "auvjax.run", "experiment=smoke", "model=[light_lstm]", "data.num_contexts=4",
+                f"data.cache_dir={tmp_path / 'cache'}", "train.max_epochs=1", "distributed.enabled=true",
+                f"hydra.run.dir={tmp_path / 'run'}"]
+
+    rcs, outs = two_processes(job, env_of=lambda pid: {
+        **os.environ, "SLURM_JOB_ID": str(job_id), "SLURM_STEP_NODELIST": "localhost", "SLURM_NTASKS": "2",
+        "SLURM_PROCID": str(pid), "SLURM_LOCALID": str(pid)})
+    assert rcs == [0, 0], "\n".join(o[-3000:] for o in outs)
+    assert "generated dataset" in outs[0] and "[process 1] reusing cached dataset" in outs[1]
+    assert "[process 1] training light_lstm" in outs[1]
+    assert json.loads((tmp_path / "run" / "results.json").read_text())["complete"]
+    assert (tmp_path / "run" / ".hydra" / "overrides.yaml").exists()
 
 
 def test_a_failure_of_process_0_alone_stops_the_others_with_one_line(tmp_path):
@@ -225,7 +252,7 @@ def test_a_process_killed_outright_stops_the_others_after_the_heartbeat_timeout(
                 f"distributed.process_id={pid}", f"hydra.run.dir={tmp_path / 'run'}"]
 
     t0 = time.perf_counter()
-    rcs, outs = two_processes(job, timeout=200, env={**os.environ, "AUVJAX_TEST_KILL": "1"})
+    rcs, outs = two_processes(job, timeout=200, env_of=lambda pid: {**os.environ, "AUVJAX_TEST_KILL": "1"})
     assert time.perf_counter() - t0 < 75
     assert rcs[1] == -9 and rcs[0] != 0, "\n".join(o[-3000:] for o in outs)
     assert "heartbeat" in outs[0]  # the service names the cause
