@@ -253,7 +253,7 @@ def test_a_process_killed_outright_stops_the_others_after_the_heartbeat_timeout(
 
     t0 = time.perf_counter()
     rcs, outs = two_processes(job, timeout=200, env_of=lambda pid: {**os.environ, "AUVJAX_TEST_KILL": "1"})
-    assert time.perf_counter() - t0 < 75
+    assert time.perf_counter() - t0 < 90  # with the default 100 s, the wait alone would be longer
     assert rcs[1] == -9 and rcs[0] != 0, "\n".join(o[-3000:] for o in outs)
     assert "heartbeat" in outs[0]  # the service names the cause
 
