@@ -28,7 +28,22 @@ def _hydra_subdir(enabled: bool, process_id: int | str | None) -> str | None:
     return None if enabled and process_id is not None and int(process_id) != 0 else ".hydra"
 
 
+def _help_header(app_name: str) -> str:
+    """``--help``'s header (``conf/hydra/default.yaml``): the entry point's module docstring,
+    which says what ``python -m auvjax.<app_name>`` does and writes, without its markup."""
+    import importlib
+    import re
+
+    try:
+        doc = importlib.import_module(f"auvjax.{app_name}").__doc__ or ""
+    except ImportError:
+        doc = ""
+    doc = re.sub(r":\w+:`~?([^`]+)`", r"\1", doc.replace("``", ""))  # :func:`name` -> name
+    return doc.strip() or f"auvjax.{app_name}"
+
+
 OmegaConf.register_new_resolver("auvjax.hydra_subdir", _hydra_subdir, replace=True)
+OmegaConf.register_new_resolver("auvjax.help_header", _help_header, replace=True)
 
 
 def clean_errors(fn):

@@ -268,9 +268,17 @@ def test_bad_config_values_raise_config_errors(tmp_path, cache, override, messag
     assert not (tmp_path / "out" / "results.json").exists()
 
 
-def test_help_lists_the_experiments():
-    r = run(["auvjax.run", "--help"])
-    assert r.returncode == 0
+@pytest.mark.parametrize("entry, first_line", [
+    ("run", "The main job: python -m auvjax.run experiment=ten_classes"),
+    ("identify", "Identify a vehicle from logs: python -m auvjax.identify sysid.data=PATH"),
+    ("generate", "Generate a multi-context dataset: python -m auvjax.generate"),
+    ("monitor", "Online context detection: python -m auvjax.monitor"),
+])
+def test_help_says_what_the_entry_point_does_and_lists_the_experiments(entry, first_line):
+    r = run([f"auvjax.{entry}", "--help"])
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.startswith(first_line)  # its module docstring, without the reST markup
+    assert "``" not in r.stdout and ":func:" not in r.stdout and "--hydra-help" in r.stdout
     for name in ("smoke", "ten_classes", "hundred_classes"):
         assert name in r.stdout
 

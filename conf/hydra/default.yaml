@@ -12,3 +12,9 @@ job:
     override_dirname:
       exclude_keys: [data.path, data.cache_dir, train.resume, distributed.enabled, distributed.coordinator_address,
                      distributed.num_processes, distributed.process_id]  # one folder for all processes of a job
+help:   # --help: what the entry point does (its module docstring), then its config groups and config
+  header: |
+    ${auvjax.help_header:${hydra.help.app_name}}
+  footer: |
+    Powered by Hydra (https://hydra.cc): --hydra-help shows Hydra's own options, -m runs a sweep.
+    README.md has every command, config key and result.
