@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import functools
+import importlib
 import logging
 import os
+import re
 import sys
 import traceback
 from pathlib import Path
@@ -31,9 +33,6 @@ def _hydra_subdir(enabled: bool, process_id: int | str | None) -> str | None:
 def _help_header(app_name: str) -> str:
     """``--help``'s header (``conf/hydra/default.yaml``): the entry point's module docstring,
     which says what ``python -m auvjax.<app_name>`` does and writes, without its markup."""
-    import importlib
-    import re
-
     try:
         doc = importlib.import_module(f"auvjax.{app_name}").__doc__ or ""
     except ImportError:

@@ -10,8 +10,9 @@ job:
   chdir: false
   config:
     override_dirname:
+      # one folder for all processes of a job
       exclude_keys: [data.path, data.cache_dir, train.resume, distributed.enabled, distributed.coordinator_address,
-                     distributed.num_processes, distributed.process_id]  # one folder for all processes of a job
+                     distributed.num_processes, distributed.process_id, distributed.heartbeat_timeout_s]
 help:   # --help: what the entry point does (its module docstring), then its config groups and config
   header: |
     ${auvjax.help_header:${hydra.help.app_name}}
