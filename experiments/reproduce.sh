@@ -203,6 +203,10 @@ if [ "$mode" = quick ]; then
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 \
     train.learning_rate=2e-3 train.max_epochs=48 train.ema_decay=0.999 train.monitor=val_acc \
     hydra.run.dir="$out/hundred_classes_lstm_l100_s25_ema_acc/noise"
+  #    ... and the same without noise (session 29, 90 min with tcmalloc on one device; early stop at 37, best 17)
+  python -m auvjax.run experiment=hundred_classes model=lstm data.stride=25 data.eval_stride=100 \
+    train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=48 train.ema_decay=0.999 train.monitor=val_acc \
+    hydra.run.dir="$out/hundred_classes_lstm_l100_s25_ema_acc/clean"
   python -m auvjax.run experiment=hundred_classes model=light_lstm data.stride=25 data.eval_stride=100 \
     train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=120 hydra.run.dir="$out/hundred_classes_light_lstm_l100_s25/clean"
   python -m auvjax.run experiment=hundred_classes model=light_lstm data.stride=25 data.eval_stride=100 \
@@ -298,7 +302,7 @@ if [ "$mode" = quick ]; then
     "$out"/hundred_classes_light_lstm_l400_s40_ema_acc/noise \
     "$out/hundred_classes_residual_fit_samples/2_experiment=hundred_classes,model.residual.fit_samples=24000,model=[residual],noise=both/noise" \
     "$out/hundred_classes_residual_lengths/1_data.series_length=400,experiment=hundred_classes,model.residual.fit_samples=24000,model=[residual],noise=both/noise" \
-    "$out"/hundred_classes_light_lstm_l800_s40_ema_acc/noise "$out"/hundred_classes_lstm_l100_s25_ema_acc/noise \
+    "$out"/hundred_classes_light_lstm_l800_s40_ema_acc/noise "$out"/hundred_classes_lstm_l100_s25_ema_acc/{clean,noise} \
     --out "$out/context_twins"
   python experiments/stopping_rules.py "$out" --out "$out/stopping_rules"
 else

@@ -1,0 +1,10 @@
+- experiment=hundred_classes
+- model=lstm
+- data.stride=25
+- data.eval_stride=100
+- train.batch_size=128
+- train.learning_rate=2e-3
+- train.max_epochs=48
+- train.ema_decay=0.999
+- train.monitor=val_acc
+- train.progress=false
