@@ -33,12 +33,17 @@ def _hydra_subdir(enabled: bool, process_id: int | str | None) -> str | None:
 def _help_header(app_name: str) -> str:
     """``--help``'s header (``conf/hydra/default.yaml``): the entry point's module docstring,
     which says what ``python -m auvjax.<app_name>`` does and writes, without its markup."""
-    try:
-        doc = importlib.import_module(f"auvjax.{app_name}").__doc__ or ""
-    except ImportError:
-        doc = ""
+    name = f"auvjax.{app_name}"
+    main = sys.modules.get("__main__")
+    if getattr(getattr(main, "__spec__", None), "name", None) == name:  # python -m: do not import it twice
+        doc = main.__doc__ or ""
+    else:
+        try:
+            doc = importlib.import_module(name).__doc__ or ""
+        except ImportError:
+            doc = ""
     doc = re.sub(r":\w+:`~?([^`]+)`", r"\1", doc.replace("``", ""))  # :func:`name` -> name
-    return doc.strip() or f"auvjax.{app_name}"
+    return doc.strip() or name
 
 
 OmegaConf.register_new_resolver("auvjax.hydra_subdir", _hydra_subdir, replace=True)
