@@ -206,6 +206,19 @@ FAIL_IN_TRAINING = textwrap.dedent("""
     """)
 
 
+def failing_job(tmp_path, module, attribute, *overrides):
+    """``args_of(pid)`` of a two-process smoke job in which process 1 fails at its second call of
+    ``module``'s ``attribute`` (:data:`FAIL_IN_TRAINING`)."""
+    script = tmp_path / "fail.py"
+    script.write_text(FAIL_IN_TRAINING)
+    port = free_port()
+    return lambda pid: [sys.executable, str(script), module, attribute, "experiment=smoke", "model=[light_lstm]",
+                        "data.num_contexts=4", f"data.cache_dir={tmp_path / 'cache'}", "train.max_epochs=5",
+                        "distributed.enabled=true", *overrides, f"distributed.coordinator_address=127.0.0.1:{port}",
+                        "distributed.num_processes=2", f"distributed.process_id={pid}",
+                        f"hydra.run.dir={tmp_path / 'run'}"]
+
+
 @pytest.mark.parametrize("module, attribute", [
     # between two training steps: process 0 is in the next step's gloo all-reduce
     ("auvjax.gate.train", "_metrics"),
@@ -217,19 +230,8 @@ def test_a_process_failing_in_joint_training_stops_the_job_at_once(tmp_path, mod
     """Process 1 fails while both train: it ends at once (auvjax.distributed.leave_job)
     instead of waiting minutes in JAX's shutdown barrier, posts why, and process 0 stops on
     that post (or on its failed collective) and says so in one line."""
-    script = tmp_path / "fail.py"
-    script.write_text(FAIL_IN_TRAINING)
-    port = free_port()
-
-    def job(pid):
-        return [sys.executable, str(script), module, attribute, "experiment=smoke", "model=[light_lstm]",
-                "data.num_contexts=4", f"data.cache_dir={tmp_path / 'cache'}", "train.max_epochs=5",
-                "distributed.enabled=true",
-                f"distributed.coordinator_address=127.0.0.1:{port}", "distributed.num_processes=2",
-                f"distributed.process_id={pid}", f"hydra.run.dir={tmp_path / 'run'}"]
-
     t0 = time.perf_counter()
-    rcs, outs = two_processes(job, timeout=200)
+    rcs, outs = two_processes(failing_job(tmp_path, module, attribute), timeout=200)
     assert time.perf_counter() - t0 < 90  # JAX's heartbeat timeout alone is 100 s, its shutdown barrier 300 s
     assert rcs == [2, 1], "\n".join(o[-3000:] for o in outs)
     assert "MemoryError: simulated: out of memory" in outs[1]  # the failing process: its own traceback
@@ -240,17 +242,8 @@ def test_a_process_killed_outright_stops_the_others_after_the_heartbeat_timeout(
     """A process killed with SIGKILL cannot post why it left: the others, in an orbax barrier,
     wait for the job service's heartbeat timeout (distributed.heartbeat_timeout_s; JAX's
     default of 100 s measured: 103 s), which then stops them."""
-    script = tmp_path / "fail.py"
-    script.write_text(FAIL_IN_TRAINING)
-    port = free_port()
-
-    def job(pid):
-        return [sys.executable, str(script), "orbax.checkpoint", "CheckpointManager.wait_until_finished",
-                "experiment=smoke", "model=[light_lstm]", "data.num_contexts=4", f"data.cache_dir={tmp_path / 'cache'}",
-                "train.max_epochs=5", "distributed.enabled=true", "distributed.heartbeat_timeout_s=5",
-                f"distributed.coordinator_address=127.0.0.1:{port}", "distributed.num_processes=2",
-                f"distributed.process_id={pid}", f"hydra.run.dir={tmp_path / 'run'}"]
-
+    job = failing_job(tmp_path, "orbax.checkpoint", "CheckpointManager.wait_until_finished",
+                      "distributed.heartbeat_timeout_s=5")
     t0 = time.perf_counter()
     rcs, outs = two_processes(job, timeout=200, env_of=lambda pid: {**os.environ, "AUVJAX_TEST_KILL": "1"})
     assert time.perf_counter() - t0 < 90  # with the default 100 s, the wait alone would be longer
