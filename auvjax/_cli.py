@@ -148,9 +148,17 @@ def precheck_output_dirs(argv: list[str]) -> None:
 
 def entry(main) -> None:
     """Run a Hydra ``main`` after :func:`precheck_output_dirs`, with JAX's persistent
-    compilation cache on (:func:`auvjax.enable_compilation_cache`)."""
+    compilation cache on (:func:`auvjax.enable_compilation_cache`), and end quietly when
+    stdout's reader closes the pipe early."""
     from auvjax import enable_compilation_cache
 
     precheck_output_dirs(sys.argv[1:])
     enable_compilation_cache(export=True)  # a sweep's worker processes inherit it
-    main()
+    try:
+        main()
+        sys.stdout.flush()
+    except BrokenPipeError:
+        # stdout's reader left (``--help | head``): end quietly, as a Unix tool does on SIGPIPE.
+        # stdout goes to /dev/null so that the interpreter's own flush at exit cannot fail again.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        raise SystemExit(141) from None  # 128 + SIGPIPE, the shell's status for a tool it killed

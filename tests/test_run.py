@@ -283,6 +283,16 @@ def test_help_says_what_the_entry_point_does_and_lists_the_experiments(entry, fi
         assert name in r.stdout
 
 
+def test_help_into_a_pipe_closed_early_ends_without_a_traceback():
+    # as `python -m auvjax.run --help | head -1`: the reader is gone before the help is written
+    proc = subprocess.Popen([sys.executable, "-m", "auvjax.run", "--help"], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc.stdout.close()
+    stderr = proc.stderr.read()
+    assert proc.wait(timeout=120) == 141, stderr[-2000:]  # 128 + SIGPIPE, as a shell reports it
+    assert "Traceback" not in stderr and "BrokenPipeError" not in stderr, stderr[-2000:]
+
+
 def test_compilation_cache_keeps_compiled_programs(tmp_path):
     script = ("import sys, jax, jax.numpy as jnp\n"
               "from auvjax import enable_compilation_cache\n"
