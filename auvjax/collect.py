@@ -12,6 +12,10 @@ and writes, as Markdown, CSV and PNG:
 * ``table3`` — test accuracy without and with noise, at each condition's best
   validation series length (Table III);
 * ``table4`` — 100 classes: test accuracy and training time (Table IV);
+* ``fig_d100_test_acc_vs_series_length.png`` (for the sweep's largest class count) — the
+  window-level methods' test accuracy at each series length, without and with noise (the run
+  best on validation at that length, any training stride), zoomed to 0.90-1.00 with issue 8's
+  0.99 drawn in; ``test_acc_vs_series_length.csv`` holds the points of every class count;
 * ``comparison`` — every method, per-sample and window-level, against D3/D6/D10/D100
   without and with noise (test accuracy at the best validation series length), with
   fit time, prediction time per window and parameter count of its largest clean run.
@@ -205,8 +209,51 @@ def collect(sweep: Path, out: Path) -> dict[str, Path]:
     fig.savefig(out / "fig4_val_acc_vs_series_length.png", dpi=110)
     plt.close(fig)
     written["fig4"] = out / "fig4_val_acc_vs_series_length.png"
+    written["by_length"] = accuracy_by_length(rows, out)
     write_csv_atomic(out / "all_runs.csv", list(rows[0]), ([r.get(k) for k in rows[0]] for r in rows))
     return written
+
+
+def accuracy_by_length(rows: list[dict[str, Any]], out: Path, floor: float = 0.9) -> Path:
+    """Test accuracy against series length for the sweep's largest class count (D100 in the
+    committed results), without and with noise: one line per window-level method whose best
+    point reaches ``floor``, each point the run best on validation at that length (any training
+    stride). Shows where longer windows stop paying. Every class count's points, every method's,
+    go to ``test_acc_vs_series_length.csv``."""
+    best = best_by([r for r in rows if r["level"] == "window"], ("num_classes", "noisy", "model", "series_length"))
+    write_csv_atomic(out / "test_acc_vs_series_length.csv",
+                     ["classes", "condition", "method", "series length", "train stride", "val acc", "test acc",
+                      "job"],
+                     [[k, "noise" if n else "clean", m, length, r["stride"], r["val_acc"], r["test_acc"], r["job"]]
+                      for (k, n, m, length), r in sorted(best.items())])
+
+    import matplotlib.pyplot as plt
+
+    k = max(key[0] for key in best) if best else max(r["num_classes"] for r in rows)
+    models = sorted({m for kk, _, m, _ in best if kk == k})
+    colors = {m: f"C{i}" for i, m in enumerate(models)}
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), sharey=True)
+    for ax, noisy in zip(axes, (False, True)):
+        lengths = set()
+        for m in models:
+            pts = sorted((length, r["test_acc"]) for (kk, n, mm, length), r in best.items()
+                         if (kk, n, mm) == (k, noisy, m) and r["test_acc"] is not None)
+            if pts and max(a for _, a in pts) >= floor:
+                ax.plot(*zip(*pts), "o-", color=colors[m], label=m)
+                lengths |= {p for p, _ in pts}
+        ax.axhline(0.99, color="0.4", ls=":", lw=1, label="0.99 (issue 8)")
+        ax.set_xticks(sorted(lengths) or [100])
+        ax.set_ylim(floor, 1.002), ax.grid(alpha=0.3)
+        ax.set_title(f"D{k}, {'noise' if noisy else 'no noise'}"), ax.set_xlabel("series length (samples)")
+        ax.legend(fontsize=7, loc="lower right", framealpha=0.7)
+    axes[0].set_ylabel("test accuracy")
+    fig.suptitle(f"Window-level methods reaching {floor:.2f}: test accuracy of the best validation run "
+                 "at each series length", fontsize=9)
+    fig.tight_layout()
+    path = out / f"fig_d{k}_test_acc_vs_series_length.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 METHOD_ORDER = ("lstm", "light_lstm", "minirocket", "mlp", "mlp_window", "svm", "svm_window", "rf",

@@ -150,6 +150,30 @@ def test_collect_names_validation_ties(tmp_path):
     assert "c_worse" not in comparison
 
 
+def test_collect_plots_accuracy_against_series_length_for_the_largest_class_count(tmp_path):
+    """Each point is the run best on validation at its length, whatever its stride; per-sample
+    methods are left out (they see one sample, whatever the window)."""
+    from auvjax.collect import collect
+
+    for job, k, length, stride, val, test, model in (
+            ("d100_l100", 100, 100, 25, 0.98, 0.981, "lstm"), ("d100_l400", 100, 400, 40, 0.97, 0.99, "lstm"),
+            ("d100_l400_better", 100, 400, 400, 0.985, 0.975, "lstm"), ("d10", 10, 100, 10, 0.99, 0.99, "lstm"),
+            ("d100_rf", 100, 100, 100, 0.2, 0.2, "rf")):
+        res = {"experiment": "x", "num_classes": k, "series_length": length, "noise_std": [0.1], "stride": stride,
+               "models": {model: {"train_acc": 1.0, "val_acc": val, "test_acc": test}}}
+        (tmp_path / job).mkdir()
+        (tmp_path / job / "results.json").write_text(json.dumps(res))
+    written = collect(tmp_path, tmp_path / "out")
+    assert written["by_length"] == tmp_path / "out" / "fig_d100_test_acc_vs_series_length.png"
+    assert written["by_length"].stat().st_size > 5_000
+    with (tmp_path / "out" / "test_acc_vs_series_length.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert {r["method"] for r in rows} == {"lstm"} and {r["condition"] for r in rows} == {"noise"}
+    assert {(r["classes"], r["series length"]): (r["train stride"], r["test acc"], r["job"]) for r in rows} == {
+        ("10", "100"): ("10", "0.99", "d10"), ("100", "100"): ("25", "0.981", "d100_l100"),
+        ("100", "400"): ("400", "0.975", "d100_l400_better")}
+
+
 def test_collect_keeps_runs_on_another_vehicle_out_of_the_cells_of_the_rest(tmp_path):
     """A run on another vehicle's dataset is another experiment: it gets a row of its own,
     even with the better validation score."""
