@@ -103,6 +103,24 @@ def _first_line(exc: BaseException) -> str:
     return (str(exc).strip().splitlines() or [""])[0]
 
 
+def allocator_hint() -> str | None:
+    """One line suggesting tcmalloc for CPU training, or None where the process already runs
+    on a faster allocator than glibc's malloc (or is not on Linux). With glibc the gates'
+    per-step buffers are mapped afresh and fault in at every step; tcmalloc trains them
+    1.2-2.9x faster on CPU (README, "Memory allocator")."""
+    try:
+        maps = Path("/proc/self/maps").read_text()
+    except OSError:
+        return None
+    if "tcmalloc" in maps or "jemalloc" in maps:
+        return None
+    found = sorted(Path("/usr/lib").glob("*/libtcmalloc_minimal.so.4"))
+    how = (f"LD_PRELOAD={found[0]} python -m ..." if found
+           else "install libtcmalloc-minimal4 (Debian, Ubuntu), then LD_PRELOAD=.../libtcmalloc_minimal.so.4 ...")
+    return (f"training on CPU with glibc's malloc; with tcmalloc the gates trained 1.2-2.9x faster in the "
+            f"README's measurements ('Memory allocator'): {how}")
+
+
 def output_dir() -> Path:
     """The Hydra run's output directory (``${hydra:runtime.output_dir}``)."""
     from hydra.core.hydra_config import HydraConfig

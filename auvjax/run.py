@@ -51,6 +51,7 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from auvjax._cli import (
+    allocator_hint,
     check_writable,
     clean_errors,
     entry,
@@ -144,6 +145,8 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
         log.info("reusing %s from the interrupted run in %s", name, workdir)
         gates[name], results["models"][name] = load(workdir / "gates" / name), prev["models"][name]
 
+    if any(m in NEURAL and m not in reusable for m in models):
+        _hint_allocator()
     for name in models:
         if name in reusable:
             primary_alone(f"loading {name}", functools.partial(reuse, name))
@@ -187,6 +190,16 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
 
     primary_alone("writing the results", finish)
     return results
+
+
+@functools.cache
+def _hint_allocator() -> None:
+    """Once a process, before CPU training: say how to train faster (:func:`allocator_hint`)."""
+    import jax
+
+    hint = allocator_hint() if jax.default_backend() == "cpu" else None
+    if hint:
+        log.info(hint)
 
 
 def _score(gate, *, name: str, splits, workdir: Path, results: dict[str, Any], gates: dict[str, Any],

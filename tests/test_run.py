@@ -317,6 +317,25 @@ def test_help_into_a_pipe_closed_early_ends_without_a_traceback():
     assert "Traceback" not in stderr and "BrokenPipeError" not in stderr, stderr[-2000:]
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc/self/maps")
+def test_cpu_training_suggests_tcmalloc_only_where_it_is_not_loaded():
+    from glob import glob
+
+    def hint(preload):
+        env = {k: v for k, v in os.environ.items() if k != "LD_PRELOAD"}
+        if preload:
+            env["LD_PRELOAD"] = preload
+        r = subprocess.run([sys.executable, "-c", "from auvjax._cli import allocator_hint; print(allocator_hint())"],
+                           cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0, r.stderr[-2000:]
+        return r.stdout.strip()
+
+    assert "glibc's malloc" in hint(None) and "LD_PRELOAD=" in hint(None)
+    found = glob("/usr/lib/*/libtcmalloc_minimal.so.4")
+    if found:  # CI's machine may not have it: the half above still runs there
+        assert hint(found[0]) == "None"
+
+
 def test_compilation_cache_keeps_compiled_programs(tmp_path):
     script = ("import sys, jax, jax.numpy as jnp\n"
               "from auvjax import enable_compilation_cache\n"
