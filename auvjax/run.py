@@ -145,8 +145,8 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
         log.info("reusing %s from the interrupted run in %s", name, workdir)
         gates[name], results["models"][name] = load(workdir / "gates" / name), prev["models"][name]
 
-    if any(m in NEURAL and m not in reusable for m in models):
-        _hint_allocator()
+    if primary and any(m in NEURAL and m not in reusable for m in models):
+        _hint_allocator()  # once a job: process 0 alone, as for its other notices
     for name in models:
         if name in reusable:
             primary_alone(f"loading {name}", functools.partial(reuse, name))
