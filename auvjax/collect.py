@@ -230,14 +230,17 @@ def accuracy_by_length(rows: list[dict[str, Any]], out: Path, floor: float = 0.9
     import matplotlib.pyplot as plt
 
     k = max(key[0] for key in best) if best else max(r["num_classes"] for r in rows)
-    models = sorted({m for kk, _, m, _ in best if kk == k})
+    lines: dict[tuple[bool, str], list[tuple[int, float]]] = defaultdict(list)  # (noisy, method) -> points
+    for (kk, n, m, length), r in sorted(best.items()):
+        if kk == k and r["test_acc"] is not None:
+            lines[(n, m)].append((length, r["test_acc"]))
+    models = sorted({m for _, m in lines})
     colors = {m: f"C{i}" for i, m in enumerate(models)}
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), sharey=True)
     for ax, noisy in zip(axes, (False, True)):
         lengths = set()
         for m in models:
-            pts = sorted((length, r["test_acc"]) for (kk, n, mm, length), r in best.items()
-                         if (kk, n, mm) == (k, noisy, m) and r["test_acc"] is not None)
+            pts = lines.get((noisy, m))
             if pts and max(a for _, a in pts) >= floor:
                 ax.plot(*zip(*pts), "o-", color=colors[m], label=m)
                 lengths |= {p for p, _ in pts}

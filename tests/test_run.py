@@ -330,7 +330,8 @@ def test_cpu_training_suggests_tcmalloc_only_where_it_is_not_loaded():
         assert r.returncode == 0, r.stderr[-2000:]
         return r.stdout.strip()
 
-    assert "glibc's malloc" in hint(None) and "LD_PRELOAD=" in hint(None)
+    plain = hint(None)  # one subprocess: each imports auvjax
+    assert "glibc's malloc" in plain and "LD_PRELOAD=" in plain
     found = glob("/usr/lib/*/libtcmalloc_minimal.so.4")
     if found:  # CI's machine may not have it: the half above still runs there
         assert hint(found[0]) == "None"
