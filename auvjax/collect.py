@@ -84,6 +84,7 @@ def load_rows(sweep: Path) -> list[dict[str, Any]]:
                          # the weight average only the neural gates train with
                          "ema_decay": r.get("ema_decay", hydra_ema if model in ("lstm", "light_lstm") else None),
                          "monitor": r.get("monitor", hydra_monitor if model in ("lstm", "light_lstm") else None),
+                         "clip_norm": r.get("clip_norm"),
                          "vehicle": (hydra.get("vehicle") or {}).get("name")})
     return _name_other_vehicles(rows)
 
@@ -287,6 +288,8 @@ def comparison_table(rows: list[dict[str, Any]], out: Path) -> Path:
     resampled = sorted(f"{m} D{k} noise" for (m, k, n), r in best.items() if r.get("resampled_noise"))
     averaged = sorted(f"{m} D{k}{' noise' if n else ''} ({r['ema_decay']})" for (m, k, n), r in best.items()
                       if r.get("ema_decay") is not None)
+    clipped = sorted(f"{m} D{k}{' noise' if n else ''} ({r['clip_norm']})" for (m, k, n), r in best.items()
+                     if r.get("clip_norm") is not None)
     by_acc = sorted(f"{m} D{k}{' noise' if n else ''}" for (m, k, n), r in best.items()
                     if r.get("monitor") == "val_acc")
     ties = [f"{m} D{k}{' noise' if n else ''} (val {tied[0]['val_acc']:.4f}: "
@@ -300,6 +303,8 @@ def comparison_table(rows: list[dict[str, Any]], out: Path) -> Path:
                     f"val/test keep the fixed draw): {', '.join(resampled)}.")
     if averaged:
         note.append(f"Scored with Polyak-averaged weights (train.ema_decay): {', '.join(averaged)}.")
+    if clipped:
+        note.append(f"Trained with gradients clipped to a global norm (train.clip_norm): {', '.join(clipped)}.")
     if by_acc:
         note.append("Early-stopped and kept at the most accurate validation epoch (train.monitor=val_acc): "
                     f"{', '.join(by_acc)}.")

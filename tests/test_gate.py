@@ -441,6 +441,44 @@ def test_training_with_ema_validates_and_returns_the_average_and_resumes(tmp_pat
     assert h.best_epoch == int(np.argmin(h.val_loss)) + 1
 
 
+def test_clip_norm_clips_the_global_gradient_norm_ahead_of_adam():
+    """``train.clip_norm``: Adam sees each step's gradient scaled down to the global norm
+    (when above it), and the plateau rule still finds the learning rate where it did."""
+    import jax
+    import jax.numpy as jnp
+    import optax
+
+    from auvjax.gate.train import TrainConfig, make_optimizer
+
+    tx = make_optimizer(TrainConfig(learning_rate=0.01, clip_norm=0.5))
+    ref = optax.adam(0.01)
+    params = {"a": jnp.ones(3), "b": jnp.ones(2)}
+    state, ref_state = tx.init(params), ref.init(params)
+    assert float(state.hyperparams["learning_rate"]) == pytest.approx(0.01)
+    for scale in (1.0, 0.01, 40.0):  # norms 13, 0.13 (left alone) and 520
+        grads = {"a": scale * jnp.asarray([3.0, 4.0, 0.0]), "b": scale * jnp.asarray([0.0, 12.0])}
+        factor = min(1.0, 0.5 / (13.0 * scale))
+        updates, state = tx.update(grads, state, params)
+        expected, ref_state = ref.update(jax.tree.map(lambda g: g * factor, grads), ref_state, params)
+        for k in params:
+            np.testing.assert_allclose(updates[k], expected[k], rtol=1e-5)
+
+
+def test_training_with_clip_norm_is_validated_recorded_and_resumes_only_its_own_setup(tmp_path):
+    X, y = toy(n_per_class=10)
+    Xv, yv = toy(n_per_class=5, seed=1)
+    kw = dict(model="light_lstm", batch_size=16, progress=False, patience=100, seed=2, max_epochs=2)
+    for bad in (0.0, -1.0, float("inf")):
+        with pytest.raises(ConfigError, match="clip_norm"):
+            fit(X, y, Xv, yv, clip_norm=bad, **kw)
+    raw = fit(X, y, Xv, yv, workdir=tmp_path / "raw", **kw)
+    clipped = fit(X, y, Xv, yv, clip_norm=0.05, workdir=tmp_path / "clipped", **kw)
+    assert clipped.history.val_loss != raw.history.val_loss
+    assert clipped.info["train"]["clip_norm"] == 0.05
+    with pytest.raises(GateError, match="another training setup"):  # a raw checkpoint, resumed clipped
+        fit(X, y, Xv, yv, **{**kw, "max_epochs": 3}, clip_norm=0.05, workdir=tmp_path / "raw")
+
+
 def test_monitor_val_acc_keeps_the_first_most_accurate_epoch_and_stops_on_it(tmp_path):
     """``monitor="val_acc"`` (Keras's ``EarlyStopping(monitor="val_accuracy")``): the kept
     weights are those of the first epoch with the highest validation accuracy, patience

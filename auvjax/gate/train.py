@@ -16,6 +16,8 @@
   (:mod:`auvjax.distributed`).
 * Optional noise augmentation: fresh Gaussian noise on every training batch, drawn
   inside the step from the same (seed, epoch, step) keys.
+* Optional gradient clipping (``clip_norm``): ``optax.clip_by_global_norm`` ahead of Adam,
+  on the gradient averaged over all devices.
 * Optional weight averaging (``ema_decay``): an exponential moving average of the
   parameters after every step (:func:`params_ema`), which validation, early stopping and
   the returned gate then use instead of the raw iterate.
@@ -48,7 +50,7 @@ from auvjax.gate.models import batch_draw, init_input
 MONITORS = ("val_loss", "val_acc")
 # keys added after results were committed and gates cached: at their defaults they reproduce
 # what those runs did, so hashes and records leave them out there (TrainConfig.later_settings)
-LATER_KEYS = ("ema_decay", "monitor")
+LATER_KEYS = ("ema_decay", "monitor", "clip_norm")
 # the items of a checkpoint step: the training state and the history of its epochs
 CHECKPOINT_ITEMS = ("default", "history")
 
@@ -71,6 +73,7 @@ class TrainConfig:
     devices: int | None = None  # data parallelism over this many devices (None: all local devices)
     ema_decay: float | None = None  # validate and keep an EMA of the weights (None: the raw weights)
     monitor: str = "val_loss"  # what early stopping and the kept weights follow: val_loss | val_acc
+    clip_norm: float | None = None  # clip each step's gradient to this global L2 norm (None: no clipping)
 
     def validate(self) -> TrainConfig:
         for key in ("max_epochs", "batch_size", "patience", "lr_patience", "eval_batch_size"):
@@ -86,6 +89,8 @@ class TrainConfig:
             raise ConfigError(f"train.lr_factor must be in (0, 1], got {self.lr_factor}")
         if self.ema_decay is not None and not 0 < self.ema_decay < 1:
             raise ConfigError(f"train.ema_decay must be in (0, 1) or null, got {self.ema_decay}")
+        if self.clip_norm is not None and not 0 < self.clip_norm < float("inf"):
+            raise ConfigError(f"train.clip_norm must be positive and finite, or null, got {self.clip_norm}")
         if self.monitor not in MONITORS:
             raise ConfigError(f"train.monitor must be one of {', '.join(MONITORS)}, got {self.monitor!r}")
         return self
@@ -152,10 +157,18 @@ def params_ema(decay: float) -> optax.GradientTransformation:
 
 
 def make_optimizer(cfg: TrainConfig) -> optax.GradientTransformation:
-    """Adam whose learning rate the plateau rule sets each epoch, then the optional
-    weight average. Without ``ema_decay`` the state is Adam's alone, so checkpoints of
-    runs made before the average existed still restore."""
-    adam = optax.inject_hyperparams(optax.adam)(learning_rate=cfg.learning_rate)
+    """Adam whose learning rate the plateau rule sets each epoch (after the optional
+    gradient clipping, inside the same injected link, so the state's first element stays
+    the one holding the learning rate), then the optional weight average. Without
+    ``clip_norm`` and ``ema_decay`` the state is Adam's alone, so checkpoints of runs made
+    before either existed still restore."""
+    if cfg.clip_norm is None:
+        adam = optax.inject_hyperparams(optax.adam)(learning_rate=cfg.learning_rate)
+    else:
+        def clipped_adam(learning_rate):
+            return optax.chain(optax.clip_by_global_norm(cfg.clip_norm), optax.adam(learning_rate))
+
+        adam = optax.inject_hyperparams(clipped_adam)(learning_rate=cfg.learning_rate)
     return adam if cfg.ema_decay is None else optax.chain(adam, params_ema(cfg.ema_decay))
 
 
@@ -390,8 +403,8 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
                 restored = mgr.restore(last, args=ocp.args.Composite(**items))
             except ValueError as err:  # orbax: the saved tree is not this run's state
                 raise GateError(f"the checkpoint in {workdir / 'checkpoints'} was written by another training "
-                                "setup (model, class count or train.ema_decay); delete it, use another output "
-                                "directory or set train.resume=false") from err
+                                "setup (model, class count, train.ema_decay or train.clip_norm set or not); "
+                                "delete it, use another output directory or set train.resume=false") from err
             state = restored["default"]
             hist_path = workdir / "history.json"
             saved = (restored["history"] if "history" in items

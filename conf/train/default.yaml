@@ -13,3 +13,4 @@ eval_batch_size: 1024
 devices: null          # data-parallel training over this many devices (null: all local devices; with distributed.enabled: all the processes' devices)
 ema_decay: null       # validate and keep an exponential moving average of the weights (e.g. 0.999)
 monitor: val_loss     # what early stopping and the kept weights follow: val_loss | val_acc (error rate)
+clip_norm: null      # clip each step's gradient to this global L2 norm (e.g. 1.0; null: no clipping)
