@@ -282,6 +282,14 @@ if [ "$mode" = quick ]; then
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 \
     train.learning_rate=2e-3 train.max_epochs=200 train.ema_decay=0.999 train.monitor=val_acc \
     hydra.run.dir="$out/hundred_classes_light_lstm_l800_s40_ema_acc/noise"
+  #    ... and at l = 400 with batch 64 and gradients clipped to global norm 1 (session 31; the same
+  #    run without clipping collapsed at epoch 14, experiments/results/stopped_session31/)
+  LD_PRELOAD=/usr/lib/x86_64-linux-gnu/libtcmalloc_minimal.so.4 XLA_FLAGS=--xla_force_host_platform_device_count=2 \
+    python -m auvjax.run experiment=hundred_classes \
+    model=light_lstm data.series_length=400 data.stride=40 data.eval_stride=400 \
+    'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=64 \
+    train.learning_rate=2e-3 train.max_epochs=160 train.ema_decay=0.999 train.monitor=val_acc train.clip_norm=1.0 \
+    hydra.run.dir="$out/hundred_classes_light_lstm_l400_s40_b64_clip1_ema_acc/noise"
   python -m auvjax.monitor hydra.run.dir="$out/monitor"
   python -m auvjax.monitor stream_training.init_gate=$out/ten_classes_light_lstm_l100_s10/clean/gates/light_lstm \
     +stream_training.train.learning_rate=1e-3 'gate_training=[stream]' hydra.run.dir="$out/monitor_finetuned"
@@ -313,7 +321,7 @@ if [ "$mode" = quick ]; then
     "$out/hundred_classes_residual_fit_samples/2_experiment=hundred_classes,model.residual.fit_samples=24000,model=[residual],noise=both/noise" \
     "$out/hundred_classes_residual_lengths/1_data.series_length=400,experiment=hundred_classes,model.residual.fit_samples=24000,model=[residual],noise=both/noise" \
     "$out"/hundred_classes_light_lstm_l800_s40_ema_acc/noise "$out"/hundred_classes_lstm_l100_s25_ema_acc/{clean,noise} \
-    --out "$out/context_twins"
+    "$out"/hundred_classes_light_lstm_l400_s40_b64_clip1_ema_acc/noise --out "$out/context_twins"
   python experiments/stopping_rules.py "$out" --out "$out/stopping_rules"
 else
   # 2. Every class count with all its models and both noise conditions (Tables II-IV, Figs. 3 and 5).
