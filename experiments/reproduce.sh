@@ -56,6 +56,11 @@ if [ "$mode" = quick ]; then
   #    non-overlapping val/test windows (~15 min and ~30 min per condition).
   python -m auvjax.run experiment=ten_classes model=light_lstm noise=both data.stride=10 data.eval_stride=100 \
     train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=100 hydra.run.dir="$out/ten_classes_light_lstm_l100_s10"
+  #    ... its noisy condition with gradients clipped to global norm 1 (session 31, tcmalloc)
+  LD_PRELOAD=/usr/lib/x86_64-linux-gnu/libtcmalloc_minimal.so.4 python -m auvjax.run experiment=ten_classes \
+    model=light_lstm data.stride=10 data.eval_stride=100 'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' \
+    train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=100 train.clip_norm=1.0 \
+    hydra.run.dir="$out/ten_classes_light_lstm_l100_s10_clip1/noise"
   python -m auvjax.run experiment=ten_classes model=lstm data.stride=25 data.eval_stride=100 \
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 train.learning_rate=2e-3 \
     train.max_epochs=60 hydra.run.dir="$out/ten_classes_lstm_l100_s25/noise"
