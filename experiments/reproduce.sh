@@ -61,6 +61,12 @@ if [ "$mode" = quick ]; then
     model=light_lstm data.stride=10 data.eval_stride=100 'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' \
     train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=100 train.clip_norm=1.0 \
     hydra.run.dir="$out/ten_classes_light_lstm_l100_s10_clip1/noise"
+  for seed in 1 2; do  #    ... and seeds 1 and 2 of it (session 31, the two side by side, one core each)
+    LD_PRELOAD=/usr/lib/x86_64-linux-gnu/libtcmalloc_minimal.so.4 python -m auvjax.run experiment=ten_classes \
+      model=light_lstm data.stride=10 data.eval_stride=100 'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' \
+      train.seed=$seed train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=100 train.clip_norm=1.0 \
+      hydra.run.dir="$out/ten_classes_light_lstm_l100_s10_clip1_seed$seed/noise"
+  done
   python -m auvjax.run experiment=ten_classes model=lstm data.stride=25 data.eval_stride=100 \
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 train.learning_rate=2e-3 \
     train.max_epochs=60 hydra.run.dir="$out/ten_classes_lstm_l100_s25/noise"
