@@ -281,17 +281,18 @@ def comparison_table(rows: list[dict[str, Any]], out: Path) -> Path:
                         f"D{ref['num_classes']}{' noise' if ref['noisy'] else ''}"])
     header = (["method", "level"] + [f"D{k}{' noise' if n else ''}" for k, n in cols]
               + ["fit time (s)", "predict (ms/window)", "parameters", "timed on"])
-    overlapping = sorted(f"{m} D{k}{' noise' if n else ''} (l = {r['series_length']}, stride {r['stride']})"
-                         for (m, k, n), r in best.items() if r["stride"] != r["series_length"])
-    capped = sorted(f"{m} D{k}{' noise' if n else ''} ({r['eval_windows_per_class']} a class)"
-                    for (m, k, n), r in best.items() if r.get("eval_windows_per_class"))
-    resampled = sorted(f"{m} D{k} noise" for (m, k, n), r in best.items() if r.get("resampled_noise"))
-    averaged = sorted(f"{m} D{k}{' noise' if n else ''} ({r['ema_decay']})" for (m, k, n), r in best.items()
-                      if r.get("ema_decay") is not None)
-    clipped = sorted(f"{m} D{k}{' noise' if n else ''} ({r['clip_norm']})" for (m, k, n), r in best.items()
-                     if r.get("clip_norm") is not None)
-    by_acc = sorted(f"{m} D{k}{' noise' if n else ''}" for (m, k, n), r in best.items()
-                    if r.get("monitor") == "val_acc")
+    def cells(keep, detail=None) -> list[str]:
+        """The sorted labels of the cells whose run passes ``keep``, each with ``(detail(run))``."""
+        return sorted(f"{m} D{k}{' noise' if n else ''}" + ("" if detail is None else f" ({detail(r)})")
+                      for (m, k, n), r in best.items() if keep(r))
+
+    overlapping = cells(lambda r: r["stride"] != r["series_length"],
+                        lambda r: f"l = {r['series_length']}, stride {r['stride']}")
+    capped = cells(lambda r: r.get("eval_windows_per_class"), lambda r: f"{r['eval_windows_per_class']} a class")
+    resampled = cells(lambda r: r.get("resampled_noise"))
+    averaged = cells(lambda r: r.get("ema_decay") is not None, lambda r: r["ema_decay"])
+    clipped = cells(lambda r: r.get("clip_norm") is not None, lambda r: r["clip_norm"])
+    by_acc = cells(lambda r: r.get("monitor") == "val_acc")
     ties = [f"{m} D{k}{' noise' if n else ''} (val {tied[0]['val_acc']:.4f}: "
             + ", ".join(f"{r['job']} test {r['test_acc']:.3f}" for r in tied) + ")"
             for (m, k, n), tied in sorted(val_ties(rows, ("model", "num_classes", "noisy"), best).items())]

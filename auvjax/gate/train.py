@@ -162,7 +162,8 @@ def make_optimizer(cfg: TrainConfig) -> optax.GradientTransformation:
     the one holding the learning rate), then the optional weight average. Without
     ``clip_norm`` and ``ema_decay`` the state is Adam's alone, so checkpoints of runs made
     before either existed still restore."""
-    if cfg.clip_norm is None:
+    if cfg.clip_norm is None:  # not folded into the wrapper below: it would drop b1, b2, eps... from
+        # the injected hyperparameters, and with them the state tree that earlier checkpoints hold
         adam = optax.inject_hyperparams(optax.adam)(learning_rate=cfg.learning_rate)
     else:
         def clipped_adam(learning_rate):
