@@ -196,6 +196,36 @@ def test_fit_predict_evaluate_save_load(model, tmp_path):
     np.testing.assert_array_equal(again.predict(Xv), gate.predict(Xv))
 
 
+def test_a_gate_saved_over_another_kind_of_gate_loads_as_itself(tmp_path, monkeypatch):
+    X, y = toy()
+    neural = fit(X, y, X, y, model="mlp_window", max_epochs=1, progress=False)
+    forest = fit(X, y, X, y, model="rf_window", grid={"n_estimators": [10], "max_depth": [None]})
+    d = tmp_path / "gate"
+    neural.save(d)
+    forest.save(d)  # the neural gate's params folder must not outlive it
+    assert not (d / "params").exists()
+    np.testing.assert_array_equal(load(d).predict(X), forest.predict(X))
+    neural.save(d)
+    assert not (d / "estimator.pkl").exists()
+    np.testing.assert_array_equal(load(d).predict(X), neural.predict(X))
+
+    # a save killed half-way leaves no gate.json: load says so instead of reading the old gate
+    import pickle
+
+    def killed(*args, **kwargs):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(pickle, "dumps", killed)
+    with pytest.raises(KeyboardInterrupt):
+        forest.save(d)
+    with pytest.raises(GateError, match="not a saved auvjax gate"):
+        load(d)
+    monkeypatch.undo()
+    forest.save(d)
+    (d / "estimator.pkl").unlink()
+    with pytest.raises(GateError, match="estimator.pkl is missing"):
+        load(d)
+
+
 def test_minirocket_compiles_one_kernel_ahead_of_its_fit_whatever_the_memory_layout():
     pytest.importorskip("aeon")
     from aeon.transformations.collection.convolution_based import _minirocket as aeon_minirocket

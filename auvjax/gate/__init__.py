@@ -170,6 +170,11 @@ class Gate:
         if not is_primary():
             return d
         d.mkdir(parents=True, exist_ok=True)
+        # over an earlier save: first unmark it, then drop what a gate of another kind left
+        (d / "gate.json").unlink(missing_ok=True)
+        if (d / "params").exists():
+            shutil.rmtree(d / "params")
+        (d / "estimator.pkl").unlink(missing_ok=True)
         meta = {"model": self.model, "num_classes": self.num_classes,
                 "scaler": {"mean": self.scaler.mean.tolist(), "std": self.scaler.std.tolist()},
                 "history": self.history.as_dict() if self.history else None, "info": self.info,
@@ -177,14 +182,9 @@ class Gate:
                 "num_params": self.num_params, "format": "auvjax.gate", "format_version": 1}
         if self.params is not None:
             with ocp.StandardCheckpointer(**process_local_checkpointing()) as ckpt:
-                target = d / "params"
-                if target.exists():
-                    import shutil
-
-                    shutil.rmtree(target)
                 # as NumPy arrays: no device layout is saved (load puts them on its own device),
                 # and with several processes orbax saves host-local arrays only in this form
-                ckpt.save(target, jax.device_get(self.params))
+                ckpt.save(d / "params", jax.device_get(self.params))
         else:
             (d / "estimator.pkl").write_bytes(pickle.dumps(self.estimator))
         write_text_atomic(d / "gate.json", json.dumps(meta, indent=1))  # last: it marks a whole save
@@ -202,7 +202,12 @@ def load(directory: str | Path) -> Gate:
         raise GateError(f"{d}: not a saved auvjax gate")
     scaler = Scaler(np.asarray(meta["scaler"]["mean"]), np.asarray(meta["scaler"]["std"]))
     hist = History(**meta["history"]) if meta.get("history") else None
-    if (d / "params").exists():
+    if meta.get("model") not in MODELS:
+        raise GateError(f"{d}: unknown model {meta.get('model')!r} in gate.json; valid models: {list(MODELS)}")
+    part = d / ("params" if meta["model"] in NEURAL else "estimator.pkl")
+    if not part.exists():
+        raise GateError(f"{d}: {part.name} is missing; the gate was not saved whole")
+    if meta["model"] in NEURAL:
         base = POOLED.get(meta["model"], meta["model"])
         model = build_model(base, meta["num_classes"], **meta["model_kwargs"])
         x0 = init_input(model, scaler.mean.shape[0])
