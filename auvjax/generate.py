@@ -23,7 +23,7 @@ from auvjax.config import DataConfig, load_data_config
 from auvjax.contexts import context_table, stack_contexts
 from auvjax.dataset import Dataset, read_dataset, write_dataset
 from auvjax.errors import ConfigError, DatasetError
-from auvjax.inputs import draw_excitations
+from auvjax.inputs import SineExcitation, draw_excitations
 from auvjax.simulate import simulate
 from auvjax.vehicle import Vehicle, load_vehicle, to_planar, vehicle_to_dict
 
@@ -35,8 +35,12 @@ def dataset_columns(thruster_names: tuple[str, ...]) -> list[str]:
 
 
 def build_dataset(data: DataConfig, vehicle: Vehicle, *, config_yaml: str = "",
-                  progress: bool = True) -> Dataset:
-    """Simulate every context of ``data`` for ``vehicle`` (the nominal context)."""
+                  progress: bool = True, excitation: SineExcitation | None = None) -> Dataset:
+    """Simulate every context of ``data`` for ``vehicle`` (the nominal context).
+
+    ``excitation`` replaces the thruster commands drawn from ``data`` (one entry per
+    context, as :func:`~auvjax.inputs.draw_excitations` returns them), e.g. to simulate
+    each context with another context's commands."""
     data.validate()
     planar = to_planar(vehicle)
     n = planar.thrusters.num_thrusters
@@ -48,9 +52,9 @@ def build_dataset(data: DataConfig, vehicle: Vehicle, *, config_yaml: str = "",
                           damping_factor=data.damping_factor,
                           random_range=tuple(data.random_range))
     params = stack_contexts(planar, specs)
-    exc = draw_excitations(data.seed, data.num_contexts, n, data.duration_s,
-                           amplitude=data.amplitude, period_range_s=tuple(data.period_range_s),
-                           segment_s=data.period_hold_s)
+    exc = excitation if excitation is not None else draw_excitations(
+        data.seed, data.num_contexts, n, data.duration_s, amplitude=data.amplitude,
+        period_range_s=tuple(data.period_range_s), segment_s=data.period_hold_s)
     descriptions = [s.description for s in specs]
     sim = simulate(params, exc, data.duration_s, data.sample_rate_hz, solver=data.solver,
                    substeps=data.substeps, adaptive=data.adaptive, rtol=data.rtol,

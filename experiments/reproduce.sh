@@ -301,6 +301,13 @@ if [ "$mode" = quick ]; then
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=64 \
     train.learning_rate=2e-3 train.max_epochs=160 train.ema_decay=0.999 train.monitor=val_acc train.clip_norm=1.0 \
     hydra.run.dir="$out/hundred_classes_light_lstm_l400_s40_b64_clip1_ema_acc/noise"
+  #    ... and the same with fresh training noise every batch (session 32)
+  LD_PRELOAD=/usr/lib/x86_64-linux-gnu/libtcmalloc_minimal.so.4 XLA_FLAGS=--xla_force_host_platform_device_count=2 \
+    python -m auvjax.run experiment=hundred_classes \
+    model=light_lstm data.series_length=400 data.stride=40 data.eval_stride=400 \
+    'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' data.train_noise=resample train.batch_size=64 \
+    train.learning_rate=2e-3 train.max_epochs=160 train.ema_decay=0.999 train.monitor=val_acc train.clip_norm=1.0 \
+    hydra.run.dir="$out/hundred_classes_light_lstm_l400_s40_b64_clip1_resample_ema_acc/noise"
   python -m auvjax.monitor hydra.run.dir="$out/monitor"
   python -m auvjax.monitor stream_training.init_gate=$out/ten_classes_light_lstm_l100_s10/clean/gates/light_lstm \
     +stream_training.train.learning_rate=1e-3 'gate_training=[stream]' hydra.run.dir="$out/monitor_finetuned"

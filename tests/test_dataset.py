@@ -64,6 +64,27 @@ def test_generation_is_deterministic(small, vehicle):
     assert not np.array_equal(other.states, small.states)
 
 
+def test_a_given_excitation_replaces_the_drawn_commands(small, vehicle):
+    """build_dataset(excitation=...) simulates each context with the commands it is given:
+    the contexts' own draw reproduces the dataset; shifted by one context, context k runs
+    context k+1's commands through its own vehicle (the excitation-shortcut check)."""
+    from auvjax.inputs import draw_excitations
+
+    data = DataConfig(**SMALL)
+    exc = draw_excitations(data.seed, data.num_contexts, 3, data.duration_s, amplitude=data.amplitude,
+                           period_range_s=tuple(data.period_range_s), segment_s=data.period_hold_s)
+    same = build_dataset(data, vehicle, progress=False, excitation=exc)
+    np.testing.assert_array_equal(same.states, small.states)
+    perm = np.array([1, 2, 3, 0])
+    swapped = build_dataset(data, vehicle, progress=False, excitation=exc.replace(
+        amplitude=exc.amplitude[perm], period=exc.period[perm], phase0=exc.phase0[perm]))
+    cmd = [small.columns.index(c) for c in ("th1", "th2", "th3")]
+    np.testing.assert_allclose(swapped.states[:, :, cmd], small.states[perm][:, :, cmd], rtol=0, atol=1e-12)
+    # the vehicles stay where they were: context 3 (thruster 1 broken) gets no thrust from thruster 1
+    tau = [small.columns.index(c) for c in ("tau_X", "tau_Y", "tau_N")]
+    assert not np.allclose(swapped.states[3][:, tau], small.states[0][:, tau])
+    assert swapped.labels.tolist() == small.labels.tolist() and swapped.descriptions == small.descriptions
+
 def test_interrupted_write_leaves_no_file(small, tmp_path, monkeypatch):
     target = tmp_path / "d.h5"
     real = h5py.Group.create_dataset
