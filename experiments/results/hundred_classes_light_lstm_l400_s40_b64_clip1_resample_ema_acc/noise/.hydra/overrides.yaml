@@ -1,0 +1,13 @@
+- experiment=hundred_classes
+- model=light_lstm
+- data.series_length=400
+- data.stride=40
+- data.eval_stride=400
+- data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]
+- data.train_noise=resample
+- train.batch_size=64
+- train.learning_rate=2e-3
+- train.max_epochs=160
+- train.ema_decay=0.999
+- train.monitor=val_acc
+- train.clip_norm=1.0
