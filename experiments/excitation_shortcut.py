@@ -34,6 +34,7 @@ from auvjax.config import load_data_config
 from auvjax.gate import load
 from auvjax.generate import build_dataset, cached_dataset
 from auvjax.inputs import draw_excitations
+from auvjax.run import condition_config
 from auvjax.vehicle import load_vehicle, to_planar
 from auvjax.windows import SPLITS, make_splits
 
@@ -47,6 +48,16 @@ def swapped_excitation(data, num_thrusters: int, shift: int):
     return exc.replace(amplitude=exc.amplitude[perm], period=exc.period[perm], phase0=exc.phase0[perm]), perm
 
 
+def run_config(run: Path):
+    """The config a run folder was made with; a ``noise=both`` condition folder (``clean/``,
+    ``noise/``) takes its job's config with that condition's noise."""
+    if (run / ".hydra" / "config.yaml").exists():
+        return OmegaConf.load(run / ".hydra" / "config.yaml")
+    if run.name in ("clean", "noise") and (run.parent / ".hydra" / "config.yaml").exists():
+        return condition_config(OmegaConf.load(run.parent / ".hydra" / "config.yaml"), run.name)
+    raise SystemExit(f"{run}: no .hydra/config.yaml here or, for a condition folder, in its job's folder")
+
+
 def label_shares(pred: np.ndarray, y: np.ndarray, source: np.ndarray) -> dict[str, float]:
     """Fractions of windows labelled with their vehicle's class, with their commands' class, or neither."""
     vehicle, commands = pred == y, pred == source[y]
@@ -58,6 +69,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("runs", type=Path, nargs="+", help="auvjax.run output folders (with gates/)")
     ap.add_argument("--shift", type=int, default=1, help="context k gets the commands of context k + shift")
+    ap.add_argument("--models", nargs="+", help="only these of the runs' gates (default: every window-level gate)")
     ap.add_argument("--out", type=Path, default=Path("experiments/results/excitation_shortcut"))
     args = ap.parse_args()
 
@@ -65,7 +77,7 @@ def main() -> None:
         "| run | model | windows from | as drawn: accuracy | swapped: says its vehicle | says its commands | neither |",
         "|---|---|---|---|---|---|---|"]
     for run in args.runs:
-        cfg = OmegaConf.load(run / ".hydra" / "config.yaml")
+        cfg = run_config(run)
         data = load_data_config(cfg.data)
         vehicle = load_vehicle(OmegaConf.to_container(cfg.vehicle, resolve=True))
         n = to_planar(vehicle).thrusters.num_thrusters
@@ -83,7 +95,7 @@ def main() -> None:
             if gate_dir.name.endswith(".ckpt") or not (gate_dir / "gate.json").exists():
                 continue
             gate = load(gate_dir)
-            if not gate.temporal:
+            if not gate.temporal or (args.models and gate.model not in args.models):
                 continue  # per-sample models label samples, not windows
             for split in SPLITS:
                 acc = float((gate.predict(as_drawn[split].X) == as_drawn[split].y).mean())

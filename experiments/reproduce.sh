@@ -339,8 +339,20 @@ if [ "$mode" = quick ]; then
     "$out/hundred_classes_residual_fit_samples/2_experiment=hundred_classes,model.residual.fit_samples=24000,model=[residual],noise=both/noise" \
     "$out/hundred_classes_residual_lengths/1_data.series_length=400,experiment=hundred_classes,model.residual.fit_samples=24000,model=[residual],noise=both/noise" \
     "$out"/hundred_classes_light_lstm_l800_s40_ema_acc/noise "$out"/hundred_classes_lstm_l100_s25_ema_acc/{clean,noise} \
-    "$out"/hundred_classes_light_lstm_l400_s40_b64_clip1_ema_acc/noise --out "$out/context_twins"
+    "$out"/hundred_classes_light_lstm_l400_s40_b64_clip1_ema_acc/noise \
+    "$out"/hundred_classes_light_lstm_l400_s40_b64_clip1_resample_ema_acc/noise --out "$out/context_twins"
   python experiments/stopping_rules.py "$out" --out "$out/stopping_rules"
+  #    Vehicle or commands? Each context simulated with the next context's excitation, labelled by saved gates
+  #    (session 32; the three D10 jobs repeat configs of ten_classes_baselines and ten_classes_light_lstm_l100_s10)
+  python -m auvjax.run experiment=ten_classes noise=both 'model=[rf_window,minirocket,residual]' \
+    'model.rf_window.grid={n_estimators:[100],max_depth:[null,20]}' hydra.run.dir="$out/shortcut_d10_baselines"
+  python -m auvjax.run experiment=ten_classes noise=both 'model=[mlp_window]' train.max_epochs=40 train.batch_size=256 \
+    hydra.run.dir="$out/shortcut_d10_mlp_window"
+  python -m auvjax.run experiment=ten_classes model=light_lstm noise=both data.stride=10 data.eval_stride=100 \
+    train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=100 hydra.run.dir="$out/shortcut_d10_light_lstm"
+  (cd "$out" && python "$OLDPWD/experiments/excitation_shortcut.py" shortcut_d10_baselines/{clean,noise} \
+    shortcut_d10_mlp_window/{clean,noise} shortcut_d10_light_lstm/{clean,noise} \
+    hundred_classes_light_lstm_l400_s40_b64_clip1_resample_ema_acc/noise --out excitation_shortcut)
 else
   # 2. Every class count with all its models and both noise conditions (Tables II-IV, Figs. 3 and 5).
   for e in three_classes six_classes ten_classes hundred_classes; do
