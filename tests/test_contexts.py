@@ -98,3 +98,25 @@ def test_context_twins_split_errors_by_factor_distance():
     split = twins.error_split(cm, d, [0.05, 0.1])
     assert split["errors"] == 4 and split["errors_within_0.05"] == 3 and split["test_windows"] == 32
     assert abs(split["test_acc"] - 28 / 32) < 1e-12 and abs(split["test_acc_twins_0.05_merged"] - 31 / 32) < 1e-12
+
+
+def test_excitation_shortcut_gives_each_context_the_next_ones_commands_and_splits_labels():
+    import importlib.util
+
+    from auvjax.config import DataConfig
+    from auvjax.inputs import draw_excitations
+
+    path = os.path.join(ROOT, "experiments", "excitation_shortcut.py")
+    spec = importlib.util.spec_from_file_location("excitation_shortcut", path)
+    shortcut = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(shortcut)
+    data = DataConfig(num_contexts=4, duration_s=3000.0, seed=2)
+    exc, perm = shortcut.swapped_excitation(data, 3, shift=1)
+    drawn = draw_excitations(data.seed, 4, 3, data.duration_s, amplitude=data.amplitude,
+                             period_range_s=tuple(data.period_range_s), segment_s=data.period_hold_s)
+    assert perm.tolist() == [1, 2, 3, 0]
+    np.testing.assert_array_equal(exc.period[0], drawn.period[1])
+    np.testing.assert_array_equal(exc.phase0[3], drawn.phase0[0])
+    y = np.array([0, 0, 1, 2, 3])
+    shares = shortcut.label_shares(np.array([0, 1, 2, 2, 1]), y, perm)  # vehicle, commands, commands, vehicle, neither
+    assert shares == {"windows": 5, "vehicle": 0.4, "commands": 0.4, "neither": 0.2}
