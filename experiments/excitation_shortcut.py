@@ -1,6 +1,6 @@
 """Does a trained gate tell contexts apart by their dynamics, or by their thruster commands?
 
-    python experiments/excitation_shortcut.py RUN_DIR [RUN_DIR ...] [--shift 1] [--out DIR]
+    python experiments/excitation_shortcut.py RUN_DIR [RUN_DIR ...] [--shift 1] [--models M ...] [--out DIR]
 
 Every context of a dataset gets its own draw of excitation periods (U[20, 70] s, redrawn
 every 1000 s), so the first 60% of each class, the training split, holds only a few dozen
@@ -17,8 +17,9 @@ excitation, so those rows show what is left of the accuracy with the commands sw
 
 With fewer classes than contexts (``num_classes``), the last class takes the commands of a
 context the gate was not trained on. Each RUN_DIR is an ``auvjax.run`` output folder with
-``.hydra/config.yaml`` and the saved gates under ``gates/`` (a finished run keeps them). Writes ``shortcut.json`` and
-``shortcut.md`` (default: ``experiments/results/excitation_shortcut/``).
+``.hydra/config.yaml`` (or a ``noise=both`` condition folder of one) and the saved gates under
+``gates/`` (a finished run keeps them). Writes ``shortcut.json`` and ``shortcut.md`` (default:
+``experiments/results/excitation_shortcut/``).
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ from auvjax.generate import build_dataset, cached_dataset
 from auvjax.inputs import draw_excitations
 from auvjax.run import condition_config
 from auvjax.vehicle import load_vehicle, to_planar
-from auvjax.windows import SPLITS, make_splits
+from auvjax.windows import SPLITS, make_splits, resolve_strides
 
 
 def swapped_excitation(data, num_thrusters: int, shift: int):
@@ -86,7 +87,8 @@ def main() -> None:
             raise SystemExit("--shift must not be a multiple of the number of contexts")
         exc, perm = swapped_excitation(data, n, args.shift)
         window_args = dict(num_classes=K, features=data.features, series_length=data.series_length,
-                           stride=data.eval_stride or data.series_length, noise_std=data.noise_std,
+                           stride=resolve_strides(data.series_length, data.stride, data.eval_stride)[1],
+                           noise_std=data.noise_std,
                            noise_seed=data.noise_seed)
         drawn, _, _ = cached_dataset(data, vehicle, progress=False)
         swapped = build_dataset(data, vehicle, progress=False, excitation=exc)
