@@ -20,8 +20,10 @@ and writes, as Markdown, CSV and PNG:
   without and with noise (test accuracy at the best validation series length), with
   fit time, prediction time per window and parameter count of its largest clean run.
 
-Runs whose vehicle (``vehicle.name``) is not the one most of the runs used appear as
-methods of their own, e.g. ``residual (dagon_asymmetric)``.
+Runs on other data than most of the runs used appear as methods of their own: another
+vehicle (``vehicle.name``), e.g. ``residual (dagon_asymmetric)``, or other generation
+settings (``data.period_hold_s``, ``data.duration_s``, ``data.seed``, ...; not the number of
+contexts), e.g. ``light_lstm (period_hold_s=100.0)``.
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ from typing import Any
 
 import yaml
 
+from auvjax.config import DataConfig
 from auvjax.files import write_csv_atomic, write_text_atomic
 from auvjax.windows import resolve_strides
 
@@ -85,22 +88,50 @@ def load_rows(sweep: Path) -> list[dict[str, Any]]:
                          "ema_decay": r.get("ema_decay", hydra_ema if model in ("lstm", "light_lstm") else None),
                          "monitor": r.get("monitor", hydra_monitor if model in ("lstm", "light_lstm") else None),
                          "clip_norm": r.get("clip_norm"),
-                         "vehicle": (hydra.get("vehicle") or {}).get("name")})
-    return _name_other_vehicles(rows)
+                         "vehicle": (hydra.get("vehicle") or {}).get("name"),
+                         "generation": _generation(hydra)})
+    return _name_other_datasets(rows)
 
 
-def _name_other_vehicles(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """A run on another vehicle's data than most runs of the sweep is another experiment, not
-    another try of the same method: its model reads ``residual (dagon_asymmetric)``, so that
-    no table cell chooses between the two datasets."""
-    counts: dict[str, int] = defaultdict(int)
+# what makes a dataset another one (auvjax.config.DataConfig.generation_dict), but for its
+# number of contexts: context k depends only on (seed, k), so D3 is the first 3 contexts of D100
+GENERATION_DEFAULTS = {k: v for k, v in DataConfig().generation_dict().items() if k != "num_contexts"}
+
+
+def _generation(hydra: dict[str, Any]) -> str:
+    """The run's data-generation settings as JSON (today's defaults for keys its config predates;
+    numbers as floats, so that 1000 and 1000.0 are the same setting)."""
+    def norm(v):
+        if isinstance(v, list):
+            return [norm(x) for x in v]
+        return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else v
+    data = hydra.get("data") or {}
+    return json.dumps({k: norm(data.get(k, v)) for k, v in GENERATION_DEFAULTS.items()}, sort_keys=True)
+
+
+def _label_minority(rows: list[dict[str, Any]], key: str, label) -> None:
+    """Append ``label(row, usual)`` to the model of every row whose ``key`` is not the most common one."""
+    counts: dict[Any, int] = defaultdict(int)
     for r in rows:
-        counts[r["vehicle"]] += 1
+        counts[r[key]] += 1
     if len(counts) > 1:
         usual = max(counts, key=lambda v: (counts[v], v is not None))
         for r in rows:
-            if r["vehicle"] not in (usual, None):
-                r["model"] = f"{r['model']} ({r['vehicle']})"
+            if r[key] not in (usual, None):
+                r["model"] = f"{r['model']} ({label(r, usual)})"
+
+
+def _name_other_datasets(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """A run on other data than most runs of the sweep is another experiment, not another try
+    of the same method, so that no table cell chooses between two datasets. On another
+    vehicle's data its model reads ``residual (dagon_asymmetric)``; on data simulated with
+    other settings it names them, e.g. ``light_lstm (period_hold_s=100.0)``."""
+    _label_minority(rows, "vehicle", lambda r, usual: r["vehicle"])
+
+    def changed(r, usual):
+        ours, theirs = json.loads(r["generation"]), json.loads(usual)
+        return ", ".join(f"{k}={v}" for k, v in ours.items() if theirs[k] != v)
+    _label_minority(rows, "generation", changed)
     return rows
 
 
@@ -211,7 +242,8 @@ def collect(sweep: Path, out: Path) -> dict[str, Path]:
     plt.close(fig)
     written["fig4"] = out / "fig4_val_acc_vs_series_length.png"
     written["by_length"] = accuracy_by_length(rows, out)
-    write_csv_atomic(out / "all_runs.csv", list(rows[0]), ([r.get(k) for k in rows[0]] for r in rows))
+    cols = [k for k in rows[0] if k != "generation"]  # (another dataset's settings are in its model name)
+    write_csv_atomic(out / "all_runs.csv", cols, ([r.get(k) for k in cols] for r in rows))
     return written
 
 

@@ -350,6 +350,11 @@ if [ "$mode" = quick ]; then
     hydra.run.dir="$out/shortcut_d10_mlp_window"
   python -m auvjax.run experiment=ten_classes model=light_lstm noise=both data.stride=10 data.eval_stride=100 \
     train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=100 hydra.run.dir="$out/shortcut_d10_light_lstm"
+  #    ... and the noisy D10 Light LSTM on a dataset whose periods are redrawn every 100 s instead of 1000 s
+  LD_PRELOAD=/usr/lib/x86_64-linux-gnu/libtcmalloc_minimal.so.4 python -m auvjax.run experiment=ten_classes \
+    model=light_lstm 'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' data.period_hold_s=100 \
+    data.stride=10 data.eval_stride=100 train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=100 \
+    hydra.run.dir="$out/ten_classes_light_lstm_l100_s10_hold100/noise"
   (cd "$out" && python "$OLDPWD/experiments/excitation_shortcut.py" shortcut_d10_baselines/{clean,noise} \
     shortcut_d10_mlp_window/{clean,noise} shortcut_d10_light_lstm/{clean,noise} \
     hundred_classes_light_lstm_l400_s40_b64_clip1_resample_ema_acc/noise --out excitation_shortcut)

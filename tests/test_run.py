@@ -191,6 +191,21 @@ def test_collect_keeps_runs_on_another_vehicle_out_of_the_cells_of_the_rest(tmp_
             (tmp_path / "out" / "comparison.md").read_text().splitlines() if line.startswith("| residual")}
     assert rows["| residual"][8] == "0.960" and rows["| residual (dagon_asymmetric)"][8] == "0.990"
 
+    # data simulated with other settings is another dataset too; a setting written as 1000 or
+    # left at its default (an older config) is the same one
+    for job, data, val in (("c", "data:\n  period_hold_s: 1000\n", 0.97),
+                           ("hold", "data:\n  period_hold_s: 100.0\n", 0.995)):
+        res = {"experiment": "hundred_classes", "num_classes": 100, "series_length": 100, "noise_std": 0.0,
+               "stride": 100, "models": {"residual": {"train_acc": 1.0, "val_acc": val, "test_acc": val}}}
+        (tmp_path / job / ".hydra").mkdir(parents=True)
+        (tmp_path / job / "results.json").write_text(json.dumps(res))
+        (tmp_path / job / ".hydra" / "config.yaml").write_text("vehicle:\n  name: dagon\n" + data)
+    collect(tmp_path, tmp_path / "out")
+    rows = {line.split(" | ")[0]: line.split(" | ") for line in
+            (tmp_path / "out" / "comparison.md").read_text().splitlines() if line.startswith("| residual")}
+    assert rows["| residual"][8] == "0.970" and rows["| residual (period_hold_s=100.0)"][8] == "0.995"
+    assert rows["| residual (dagon_asymmetric)"][8] == "0.990"
+
 
 def test_config_hash_of_the_default_training_noise_is_that_of_older_configs():
     """Committed results (from before data.train_noise, train.ema_decay and train.clip_norm existed) still count
