@@ -1,0 +1,10 @@
+- experiment=ten_classes
+- model=light_lstm
+- data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]
+- data.period_hold_s=100
+- data.stride=10
+- data.eval_stride=100
+- train.batch_size=128
+- train.learning_rate=2e-3
+- train.max_epochs=100
+- train.progress=false
