@@ -37,7 +37,7 @@ from typing import Any
 
 import yaml
 
-from auvjax.config import DataConfig
+from auvjax.config import load_data_config
 from auvjax.files import write_csv_atomic, write_text_atomic
 from auvjax.windows import resolve_strides
 
@@ -93,20 +93,13 @@ def load_rows(sweep: Path) -> list[dict[str, Any]]:
     return _name_other_datasets(rows)
 
 
-# what makes a dataset another one (auvjax.config.DataConfig.generation_dict), but for its
-# number of contexts: context k depends only on (seed, k), so D3 is the first 3 contexts of D100
-GENERATION_DEFAULTS = {k: v for k, v in DataConfig().generation_dict().items() if k != "num_contexts"}
-
-
 def _generation(hydra: dict[str, Any]) -> str:
-    """The run's data-generation settings as JSON (today's defaults for keys its config predates;
-    numbers as floats, so that 1000 and 1000.0 are the same setting)."""
-    def norm(v):
-        if isinstance(v, list):
-            return [norm(x) for x in v]
-        return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else v
-    data = hydra.get("data") or {}
-    return json.dumps({k: norm(data.get(k, v)) for k, v in GENERATION_DEFAULTS.items()}, sort_keys=True)
+    """The run's data-generation settings (:meth:`DataConfig.generation_dict`, with today's
+    defaults for keys its config predates) as JSON, but for its number of contexts: context k
+    depends only on (seed, k), so D3 is the first 3 contexts of D100."""
+    settings = load_data_config(hydra.get("data") or {}).generation_dict()
+    del settings["num_contexts"]
+    return json.dumps(settings, sort_keys=True)
 
 
 def _label_minority(rows: list[dict[str, Any]], key: str, label) -> None:

@@ -34,6 +34,13 @@ def dataset_columns(thruster_names: tuple[str, ...]) -> list[str]:
             "tau_X", "tau_Y", "tau_N"]
 
 
+def data_excitations(data: DataConfig, num_thrusters: int) -> SineExcitation:
+    """The contexts' thruster commands as ``data`` draws them (one entry per context)."""
+    return draw_excitations(data.seed, data.num_contexts, num_thrusters, data.duration_s,
+                            amplitude=data.amplitude, period_range_s=tuple(data.period_range_s),
+                            segment_s=data.period_hold_s)
+
+
 def build_dataset(data: DataConfig, vehicle: Vehicle, *, config_yaml: str = "",
                   progress: bool = True, excitation: SineExcitation | None = None) -> Dataset:
     """Simulate every context of ``data`` for ``vehicle`` (the nominal context).
@@ -52,9 +59,7 @@ def build_dataset(data: DataConfig, vehicle: Vehicle, *, config_yaml: str = "",
                           damping_factor=data.damping_factor,
                           random_range=tuple(data.random_range))
     params = stack_contexts(planar, specs)
-    exc = excitation if excitation is not None else draw_excitations(
-        data.seed, data.num_contexts, n, data.duration_s, amplitude=data.amplitude,
-        period_range_s=tuple(data.period_range_s), segment_s=data.period_hold_s)
+    exc = excitation if excitation is not None else data_excitations(data, n)
     descriptions = [s.description for s in specs]
     sim = simulate(params, exc, data.duration_s, data.sample_rate_hz, solver=data.solver,
                    substeps=data.substeps, adaptive=data.adaptive, rtol=data.rtol,

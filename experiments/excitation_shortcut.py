@@ -33,8 +33,7 @@ from omegaconf import OmegaConf
 
 from auvjax.config import load_data_config
 from auvjax.gate import load
-from auvjax.generate import build_dataset, cached_dataset
-from auvjax.inputs import draw_excitations
+from auvjax.generate import build_dataset, cached_dataset, data_excitations
 from auvjax.run import condition_config
 from auvjax.vehicle import load_vehicle, to_planar
 from auvjax.windows import SPLITS, make_splits, resolve_strides
@@ -42,9 +41,7 @@ from auvjax.windows import SPLITS, make_splits, resolve_strides
 
 def swapped_excitation(data, num_thrusters: int, shift: int):
     """The contexts' excitations, context k given that of context (k + shift) mod K."""
-    exc = draw_excitations(data.seed, data.num_contexts, num_thrusters, data.duration_s,
-                           amplitude=data.amplitude, period_range_s=tuple(data.period_range_s),
-                           segment_s=data.period_hold_s)
+    exc = data_excitations(data, num_thrusters)
     perm = (np.arange(data.num_contexts) + shift) % data.num_contexts
     return exc.replace(amplitude=exc.amplitude[perm], period=exc.period[perm], phase0=exc.phase0[perm]), perm
 
@@ -82,7 +79,7 @@ def main() -> None:
         data = load_data_config(cfg.data)
         vehicle = load_vehicle(OmegaConf.to_container(cfg.vehicle, resolve=True))
         n = to_planar(vehicle).thrusters.num_thrusters
-        K = int(cfg.num_classes) if cfg.get("num_classes") is not None else data.num_contexts
+        K = int(cfg.get("num_classes") or data.num_contexts)  # as auvjax.run reads it
         if args.shift % data.num_contexts == 0:
             raise SystemExit("--shift must not be a multiple of the number of contexts")
         exc, perm = swapped_excitation(data, n, args.shift)

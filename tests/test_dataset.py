@@ -68,11 +68,10 @@ def test_a_given_excitation_replaces_the_drawn_commands(small, vehicle):
     """build_dataset(excitation=...) simulates each context with the commands it is given:
     the contexts' own draw reproduces the dataset; shifted by one context, context k runs
     context k+1's commands through its own vehicle (the excitation-shortcut check)."""
-    from auvjax.inputs import draw_excitations
+    from auvjax.generate import data_excitations
 
     data = DataConfig(**SMALL)
-    exc = draw_excitations(data.seed, data.num_contexts, 3, data.duration_s, amplitude=data.amplitude,
-                           period_range_s=tuple(data.period_range_s), segment_s=data.period_hold_s)
+    exc = data_excitations(data, 3)
     same = build_dataset(data, vehicle, progress=False, excitation=exc)
     np.testing.assert_array_equal(same.states, small.states)
     perm = np.array([1, 2, 3, 0])
