@@ -88,6 +88,7 @@ def load_rows(sweep: Path) -> list[dict[str, Any]]:
                          "ema_decay": r.get("ema_decay", hydra_ema if model in ("lstm", "light_lstm") else None),
                          "monitor": r.get("monitor", hydra_monitor if model in ("lstm", "light_lstm") else None),
                          "clip_norm": r.get("clip_norm"),
+                         "weight_decay": r.get("weight_decay"),
                          "vehicle": (hydra.get("vehicle") or {}).get("name"),
                          "generation": _generation(hydra)})
     return _name_other_datasets(rows)
@@ -317,6 +318,7 @@ def comparison_table(rows: list[dict[str, Any]], out: Path) -> Path:
     resampled = cells(lambda r: r.get("resampled_noise"))
     averaged = cells(lambda r: r.get("ema_decay") is not None, lambda r: r["ema_decay"])
     clipped = cells(lambda r: r.get("clip_norm") is not None, lambda r: r["clip_norm"])
+    decayed = cells(lambda r: r.get("weight_decay"), lambda r: r["weight_decay"])
     by_acc = cells(lambda r: r.get("monitor") == "val_acc")
     ties = [f"{m} D{k}{' noise' if n else ''} (val {tied[0]['val_acc']:.4f}: "
             + ", ".join(f"{r['job']} test {r['test_acc']:.3f}" for r in tied) + ")"
@@ -331,6 +333,8 @@ def comparison_table(rows: list[dict[str, Any]], out: Path) -> Path:
         note.append(f"Scored with Polyak-averaged weights (train.ema_decay): {', '.join(averaged)}.")
     if clipped:
         note.append(f"Trained with gradients clipped to a global norm (train.clip_norm): {', '.join(clipped)}.")
+    if decayed:
+        note.append(f"Trained with decoupled weight decay (AdamW, train.weight_decay): {', '.join(decayed)}.")
     if by_acc:
         note.append("Early-stopped and kept at the most accurate validation epoch (train.monitor=val_acc): "
                     f"{', '.join(by_acc)}.")

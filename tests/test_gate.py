@@ -509,6 +509,47 @@ def test_training_with_clip_norm_is_validated_recorded_and_resumes_only_its_own_
         fit(X, y, Xv, yv, **{**kw, "max_epochs": 3}, clip_norm=0.05, workdir=tmp_path / "raw")
 
 
+def test_weight_decay_is_adamw_on_the_kernels_only_and_keeps_the_plateau_learning_rate():
+    """``train.weight_decay``: each update is Adam's plus ``-lr · wd · w`` on the weight
+    matrices, while biases get Adam's update alone; with clipping the decay is not clipped."""
+    import jax.numpy as jnp
+    import optax
+
+    from auvjax.gate.train import TrainConfig, make_optimizer
+
+    lr, wd = 0.01, 0.5
+    params = {"kernel": jnp.full((2, 3), 2.0), "bias": jnp.full(3, 2.0)}
+    grads = {"kernel": jnp.full((2, 3), 100.0), "bias": jnp.full(3, 100.0)}  # global norm 245
+    ref = optax.adam(lr)
+    ref_updates, _ = ref.update(grads, ref.init(params), params)
+    for clip in (None, 1.0):  # Adam's update does not depend on the gradient's scale
+        tx = make_optimizer(TrainConfig(learning_rate=lr, weight_decay=wd, clip_norm=clip))
+        state = tx.init(params)
+        assert float(state.hyperparams["learning_rate"]) == pytest.approx(lr)
+        updates, _ = tx.update(grads, state, params)
+        np.testing.assert_allclose(updates["bias"], ref_updates["bias"], rtol=1e-4)
+        np.testing.assert_allclose(updates["kernel"], ref_updates["kernel"] - lr * wd * 2.0, rtol=1e-4)
+    with pytest.raises(ConfigError, match="train.weight_decay must be >= 0"):
+        TrainConfig(weight_decay=-0.1).validate()
+
+
+def test_training_with_weight_decay_shrinks_the_kernels_and_is_recorded(tmp_path):
+    X, y = toy(n_per_class=10)
+    Xv, yv = toy(n_per_class=5, seed=1)
+    kw = dict(model="light_lstm", batch_size=16, progress=False, patience=100, seed=2, max_epochs=3)
+    raw = fit(X, y, Xv, yv, **kw)
+    decayed = fit(X, y, Xv, yv, weight_decay=20.0, workdir=tmp_path / "decayed", **kw)
+    assert decayed.info["train"]["weight_decay"] == 20.0
+    import jax
+
+    kernel_norm = [sum(float(np.square(p).sum()) for path, p in
+                       jax.tree_util.tree_leaves_with_path(g.params) if "kernel" in jax.tree_util.keystr(path))
+                   for g in (raw, decayed)]
+    assert kernel_norm[1] < 0.9 * kernel_norm[0]
+    with pytest.raises(GateError, match="another training setup"):  # a decayed checkpoint, resumed raw
+        fit(X, y, Xv, yv, **{**kw, "max_epochs": 4}, workdir=tmp_path / "decayed")
+
+
 def test_monitor_val_acc_keeps_the_first_most_accurate_epoch_and_stops_on_it(tmp_path):
     """``monitor="val_acc"`` (Keras's ``EarlyStopping(monitor="val_accuracy")``): the kept
     weights are those of the first epoch with the highest validation accuracy, patience

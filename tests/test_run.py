@@ -105,7 +105,8 @@ def test_collect_reports_the_training_stride(tmp_path):
     fresh = {"experiment": "ten_classes", "num_classes": 10, "series_length": 100, "noise_std": [0.1, 0.2],
              "stride": 10, "models": {"light_lstm": {"train_acc": 1.0, "val_acc": 0.9, "test_acc": 0.9,
                                                      "train_noise": "resample", "ema_decay": 0.999,
-                                                     "monitor": "val_acc", "clip_norm": 1.0}}}
+                                                     "monitor": "val_acc", "clip_norm": 1.0,
+                                                     "weight_decay": 0.05}}}
     (tmp_path / "fresh").mkdir()
     (tmp_path / "fresh" / "results.json").write_text(json.dumps(fresh))
     older_ema = {"experiment": "three_classes", "num_classes": 3, "series_length": 100, "noise_std": 0.0,
@@ -129,6 +130,7 @@ def test_collect_reports_the_training_stride(tmp_path):
     assert "Early-stopped and kept at the most accurate validation epoch (train.monitor=val_acc): " \
         "light_lstm D10 noise, lstm D3." in comparison
     assert "clipped to a global norm (train.clip_norm): light_lstm D10 noise (1.0)." in comparison
+    assert "decoupled weight decay (AdamW, train.weight_decay): light_lstm D10 noise (0.05)." in comparison
 
 
 def test_collect_names_validation_ties(tmp_path):
@@ -208,8 +210,8 @@ def test_collect_keeps_runs_on_another_vehicle_out_of_the_cells_of_the_rest(tmp_
 
 
 def test_config_hash_of_the_default_training_noise_is_that_of_older_configs():
-    """Committed results (from before data.train_noise, train.ema_decay and train.clip_norm existed) still count
-    as completed."""
+    """Committed results (from before data.train_noise, train.ema_decay, train.clip_norm and
+    train.weight_decay existed) still count as completed."""
     from omegaconf import OmegaConf
 
     from auvjax.run import _config_hash
@@ -220,11 +222,13 @@ def test_config_hash_of_the_default_training_noise_is_that_of_older_configs():
     del older.train["ema_decay"]
     del older.train["monitor"]
     del older.train["clip_norm"]
+    del older.train["weight_decay"]
     assert _config_hash(cfg) == _config_hash(older)
     assert _config_hash(compose_run("data.train_noise=resample")) != _config_hash(cfg)
     assert _config_hash(compose_run("train.ema_decay=0.999")) != _config_hash(cfg)
     assert _config_hash(compose_run("train.monitor=val_acc")) != _config_hash(cfg)
     assert _config_hash(compose_run("train.clip_norm=1.0")) != _config_hash(cfg)
+    assert _config_hash(compose_run("train.weight_decay=0.05")) != _config_hash(cfg)
 
 
 def test_config_hash_ignores_other_entry_points_and_provenance():

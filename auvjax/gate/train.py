@@ -18,6 +18,8 @@
   inside the step from the same (seed, epoch, step) keys.
 * Optional gradient clipping (``clip_norm``): ``optax.clip_by_global_norm`` ahead of Adam,
   on the gradient averaged over all devices.
+* Optional decoupled weight decay (``weight_decay``): ``optax.adamw`` instead of Adam, on the
+  weight matrices only (kernels; biases are left alone), as in Loshchilov & Hutter (2019).
 * Optional weight averaging (``ema_decay``): an exponential moving average of the
   parameters after every step (:func:`params_ema`), which validation, early stopping and
   the returned gate then use instead of the raw iterate.
@@ -50,7 +52,7 @@ from auvjax.gate.models import batch_draw, init_input
 MONITORS = ("val_loss", "val_acc")
 # keys added after results were committed and gates cached: at their defaults they reproduce
 # what those runs did, so hashes and records leave them out there (TrainConfig.later_settings)
-LATER_KEYS = ("ema_decay", "monitor", "clip_norm")
+LATER_KEYS = ("ema_decay", "monitor", "clip_norm", "weight_decay")
 # the items of a checkpoint step: the training state and the history of its epochs
 CHECKPOINT_ITEMS = ("default", "history")
 
@@ -74,6 +76,7 @@ class TrainConfig:
     ema_decay: float | None = None  # validate and keep an EMA of the weights (None: the raw weights)
     monitor: str = "val_loss"  # what early stopping and the kept weights follow: val_loss | val_acc
     clip_norm: float | None = None  # clip each step's gradient to this global L2 norm (None: no clipping)
+    weight_decay: float = 0.0  # AdamW's decoupled decay of the kernels, per unit learning rate (0: plain Adam)
 
     def validate(self) -> TrainConfig:
         for key in ("max_epochs", "batch_size", "patience", "lr_patience", "eval_batch_size"):
@@ -91,6 +94,8 @@ class TrainConfig:
             raise ConfigError(f"train.ema_decay must be in (0, 1) or null, got {self.ema_decay}")
         if self.clip_norm is not None and not 0 < self.clip_norm < float("inf"):
             raise ConfigError(f"train.clip_norm must be positive and finite, or null, got {self.clip_norm}")
+        if not 0 <= self.weight_decay < float("inf"):
+            raise ConfigError(f"train.weight_decay must be >= 0 and finite, got {self.weight_decay}")
         if self.monitor not in MONITORS:
             raise ConfigError(f"train.monitor must be one of {', '.join(MONITORS)}, got {self.monitor!r}")
         return self
@@ -156,20 +161,28 @@ def params_ema(decay: float) -> optax.GradientTransformation:
     return optax.GradientTransformation(init, update)
 
 
+def _kernels(params):
+    """The weight decay's mask: the weight matrices (two or more axes), not the biases."""
+    return jax.tree.map(lambda p: p.ndim >= 2, params)
+
+
 def make_optimizer(cfg: TrainConfig) -> optax.GradientTransformation:
-    """Adam whose learning rate the plateau rule sets each epoch (after the optional
-    gradient clipping, inside the same injected link, so the state's first element stays
-    the one holding the learning rate), then the optional weight average. Without
-    ``clip_norm`` and ``ema_decay`` the state is Adam's alone, so checkpoints of runs made
-    before either existed still restore."""
-    if cfg.clip_norm is None:  # not folded into the wrapper below: it would drop b1, b2, eps... from
-        # the injected hyperparameters, and with them the state tree that earlier checkpoints hold
+    """Adam (AdamW with ``weight_decay``) whose learning rate the plateau rule sets each
+    epoch (after the optional gradient clipping, inside the same injected link, so the
+    state's first element stays the one holding the learning rate), then the optional
+    weight average. Without ``clip_norm``, ``weight_decay`` and ``ema_decay`` the state is
+    Adam's alone, so checkpoints of runs made before any of them existed still restore."""
+    if cfg.clip_norm is None and not cfg.weight_decay:  # not folded into the wrapper below: it would
+        # drop b1, b2, eps... from the injected hyperparameters, and with them the state tree that
+        # earlier checkpoints hold
         adam = optax.inject_hyperparams(optax.adam)(learning_rate=cfg.learning_rate)
     else:
-        def clipped_adam(learning_rate):
-            return optax.chain(optax.clip_by_global_norm(cfg.clip_norm), optax.adam(learning_rate))
+        def adjusted_adam(learning_rate):
+            inner = (optax.adamw(learning_rate, weight_decay=cfg.weight_decay, mask=_kernels)
+                     if cfg.weight_decay else optax.adam(learning_rate))
+            return inner if cfg.clip_norm is None else optax.chain(optax.clip_by_global_norm(cfg.clip_norm), inner)
 
-        adam = optax.inject_hyperparams(clipped_adam)(learning_rate=cfg.learning_rate)
+        adam = optax.inject_hyperparams(adjusted_adam)(learning_rate=cfg.learning_rate)
     return adam if cfg.ema_decay is None else optax.chain(adam, params_ema(cfg.ema_decay))
 
 
@@ -404,7 +417,8 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
                 restored = mgr.restore(last, args=ocp.args.Composite(**items))
             except ValueError as err:  # orbax: the saved tree is not this run's state
                 raise GateError(f"the checkpoint in {workdir / 'checkpoints'} was written by another training "
-                                "setup (model, class count, train.ema_decay or train.clip_norm set or not); "
+                                "setup (model, class count, train.ema_decay, train.clip_norm or "
+                                "train.weight_decay set or not); "
                                 "delete it, use another output directory or set train.resume=false") from err
             state = restored["default"]
             hist_path = workdir / "history.json"
