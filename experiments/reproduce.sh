@@ -140,6 +140,11 @@ if [ "$mode" = quick ]; then
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.seed=5 train.batch_size=128 \
     train.learning_rate=1e-3 train.max_epochs=80 train.ema_decay=0.999 train.monitor=val_acc \
     hydra.run.dir="$out/ten_classes_lstm_l100_s10_lr1e-3_seed5_ema_acc/noise"
+  #    ... and seed 0 with AdamW's weight decay (session 33, with tcmalloc; 52 epochs, 68 min)
+  python -m auvjax.run experiment=ten_classes model=lstm data.stride=10 data.eval_stride=100 \
+    'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 \
+    train.learning_rate=1e-3 train.max_epochs=70 train.ema_decay=0.999 train.monitor=val_acc train.weight_decay=0.05 \
+    hydra.run.dir="$out/ten_classes_lstm_l100_s10_lr1e-3_wd0.05_ema_acc/noise"
   #    ... and the Light LSTM the same way (session 23, 16 min; to the 100-epoch cap, best epoch 98)
   python -m auvjax.run experiment=ten_classes model=light_lstm data.stride=10 data.eval_stride=100 \
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 train.learning_rate=2e-3 \
