@@ -257,6 +257,11 @@ if [ "$mode" = quick ]; then
     model=light_lstm data.stride=25 data.eval_stride=100 'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' \
     train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=160 train.ema_decay=0.999 train.monitor=val_acc \
     hydra.run.dir="$out/hundred_classes_light_lstm_l100_s25_ema_acc/noise"
+  #    ... and with AdamW's weight decay (session 33, tcmalloc, 120-epoch cap, 38 min)
+  XLA_FLAGS=--xla_force_host_platform_device_count=2 python -m auvjax.run experiment=hundred_classes \
+    model=light_lstm data.stride=25 data.eval_stride=100 'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' \
+    train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=120 train.ema_decay=0.999 train.monitor=val_acc \
+    train.weight_decay=0.05 hydra.run.dir="$out/hundred_classes_light_lstm_l100_s25_wd0.05_ema_acc/noise"
   #    The same at training stride 10 (session 14; data-parallel on the two cores)
   XLA_FLAGS=--xla_force_host_platform_device_count=2 python -m auvjax.run experiment=hundred_classes \
     model=light_lstm data.stride=10 data.eval_stride=100 train.batch_size=128 train.learning_rate=2e-3 \
@@ -345,7 +350,8 @@ if [ "$mode" = quick ]; then
     "$out/hundred_classes_residual_lengths/1_data.series_length=400,experiment=hundred_classes,model.residual.fit_samples=24000,model=[residual],noise=both/noise" \
     "$out"/hundred_classes_light_lstm_l800_s40_ema_acc/noise "$out"/hundred_classes_lstm_l100_s25_ema_acc/{clean,noise} \
     "$out"/hundred_classes_light_lstm_l400_s40_b64_clip1_ema_acc/noise \
-    "$out"/hundred_classes_light_lstm_l400_s40_b64_clip1_resample_ema_acc/noise --out "$out/context_twins"
+    "$out"/hundred_classes_light_lstm_l400_s40_b64_clip1_resample_ema_acc/noise \
+    "$out"/hundred_classes_light_lstm_l100_s25_wd0.05_ema_acc/noise --out "$out/context_twins"
   python experiments/stopping_rules.py "$out" --out "$out/stopping_rules"
   #    Vehicle or commands? Each context simulated with the next context's excitation, labelled by saved gates
   #    (session 32; the three D10 jobs repeat configs of ten_classes_baselines and ten_classes_light_lstm_l100_s10)
