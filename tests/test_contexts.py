@@ -104,7 +104,7 @@ def test_excitation_shortcut_gives_each_context_the_next_ones_commands_and_split
     import importlib.util
 
     from auvjax.config import DataConfig
-    from auvjax.inputs import draw_excitations
+    from auvjax.generate import data_excitations
 
     path = os.path.join(ROOT, "experiments", "excitation_shortcut.py")
     spec = importlib.util.spec_from_file_location("excitation_shortcut", path)
@@ -112,8 +112,7 @@ def test_excitation_shortcut_gives_each_context_the_next_ones_commands_and_split
     spec.loader.exec_module(shortcut)
     data = DataConfig(num_contexts=4, duration_s=3000.0, seed=2)
     exc, perm = shortcut.swapped_excitation(data, 3, shift=1)
-    drawn = draw_excitations(data.seed, 4, 3, data.duration_s, amplitude=data.amplitude,
-                             period_range_s=tuple(data.period_range_s), segment_s=data.period_hold_s)
+    drawn = data_excitations(data, 3)
     assert perm.tolist() == [1, 2, 3, 0]
     np.testing.assert_array_equal(exc.period[0], drawn.period[1])
     np.testing.assert_array_equal(exc.phase0[3], drawn.phase0[0])

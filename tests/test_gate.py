@@ -534,14 +534,14 @@ def test_weight_decay_is_adamw_on_the_kernels_only_and_keeps_the_plateau_learnin
 
 
 def test_training_with_weight_decay_shrinks_the_kernels_and_is_recorded(tmp_path):
+    import jax
+
     X, y = toy(n_per_class=10)
     Xv, yv = toy(n_per_class=5, seed=1)
     kw = dict(model="light_lstm", batch_size=16, progress=False, patience=100, seed=2, max_epochs=3)
     raw = fit(X, y, Xv, yv, **kw)
     decayed = fit(X, y, Xv, yv, weight_decay=20.0, workdir=tmp_path / "decayed", **kw)
     assert decayed.info["train"]["weight_decay"] == 20.0
-    import jax
-
     kernel_norm = [sum(float(np.square(p).sum()) for path, p in
                        jax.tree_util.tree_leaves_with_path(g.params) if "kernel" in jax.tree_util.keystr(path))
                    for g in (raw, decayed)]
