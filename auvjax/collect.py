@@ -89,6 +89,8 @@ def load_rows(sweep: Path) -> list[dict[str, Any]]:
                          "monitor": r.get("monitor", hydra_monitor if model in ("lstm", "light_lstm") else None),
                          "clip_norm": r.get("clip_norm"),
                          "weight_decay": r.get("weight_decay"),
+                         # the LSTM gates alone train on jittered windows
+                         "train_jitter": res.get("train_jitter", 0) if model in ("lstm", "light_lstm") else 0,
                          "vehicle": (hydra.get("vehicle") or {}).get("name"),
                          "generation": _generation(hydra)})
     return _name_other_datasets(rows)
@@ -319,6 +321,7 @@ def comparison_table(rows: list[dict[str, Any]], out: Path) -> Path:
     averaged = cells(lambda r: r.get("ema_decay") is not None, lambda r: r["ema_decay"])
     clipped = cells(lambda r: r.get("clip_norm") is not None, lambda r: r["clip_norm"])
     decayed = cells(lambda r: r.get("weight_decay"), lambda r: r["weight_decay"])
+    jittered = cells(lambda r: r.get("train_jitter"), lambda r: f"0-{r['train_jitter']} samples")
     by_acc = cells(lambda r: r.get("monitor") == "val_acc")
     ties = [f"{m} D{k}{' noise' if n else ''} (val {tied[0]['val_acc']:.4f}: "
             + ", ".join(f"{r['job']} test {r['test_acc']:.3f}" for r in tied) + ")"
@@ -335,6 +338,9 @@ def comparison_table(rows: list[dict[str, Any]], out: Path) -> Path:
         note.append(f"Trained with gradients clipped to a global norm (train.clip_norm): {', '.join(clipped)}.")
     if decayed:
         note.append(f"Trained with decoupled weight decay (AdamW, train.weight_decay): {', '.join(decayed)}.")
+    if jittered:
+        note.append("Trained on windows at a random offset from the stride grid, redrawn every step "
+                    f"(data.train_jitter): {', '.join(jittered)}.")
     if by_acc:
         note.append("Early-stopped and kept at the most accurate validation epoch (train.monitor=val_acc): "
                     f"{', '.join(by_acc)}.")

@@ -46,6 +46,9 @@ class DataConfig:
     series_length: int = 100
     stride: int | None = None  # None: stride = series_length
     eval_stride: int | None = None  # val/test windows; None: = stride
+    # the LSTM gates train on a window at a random offset of 0..train_jitter samples from each
+    # grid start, redrawn every step (0: the grid windows; the other models keep the grid's)
+    train_jitter: int = 0
     noise_std: Any = 0.0  # one std for every feature, or one per feature (physical units)
     noise_seed: int = 1
     # "fixed": one noise draw for every split (the paper); "resample": the neural gates train on
@@ -88,6 +91,8 @@ class DataConfig:
         for key in ("stride", "eval_stride"):
             if getattr(self, key) is not None and getattr(self, key) < 1:
                 raise ConfigError(f"data.{key} must be >= 1, got {getattr(self, key)}")
+        if self.train_jitter < 0:
+            raise ConfigError(f"data.train_jitter must be >= 0, got {self.train_jitter}")
         noise = self.noise_std if isinstance(self.noise_std, list | tuple) else [self.noise_std]
         try:
             noise = [float(x) for x in noise]

@@ -71,7 +71,8 @@ def gate_cache_dir(data: DataConfig, vehicle, model: str, train: TrainConfig, no
                        "stride": data.stride, "features": list(data.features), "model": model,
                        "train": train_dict, "noise": noise, "options": options,
                        # only when set, so caches made before the key existed stay valid
-                       **({"eval_stride": data.eval_stride} if data.eval_stride is not None else {})},
+                       **({"eval_stride": data.eval_stride} if data.eval_stride is not None else {}),
+                       **({"train_jitter": data.train_jitter} if data.train_jitter else {})},
                       sort_keys=True)
     return default_cache_dir(data) / f"gate-{model}-{hashlib.sha256(blob.encode()).hexdigest()[:16]}"
 
@@ -84,8 +85,10 @@ def prepare_gates(cfg: DictConfig, data: DataConfig, vehicle, noise_std) -> dict
     log.info("%s dataset %s", "reusing cached" if reused else "generated", path)
     K = int(cfg.num_classes or data.num_contexts)
     sp = make_splits(ds, K, data.features, data.series_length, data.stride, eval_stride=data.eval_stride,
-                     noise_std=noise_std, noise_seed=data.noise_seed)
+                     noise_std=noise_std, noise_seed=data.noise_seed, train_jitter=data.train_jitter)
     tr, va = sp["train"], sp["val"]
+    # longer training windows (data.train_jitter): fit crops them, at random for the LSTMs
+    crop = {"crop_length": data.series_length} if data.train_jitter else {}
     gates: dict[str, Gate] = {}
     if cfg.gate:
         gate = load(cfg.gate)
@@ -102,7 +105,7 @@ def prepare_gates(cfg: DictConfig, data: DataConfig, vehicle, noise_std) -> dict
             if kind == "windows":
                 where = gate_cache_dir(data, vehicle, cfg.gate_model, train, noise_std, opts)
                 gate, loaded = fit_or_load(where, tr.X, tr.y, va.X, va.y, model=cfg.gate_model,
-                                           **{**dataclasses.asdict(train), **opts})
+                                           **{**dataclasses.asdict(train), **opts, **crop})
             else:
                 st = OmegaConf.to_container(cfg.stream_training, resolve=True)
                 st_train = structured(TrainConfig, OmegaConf.merge(cfg.train, st.pop("train", None) or {}),
@@ -124,7 +127,7 @@ def prepare_gates(cfg: DictConfig, data: DataConfig, vehicle, noise_std) -> dict
             gates[f"{cfg.gate_model}_{kind}"] = gate
     if cfg.compare_residual and "residual" not in gates:
         gates["residual"] = fit(tr.X, tr.y, va.X, va.y, model="residual", features=list(data.features),
-                                fit_samples=int(cfg.residual.fit_samples))
+                                fit_samples=int(cfg.residual.fit_samples), **crop)
     for name, g in gates.items():
         if g.num_features != len(data.features):
             raise ConfigError(f"{name} gate expects {g.num_features} features, data.features has "

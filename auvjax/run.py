@@ -74,12 +74,12 @@ from auvjax.gate.baselines import warm_up_minirocket
 from auvjax.gate.train import LATER_KEYS, TrainConfig
 from auvjax.generate import cached_dataset, dataset_path, resolved_yaml
 from auvjax.vehicle import load_vehicle
-from auvjax.windows import make_splits, resolve_strides, spread_windows
+from auvjax.windows import Split, make_splits, resolve_strides, spread_windows
 
 NOISE_CONDITIONS = ("clean", "noise")
 # config keys added after results were committed, with the default that reproduces what runs did
 # before them: left out of the config hash at that default, so those results still count as completed
-ADDED_KEYS = {("data", "train_noise"): "fixed", ("data", "eval_stride"): None,
+ADDED_KEYS = {("data", "train_noise"): "fixed", ("data", "eval_stride"): None, ("data", "train_jitter"): 0,
               **{("train", f.name): f.default for f in dataclasses.fields(TrainConfig) if f.name in LATER_KEYS},
               ("model", "svm", "eval_windows_per_class"): None, ("model", "svm_window", "eval_windows_per_class"): None}
 # keys that do not change what a job computes: where files go, progress output, the settings of
@@ -130,14 +130,17 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
     resample = data.train_noise == "resample" and np.any(np.asarray(data.noise_std, float) > 0)
     splits = make_splits(ds, num_classes, data.features, data.series_length, data.stride,
                          eval_stride=data.eval_stride, noise_std=data.noise_std, noise_seed=data.noise_seed,
-                         clean_train=resample)
+                         clean_train=resample, train_jitter=data.train_jitter)
     clean_train = splits.get("train_clean")
-    log.info("windows of %d samples: train %d, val %d, test %d", data.series_length,
-             *(len(splits[s].y) for s in ("train", "val", "test")))
+    log.info("windows of %d samples: train %d, val %d, test %d%s", data.series_length,
+             *(len(splits[s].y) for s in ("train", "val", "test")),
+             f" (the LSTM gates' training windows jittered by 0-{data.train_jitter} samples)"
+             if data.train_jitter else "")
     stride, eval_stride = resolve_strides(data.series_length, data.stride, data.eval_stride)
     results: dict[str, Any] = {"experiment": cfg.experiment_name, "num_classes": num_classes,
                                "series_length": data.series_length, "noise_std": data.noise_std,
                                "stride": stride, "eval_stride": eval_stride, "train_noise": data.train_noise,
+                               "train_jitter": data.train_jitter,
                                "dataset": str(path), "config_hash": config_hash, "complete": False, "models": {}}
     gates = {}
 
@@ -158,7 +161,10 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
         opts.pop("name", None)
         per_class = opts.pop("eval_windows_per_class", None)
         tr, va, te = splits["train"], splits["val"], splits["test"]
-        tr_eval = tr  # scored with the fixed noise draw, whatever the training drew
+        # scored on the grid windows with the fixed noise draw, whatever the training drew
+        tr_eval = Split(tr.X[:, :data.series_length], tr.y) if data.train_jitter else tr
+        if data.train_jitter:  # fit crops the longer windows: at random (LSTMs) or to the grid's
+            opts["crop_length"] = data.series_length
         fresh_noise = resample and name in NEURAL
         if name in NEURAL:
             opts = {**dataclasses.asdict(train_cfg), **opts}

@@ -11,6 +11,10 @@ Protocol (the paper's, made explicit):
   flattened to (N, f). ``eval_stride`` sets the validation and test windows apart
   (default: ``stride``), so overlapping training windows can be scored on the paper's
   non-overlapping test windows.
+* **Jitter**: ``train_jitter = J`` makes the training windows l + J samples long, on the
+  same stride grid, for a training loop that crops a window of l at a random offset
+  0..J from each, redrawn every step (``fit(..., crop_length=l)``): the training
+  windows then start anywhere, not only on the grid. Validation and test are unchanged.
 * **Noise**: optional Gaussian sensor noise, per-feature standard deviation in
   physical units, applied to all splits with its own seed. (With ``noisy_train=False``
   the training windows stay clean, for a training loop that draws fresh noise of the
@@ -113,36 +117,44 @@ def make_splits(
     noise_seed: int = 1,
     noisy_train: bool = True,
     clean_train: bool = False,
+    train_jitter: int = 0,
 ) -> dict[str, Split]:
     """Train/val/test windows of the first ``num_classes`` contexts of ``ds``.
 
     ``noisy_train=False`` leaves the training windows clean (for training that draws
     its own noise each batch); val and test get the same noise either way.
     ``clean_train=True`` adds the clean training windows as ``"train_clean"`` beside
-    the noisy ones (same windows, same order), from the same pass."""
+    the noisy ones (same windows, same order), from the same pass. ``train_jitter = J``
+    makes the training windows ``series_length + J`` samples long (same starts)."""
     K = ds.num_contexts if num_classes is None else int(num_classes)
     if not 1 <= K <= ds.num_contexts:
         raise ConfigError(f"num_classes = {K}, but the dataset has {ds.num_contexts} contexts")
     stride, eval_stride = resolve_strides(series_length, stride, eval_stride)
     if series_length < 1 or stride < 1 or eval_stride < 1:
         raise ConfigError("series_length, stride and eval_stride must be >= 1")
+    if train_jitter < 0:
+        raise ConfigError(f"train_jitter must be >= 0, got {train_jitter}")
     T = ds.states.shape[1]
     bounds = np.floor(np.cumsum((0.0,) + tuple(fractions)) * T).astype(int)
     shortest = int(np.diff(bounds).min())
     if series_length > shortest:
         raise ConfigError(f"series_length = {series_length} is longer than the shortest split "
                           f"({shortest} samples of {T}): use a shorter window or a longer dataset")
+    train_length = series_length + int(train_jitter)
+    if train_length > bounds[1] - bounds[0]:
+        raise ConfigError(f"series_length + train_jitter = {train_length} is longer than the training split "
+                          f"({bounds[1] - bounds[0]} samples)")
     clean = ds.features(list(features))[:K]
     X = add_noise(clean, noise_std, noise_seed)
     labels = ds.labels[:K]
     out = {}
     for i, name in enumerate(SPLITS):
-        step = stride if name == "train" else eval_stride
+        step, length = (stride, train_length) if name == "train" else (eval_stride, series_length)
         src = clean if name == "train" and not noisy_train else X
-        parts = [_windows(src[c, bounds[i]:bounds[i + 1]], series_length, step) for c in range(K)]
+        parts = [_windows(src[c, bounds[i]:bounds[i + 1]], length, step) for c in range(K)]
         y = np.concatenate([np.full(len(p), labels[c], dtype=np.int64) for c, p in enumerate(parts)])
         out[name] = Split(np.concatenate(parts), y)
         if name == "train" and clean_train:
             out["train_clean"] = Split(np.concatenate(
-                [_windows(clean[c, bounds[i]:bounds[i + 1]], series_length, step) for c in range(K)]), y)
+                [_windows(clean[c, bounds[i]:bounds[i + 1]], length, step) for c in range(K)]), y)
     return out

@@ -91,6 +91,24 @@ def test_splits_are_consecutive_per_class_and_never_straddle(small_ds):
         make_splits(small_ds, 3, series_length=400)
 
 
+def test_jittered_training_windows_are_longer_on_the_same_grid(small_ds):
+    plain = make_splits(small_ds, 3, series_length=50, stride=25)
+    jit = make_splits(small_ds, 3, series_length=50, stride=25, train_jitter=24, noise_std=0.01, clean_train=True)
+    noisy = make_splits(small_ds, 3, series_length=50, stride=25, noise_std=0.01)
+    # 900 train samples a class: starts 0, 25, ..., 825 (34 windows of 74, the grid's last one dropped)
+    assert jit["train"].X.shape == (3 * 34, 74, 9) and plain["train"].X.shape == (3 * 35, 50, 9)
+    keep = np.concatenate([np.arange(34) + 35 * c for c in range(3)])
+    np.testing.assert_array_equal(jit["train_clean"].X[:, :50], plain["train"].X[keep])
+    np.testing.assert_array_equal(jit["train"].X[:, :50], noisy["train"].X[keep])
+    np.testing.assert_array_equal(jit["train"].y, plain["train"].y[keep])
+    for split in ("val", "test"):  # unchanged
+        np.testing.assert_array_equal(jit[split].X, noisy[split].X)
+    with pytest.raises(ConfigError, match="longer than the training split"):
+        make_splits(small_ds, 3, series_length=50, train_jitter=851)
+    with pytest.raises(ConfigError, match="train_jitter must be >= 0"):
+        make_splits(small_ds, 3, series_length=50, train_jitter=-1)
+
+
 def test_spread_windows_keeps_evenly_spaced_windows_of_every_class(small_ds):
     test = make_splits(small_ds, 3, series_length=50)["test"]  # 6 windows a class, in time order
     sub = spread_windows(test, 3)
@@ -150,6 +168,44 @@ def test_training_noise_is_a_fresh_draw_per_step_and_the_same_under_shard_map():
     sharded = make_train_step(model, tx, Mesh(np.asarray(jax.devices()[:1]), ("data",)), augment_std=std)
     jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6),
                  sharded(params, state, xb, yb, key, 1), noisy(params, state, xb, yb, key, 1))
+
+
+def test_random_crops_are_windows_of_each_row_redrawn_every_step_and_the_same_under_shard_map():
+    """``crop_length`` trains on x[i, o_i:o_i + l], o_i ~ U{0..L − l} from fold_in(fold_in(key, i), 2):
+    the step equals the plain step on the cropped batch, the offsets differ between steps and
+    rows, and a 1-device shard_map step crops the same rows."""
+    import jax
+    import optax
+    from jax.sharding import Mesh
+
+    from auvjax.gate.models import random_crop
+    from auvjax.gate.train import make_train_step
+
+    x = jax.numpy.asarray(np.random.default_rng(0).normal(size=(16, 9, 2)), jax.numpy.float32)
+    key = jax.random.key(7)
+    crops = np.asarray(random_crop(key, x, 5))
+    offsets = []
+    for row, crop in zip(np.asarray(x), crops):
+        hits = [o for o in range(5) if np.array_equal(row[o:o + 5], crop)]
+        assert len(hits) == 1
+        offsets += hits
+    assert len(set(offsets)) > 2  # drawn per row
+    np.testing.assert_array_equal(random_crop(key, x, 9), x)  # nothing to spare: the rows as they are
+    model = build_model("light_lstm", 3, hidden=(4, 4), dense=(8,))
+    yb = jax.numpy.asarray(np.arange(16) % 3)
+    params = model.init(jax.random.key(0), x)["params"]
+    tx = optax.sgd(0.1)
+    state = tx.init(params)
+    plain, cropped = make_train_step(model, tx), make_train_step(model, tx, crop_length=5)
+    for i in (0, 1):
+        xb = random_crop(jax.random.fold_in(jax.random.fold_in(key, i), 2), x, 5)
+        jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6),
+                     cropped(params, state, x, yb, key, i), plain(params, state, xb, yb, key, i))
+    assert not np.array_equal(random_crop(jax.random.fold_in(jax.random.fold_in(key, 0), 2), x, 5),
+                              random_crop(jax.random.fold_in(jax.random.fold_in(key, 1), 2), x, 5))
+    sharded = make_train_step(model, tx, Mesh(np.asarray(jax.devices()[:1]), ("data",)), crop_length=5)
+    jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6),
+                 sharded(params, state, x, yb, key, 1), cropped(params, state, x, yb, key, 1))
 
 
 def toy(n_per_class=40, length=20, classes=3, seed=0):
@@ -316,6 +372,23 @@ def test_training_is_deterministic_and_keeps_best_weights():
     assert set(h.as_dict()) >= {"train_loss", "train_acc", "val_loss", "val_acc", "lr", "epoch_s"}
 
 
+def test_fit_with_crop_length_trains_the_lstms_on_random_crops_and_the_rest_on_the_grid_windows():
+    X, y = toy(n_per_class=20, length=26)
+    Xv, yv = toy(n_per_class=10, seed=1)  # windows of 20
+    kw = dict(model="light_lstm", max_epochs=3, batch_size=16, progress=False, seed=3)
+    a, b = fit(X, y, Xv, yv, crop_length=20, **kw), fit(X, y, Xv, yv, crop_length=20, **kw)
+    assert a.history.val_loss == b.history.val_loss  # the offsets derive from the seed
+    assert a.info["random_crop"] == {"length": 20, "from": 26}
+    assert fit(X[:, :20], y, Xv, yv, **kw).history.val_loss != a.history.val_loss
+    assert "random_crop" not in fit(X, y, Xv, yv, crop_length=26, **kw).info  # nothing to spare
+    rf = dict(model="rf", grid={"n_estimators": [10], "max_depth": [4]})
+    # (to rounding: the forest's threads sum their trees' votes in any order, so two identical fits differ too)
+    np.testing.assert_allclose(fit(X, y, Xv, yv, crop_length=20, **rf).predict_proba(Xv),
+                               fit(X[:, :20], y, Xv, yv, **rf).predict_proba(Xv), rtol=0, atol=1e-12)
+    with pytest.raises(GateError, match="crop_length must be in 1..26"):
+        fit(X, y, Xv, yv, crop_length=27, **kw)
+
+
 def test_validation_loss_is_the_mean_cross_entropy_per_window_and_per_step():
     import optax
 
@@ -403,6 +476,36 @@ def test_resuming_with_more_epochs_extends_the_run(tmp_path):
     # the resumed run's training time includes the epochs the first run trained
     assert short.history.resumed_from == 0 and longer.history.resumed_from == 2
     assert longer.train_time_s >= sum(longer.history.epoch_s) > sum(longer.history.epoch_s[2:])
+
+
+def test_resuming_with_other_training_settings_is_refused_and_older_histories_resume(tmp_path):
+    """A checkpoint's history records what its epochs trained with: a resume that changes any of
+    it (the learning rate, the seed, the noise augmentation, the crop...) is refused, naming the
+    key; max_epochs and patience may change. Histories written before the record resume unchecked."""
+    import orbax.checkpoint as ocp
+
+    X, y = toy(n_per_class=10, length=22)
+    Xv, yv = toy(n_per_class=5, seed=1)
+    kw = dict(model="light_lstm", batch_size=16, progress=False, patience=100, seed=2, crop_length=20)
+    first = fit(X, y, Xv, yv, max_epochs=1, workdir=tmp_path / "run", **kw)
+    assert first.history.settings["learning_rate"] == 1e-3 and first.history.settings["crop_length"] == 20
+    for change, message in (({"learning_rate": 2e-3}, "learning_rate = 0.001 there, 0.002 here"),
+                            ({"seed": 3}, "seed = 2 there, 3 here"),
+                            ({"crop_length": 21}, "crop_length = 20 there, 21 here"),
+                            ({"augment_noise_std": 0.1}, "augment_std = None there")):
+        with pytest.raises(GateError, match=message):
+            fit(X, y, Xv, yv, **{**kw, "max_epochs": 2, **change}, workdir=tmp_path / "run")
+    resumed = fit(X, y, Xv, yv, **{**kw, "max_epochs": 2, "patience": 50}, workdir=tmp_path / "run")
+    assert resumed.history.resumed_from == 1 and len(resumed.history.epoch) == 2
+    # a checkpoint from before the record: its history item without "settings"
+    mgr = ocp.CheckpointManager(tmp_path / "run" / "checkpoints", item_names=("default", "history"))
+    step = mgr.latest_step()
+    item = mgr.restore(step, args=ocp.args.Composite(history=ocp.args.JsonRestore()))["history"]
+    mgr.close()
+    del item["settings"]
+    (tmp_path / "run" / "checkpoints" / str(step) / "history" / "metadata").write_text(json.dumps(item))
+    older = fit(X, y, Xv, yv, **{**kw, "max_epochs": 3, "learning_rate": 2e-3}, workdir=tmp_path / "run")
+    assert older.history.resumed_from == 2 and older.history.settings == {}
 
 
 def test_a_kill_between_the_checkpoint_and_history_json_loses_no_epoch(tmp_path):

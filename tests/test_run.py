@@ -106,7 +106,7 @@ def test_collect_reports_the_training_stride(tmp_path):
              "stride": 10, "models": {"light_lstm": {"train_acc": 1.0, "val_acc": 0.9, "test_acc": 0.9,
                                                      "train_noise": "resample", "ema_decay": 0.999,
                                                      "monitor": "val_acc", "clip_norm": 1.0,
-                                                     "weight_decay": 0.05}}}
+                                                     "weight_decay": 0.05}}, "train_jitter": 9}
     (tmp_path / "fresh").mkdir()
     (tmp_path / "fresh" / "results.json").write_text(json.dumps(fresh))
     older_ema = {"experiment": "three_classes", "num_classes": 3, "series_length": 100, "noise_std": 0.0,
@@ -131,6 +131,8 @@ def test_collect_reports_the_training_stride(tmp_path):
         "light_lstm D10 noise, lstm D3." in comparison
     assert "clipped to a global norm (train.clip_norm): light_lstm D10 noise (1.0)." in comparison
     assert "decoupled weight decay (AdamW, train.weight_decay): light_lstm D10 noise (0.05)." in comparison
+    assert "random offset from the stride grid, redrawn every step (data.train_jitter): " \
+        "light_lstm D10 noise (0-9 samples)." in comparison
 
 
 def test_collect_names_validation_ties(tmp_path):
@@ -283,6 +285,22 @@ def test_resampled_training_noise_reaches_the_neural_gates_only(tmp_path, cache,
     assert "augment_noise_std" not in load(tmp_path / "gates" / "rf").info
 
 
+def test_jittered_training_windows_reach_the_lstm_gates_as_random_crops(tmp_path, cache, caplog):
+    from auvjax.gate import load
+    from auvjax.run import train_and_evaluate
+
+    with caplog.at_level("INFO", logger="auvjax"):
+        res = train_and_evaluate(compose_run("model=[light_lstm,rf]", "data.train_jitter=7",
+                                             f"data.cache_dir={cache}"), tmp_path)
+    assert res["train_jitter"] == 7
+    assert "training windows jittered by 0-7 samples" in caplog.text
+    lstm, rf = load(tmp_path / "gates" / "light_lstm"), load(tmp_path / "gates" / "rf")
+    assert lstm.info["random_crop"] == {"length": res["series_length"], "from": res["series_length"] + 7}
+    assert "random_crop" not in rf.info  # the grid windows: the first series_length samples of each
+    for name in ("light_lstm", "rf"):  # scored on windows of the gate's own length
+        assert 0 < res["models"][name]["train_acc"] <= 1
+
+
 @pytest.mark.parametrize("override,message", [
     ("model=transformer", "transformer"),  # Hydra's own composition error
     ("data.noise_std=-1", "noise_std must be >= 0"),  # ours: one line, exit code 2
@@ -301,6 +319,8 @@ def test_bad_config_is_rejected_with_a_clear_message(tmp_path, override, message
     ("data.sample_rate_hz=0", "sample_rate_hz must be positive"),
     ("train.batch_size=0", "batch_size must be >= 1"),
     ("data.train_noise=fresh", "train_noise must be one of"),
+    ("data.train_jitter=-1", "train_jitter must be >= 0"),
+    ("data.train_jitter=100000", "series_length \\+ train_jitter = "),
     ("data.num_contexts=1", r"num_classes must be in \[2, data.num_contexts = 1\]"),  # was sklearn's traceback
     ("num_classes=12", r"num_classes must be in \[2, data.num_contexts = "),
 ])

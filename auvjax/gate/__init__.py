@@ -253,8 +253,13 @@ def _fit_estimator(model, Ztr, y_train, Zva, y_val, overrides) -> tuple[Any, dic
 
 
 def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: str | Path | None = None,
-        **overrides) -> Gate:
-    """Train a gate. Overrides: ``TrainConfig`` fields (neural models), layer sizes
+        crop_length: int | None = None, **overrides) -> Gate:
+    """Train a gate.
+
+    ``crop_length`` (windows of ``X_train`` longer than it, e.g. from
+    ``make_splits(..., train_jitter=J)``): the LSTM gates train on a window of this length
+    at a random offset in each training window, redrawn every step; every other model
+    trains on the first ``crop_length`` samples of each. Overrides: ``TrainConfig`` fields (neural models), layer sizes
     (``hidden``, ``dense``, ``dropout``) and ``augment_noise_std`` (neural models: fresh
     Gaussian noise of this std, one value or one per feature in the physical units of X,
     added to every training batch), ``grid``, ``svm_max_samples``, ``seed``,
@@ -271,10 +276,19 @@ def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: s
     if missing:
         raise GateError(f"classes {missing} are missing from the training labels (classes must be 0..K-1)")
     X_val, y_val = _check_inputs(X_val, y_val, num_features=X_train.shape[2], num_classes=K, name="X_val")
+    base = POOLED.get(model, model)
+    if crop_length is not None:
+        crop_length = int(crop_length)
+        if not 1 <= crop_length <= X_train.shape[1]:
+            raise GateError(f"crop_length must be in 1..{X_train.shape[1]} (the training windows' length), "
+                            f"got {crop_length}")
+        if base not in TEMPORAL or model not in NEURAL:  # fixed windows: the grid's, without the spare steps
+            X_train = X_train[:, :crop_length]
+        if crop_length == X_train.shape[1]:
+            crop_length = None
     scaler = Scaler.identity(X_train.shape[2]) if model == "residual" else Scaler.fit(X_train)
     Ztr, Zva = scaler(X_train), scaler(X_val)
     t0 = time.perf_counter()
-    base = POOLED.get(model, model)
     if base in ESTIMATOR_OPTIONS:
         est, info = _fit_estimator(model, Ztr, y_train, Zva, y_val, overrides)
         return Gate(model, K, scaler, est, info=info, train_time_s=time.perf_counter() - t0)
@@ -293,10 +307,13 @@ def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: s
     else:
         ytr, yva = y_train, y_val
     params, hist = train_network(net, Ztr, ytr, Zva, yva, tcfg, workdir=workdir, desc=f"training {model}",
-                                 augment_std=None if augment is None else augment / scaler.std)
+                                 augment_std=None if augment is None else augment / scaler.std,
+                                 crop_length=crop_length)
     info = {"train": asdict(tcfg)}
     if augment is not None:
         info["augment_noise_std"] = augment.tolist()
+    if crop_length is not None:
+        info["random_crop"] = {"length": crop_length, "from": int(X_train.shape[1])}
     # a resumed run counts the epochs that earlier runs trained, too
     return Gate(model, K, scaler, net, params=params, history=hist, info=info,
                 model_kwargs=arch, train_time_s=time.perf_counter() - t0 + hist.restored_s)

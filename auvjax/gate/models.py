@@ -33,6 +33,18 @@ def batch_draw(sample, shape: tuple[int, ...], batch_axis: str | None) -> jax.Ar
     return jax.lax.dynamic_slice_in_dim(full, jax.lax.axis_index(batch_axis) * b, b, 0)
 
 
+def random_crop(key: jax.Array, x: jax.Array, length: int, batch_axis: str | None = None) -> jax.Array:
+    """A window of ``length`` time steps from each row of ``x`` (batch, L, f), starting at an
+    offset drawn uniformly from 0..L − length per row: (batch, length, f). The offsets are
+    drawn for the whole batch (:func:`batch_draw`), so a data-parallel step crops as the
+    one-device step does."""
+    spare = x.shape[1] - length
+    if spare == 0:
+        return x
+    offsets = batch_draw(lambda shape: jax.random.randint(key, shape, 0, spare + 1), (x.shape[0],), batch_axis)
+    return jax.vmap(lambda row, o: jax.lax.dynamic_slice_in_dim(row, o, length, 0))(x, offsets)
+
+
 class Dropout(nn.Module):
     """``nn.Dropout`` (same mask, same rng path) that also works under data parallelism.
 

@@ -16,6 +16,9 @@
   (:mod:`auvjax.distributed`).
 * Optional noise augmentation: fresh Gaussian noise on every training batch, drawn
   inside the step from the same (seed, epoch, step) keys.
+* Optional random crops (``crop_length``): training windows longer than the model's
+  window, from each of which every step takes a window of ``crop_length`` samples at a
+  random offset (:func:`auvjax.gate.models.random_crop`), drawn from the same keys.
 * Optional gradient clipping (``clip_norm``): ``optax.clip_by_global_norm`` ahead of Adam,
   on the gradient averaged over all devices.
 * Optional decoupled weight decay (``weight_decay``): ``optax.adamw`` instead of Adam, on the
@@ -46,7 +49,7 @@ from tqdm.auto import tqdm
 from auvjax.distributed import global_put, is_primary, local_replica, multiprocess
 from auvjax.errors import ConfigError, GateError
 from auvjax.files import write_text_atomic
-from auvjax.gate.models import batch_draw, init_input
+from auvjax.gate.models import batch_draw, init_input, random_crop
 
 
 MONITORS = ("val_loss", "val_acc")
@@ -55,6 +58,10 @@ MONITORS = ("val_loss", "val_acc")
 LATER_KEYS = ("ema_decay", "monitor", "clip_norm", "weight_decay")
 # the items of a checkpoint step: the training state and the history of its epochs
 CHECKPOINT_ITEMS = ("default", "history")
+# what a resumed run must share with the checkpoint's (History.settings): the rest (max_epochs,
+# patience, devices, eval_batch_size, progress) may change, e.g. to train on past the old cap
+RESUME_KEYS = ("batch_size", "learning_rate", "lr_patience", "lr_factor", "min_delta", "seed", "ema_decay",
+               "clip_norm", "weight_decay")
 
 
 @dataclass
@@ -129,6 +136,9 @@ class History:
     stopped: str = ""
     resumed_from: int = 0  # epochs this run restored from a checkpoint (0: a fresh run)
     monitor: str = "val_loss"  # what best_epoch is best in (histories before the key: the loss)
+    # the settings the epochs trained with (RESUME_KEYS, the noise augmentation and the crop length);
+    # empty in histories written before session 34
+    settings: dict[str, Any] = field(default_factory=dict)
 
     @property
     def restored_s(self) -> float:
@@ -164,6 +174,16 @@ def params_ema(decay: float) -> optax.GradientTransformation:
 def _kernels(params):
     """The weight decay's mask: the weight matrices (two or more axes), not the biases."""
     return jax.tree.map(lambda p: p.ndim >= 2, params)
+
+
+def _check_resumed_settings(saved: dict[str, Any], current: dict[str, Any], where: Path) -> None:
+    """Refuse to resume a checkpoint whose epochs trained with other settings (``saved``, the
+    history's; empty for histories that predate the record, which are not checked)."""
+    changed = [k for k in current if saved and saved.get(k) != current[k]]
+    if changed:
+        diff = ", ".join(f"{k} = {saved.get(k)!r} there, {current[k]!r} here" for k in changed)
+        raise GateError(f"the checkpoint in {where} trained with other settings ({diff}); resume with its "
+                        "settings, delete it, use another output directory or set train.resume=false")
 
 
 def make_optimizer(cfg: TrainConfig) -> optax.GradientTransformation:
@@ -294,13 +314,15 @@ def data_shardings(mesh):
     return NamedSharding(mesh, PartitionSpec()), NamedSharding(mesh, PartitionSpec("data"))
 
 
-def make_train_step(model: nn.Module, tx: optax.GradientTransformation, mesh=None, augment_std=None):
+def make_train_step(model: nn.Module, tx: optax.GradientTransformation, mesh=None, augment_std=None,
+                    crop_length: int | None = None):
     """The jitted step ``(params, opt_state, xb, yb, key, i) -> (params, opt_state, loss, acc)``.
 
     Its dropout key is ``fold_in(key, i)``, derived inside the step (eager, the fold
-    would cost a dispatch per step). ``augment_std`` (per feature, in the units of
-    ``xb``) adds fresh Gaussian noise to every batch, drawn from ``fold_in(fold_in(key,
-    i), 1)``.
+    would cost a dispatch per step). ``crop_length`` trains on a random window of that
+    many time steps of each row of ``xb`` (offsets from ``fold_in(fold_in(key, i), 2)``);
+    ``augment_std`` (per feature, in the units of ``xb``) then adds fresh Gaussian noise
+    to every batch, drawn from ``fold_in(fold_in(key, i), 1)``.
 
     With a ``data`` mesh the step is data-parallel through ``shard_map``: every device
     takes its slice of the batch, the gradients are averaged once (one all-reduce after
@@ -310,19 +332,21 @@ def make_train_step(model: nn.Module, tx: optax.GradientTransformation, mesh=Non
     model's dropout draws the whole batch's mask (``batch_axis``), so the step equals the
     one-device step up to the order of float reductions."""
     if mesh is None:
-        return jax.jit(_step_fn(model, tx, None, augment_std))
+        return jax.jit(_step_fn(model, tx, None, augment_std, crop_length))
     from jax.sharding import PartitionSpec as P
 
-    return jax.jit(jax.shard_map(_step_fn(model.clone(batch_axis="data"), tx, "data", augment_std), mesh=mesh,
+    return jax.jit(jax.shard_map(_step_fn(model.clone(batch_axis="data"), tx, "data", augment_std, crop_length),
+                                 mesh=mesh,
                                  in_specs=(P(), P(), P("data"), P("data"), P(), P()),
                                  out_specs=(P(), P(), P(), P()), check_vma=False))
 
 
-def make_gather_step(model: nn.Module, tx: optax.GradientTransformation, augment_std=None):
+def make_gather_step(model: nn.Module, tx: optax.GradientTransformation, augment_std=None,
+                     crop_length: int | None = None):
     """The one-device step on device-resident data: ``(params, opt_state, X, y, order, key,
     i)`` trains on the batch ``X[order[i]]`` (``order``: (steps, batch) indices), so a
     step transfers nothing from the host."""
-    step = _step_fn(model, tx, None, augment_std)
+    step = _step_fn(model, tx, None, augment_std, crop_length)
 
     def gather_step(params, opt_state, X, y, order, key, i):
         idx = order[i]
@@ -331,12 +355,15 @@ def make_gather_step(model: nn.Module, tx: optax.GradientTransformation, augment
     return jax.jit(gather_step)
 
 
-def _step_fn(model: nn.Module, tx: optax.GradientTransformation, axis: str | None, augment_std=None):
+def _step_fn(model: nn.Module, tx: optax.GradientTransformation, axis: str | None, augment_std=None,
+             crop_length: int | None = None):
     scale = None if augment_std is None else jnp.asarray(augment_std, jnp.float32)
     across_processes = multiprocess()
 
     def step(params, opt_state, xb, yb, key, i):
         step_key = jax.random.fold_in(key, i)
+        if crop_length is not None:
+            xb = random_crop(jax.random.fold_in(step_key, 2), xb, crop_length, axis)
         if scale is not None:
             noise_key = jax.random.fold_in(step_key, 1)
             xb = xb + scale * batch_draw(lambda shape: jax.random.normal(noise_key, shape, xb.dtype), xb.shape, axis)
@@ -364,12 +391,15 @@ def _step_fn(model: nn.Module, tx: optax.GradientTransformation, axis: str | Non
 def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_val: np.ndarray,
                   y_val: np.ndarray, cfg: TrainConfig, workdir: str | Path | None = None,
                   desc: str = "training", init_params: Any = None,
-                  augment_std: np.ndarray | None = None) -> tuple[Any, History]:
+                  augment_std: np.ndarray | None = None,
+                  crop_length: int | None = None) -> tuple[Any, History]:
     """Train ``model`` on standardised inputs; returns the best parameters and the history.
 
     ``init_params`` starts from given weights (fine-tuning) instead of a fresh init.
     ``augment_std`` (one per feature, standardised units) adds fresh Gaussian noise to
-    every training batch; the validation windows are used as given.
+    every training batch; ``crop_length`` trains on a random window of that many time
+    steps of each (longer) training window, redrawn every step. The validation windows
+    are used as given.
 
     With several devices the training is data-parallel (see :func:`make_train_step`):
     each batch is split over the ``data`` mesh axis and the parameters and optimiser
@@ -377,6 +407,9 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
     float reductions."""
     cfg.validate()
     X_train = np.asarray(X_train, np.float32)
+    if crop_length is not None and not (X_train.ndim == 3 and 1 <= crop_length <= X_train.shape[1]):
+        raise GateError(f"crop_length = {crop_length} needs training windows (n, L, f) with L >= crop_length, "
+                        f"got shape {X_train.shape}")
     X_val = np.asarray(X_val, np.float32)
     key = jax.random.key(cfg.seed)
     init_key, key = jax.random.split(key)
@@ -393,7 +426,10 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
     state = {"params": params, "opt_state": jax.jit(tx.init)(params), "plateau": plateau.init(params),
              "best_params": params, "epoch": jnp.asarray(0), "best_val": jnp.asarray(np.inf),
              "since_best": jnp.asarray(0)}
-    hist = History(monitor=cfg.monitor)
+    settings = {**{k: getattr(cfg, k) for k in RESUME_KEYS},
+                "augment_std": None if augment_std is None else np.asarray(augment_std, float).tolist(),
+                "crop_length": crop_length}
+    hist = History(monitor=cfg.monitor, settings=settings)
 
     mgr = None
 
@@ -430,6 +466,7 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
                     raise GateError(f"the checkpoint in {workdir / 'checkpoints'} early-stops on {hist.monitor}, "
                                     f"this run on train.monitor={cfg.monitor}; delete it, use another output "
                                     "directory or set train.resume=false")
+                _check_resumed_settings(hist.settings, settings, workdir / "checkpoints")
                 n = int(state["epoch"])
                 for k in ("epoch", "train_loss", "train_acc", "val_loss", "val_acc", "lr", "epoch_s"):
                     setattr(hist, k, getattr(hist, k)[:n])  # history matches the checkpoint
@@ -447,10 +484,10 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
                               f"training (or set train.devices)")
         replicated, batched = data_shardings(mesh)
         state = global_put(state, replicated)
-        train_step = make_train_step(model, tx, mesh, augment_std)
+        train_step = make_train_step(model, tx, mesh, augment_std, crop_length)
     else:  # the training set lives on the device; each step gathers its batch there
         X_dev, y_dev = jnp.asarray(X_train), jnp.asarray(y_train)
-        train_step = make_gather_step(model, tx, augment_std)
+        train_step = make_gather_step(model, tx, augment_std, crop_length)
     steps = max(1, n // bs)  # full batches only: one compiled shape
     start = int(state["epoch"])
     bar = tqdm(range(start, cfg.max_epochs), desc=desc, disable=not (cfg.progress and is_primary()), leave=False,

@@ -19,6 +19,7 @@ atol: 1.0e-10
 series_length: 100      # window length l (samples)
 stride: null            # null: stride = series_length (N = n x l, as in the paper)
 eval_stride: null       # val/test window stride; null: = stride (e.g. stride=10 eval_stride=100)
+train_jitter: 0         # LSTM gates: each step trains on a window starting 0..train_jitter samples after its grid start (e.g. stride - 1)
 noise_std: 0.0          # Gaussian sensor noise std (one value or one per feature)
 noise_seed: 1
 train_noise: fixed      # fixed: one noise draw for all splits; resample: neural gates get a fresh draw every batch
