@@ -319,3 +319,6 @@ def test_gate_cache_key_of_default_training_settings_predates_the_newer_keys():
     key = lambda **kw: gate_cache_dir(data, vehicle, "light_lstm", TrainConfig(batch_size=128, **kw), 0.0, {}).name
     assert key() == "gate-light_lstm-e75cf739ecfb2c04"
     assert len({key(), key(ema_decay=0.999), key(monitor="val_acc")}) == 3
+    jittered = gate_cache_dir(DataConfig(num_contexts=10, train_jitter=9), vehicle, "light_lstm",
+                              TrainConfig(batch_size=128), 0.0, {}).name
+    assert jittered != key()  # data.train_jitter=0 keeps the key above
