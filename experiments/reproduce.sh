@@ -356,7 +356,8 @@ if [ "$mode" = quick ]; then
     "$out"/hundred_classes_light_lstm_l800_s40_ema_acc/noise "$out"/hundred_classes_lstm_l100_s25_ema_acc/{clean,noise} \
     "$out"/hundred_classes_light_lstm_l400_s40_b64_clip1_ema_acc/noise \
     "$out"/hundred_classes_light_lstm_l400_s40_b64_clip1_resample_ema_acc/noise \
-    "$out"/hundred_classes_light_lstm_l100_s25_wd0.05_ema_acc/noise --out "$out/context_twins"
+    "$out"/hundred_classes_light_lstm_l100_s25_wd0.05_ema_acc/noise \
+    "$out"/hundred_classes_light_lstm_l100_s25_j24_ema_acc/noise --out "$out/context_twins"
   python experiments/stopping_rules.py "$out" --out "$out/stopping_rules"
   #    Vehicle or commands? Each context simulated with the next context's excitation, labelled by saved gates
   #    (session 32; the three D10 jobs repeat configs of ten_classes_baselines and ten_classes_light_lstm_l100_s10)
