@@ -259,10 +259,12 @@ def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: s
     ``crop_length`` (windows of ``X_train`` longer than it, e.g. from
     ``make_splits(..., train_jitter=J)``): the LSTM gates train on a window of this length
     at a random offset in each training window, redrawn every step; every other model
-    trains on the first ``crop_length`` samples of each. Overrides: ``TrainConfig`` fields (neural models), layer sizes
-    (``hidden``, ``dense``, ``dropout``) and ``augment_noise_std`` (neural models: fresh
-    Gaussian noise of this std, one value or one per feature in the physical units of X,
-    added to every training batch), ``grid``, ``svm_max_samples``, ``seed``,
+    trains on the first ``crop_length`` samples of each.
+
+    Overrides: ``TrainConfig`` fields (neural models), layer sizes (``hidden``, ``dense``,
+    ``dropout``) and ``augment_noise_std`` (neural models: fresh Gaussian noise of this std,
+    one value or one per feature in the physical units of X, added to every training
+    batch), ``grid``, ``svm_max_samples``, ``seed``,
     ``n_jobs`` (SVM, RF), ``n_kernels``, ``seed``, ``n_jobs`` (MiniRocket) or
     ``features``, ``fit_samples``, ``ridge``, ``sigma_floor`` (residual)."""
     if model not in MODELS:
@@ -282,7 +284,7 @@ def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: s
         if not 1 <= crop_length <= X_train.shape[1]:
             raise GateError(f"crop_length must be in 1..{X_train.shape[1]} (the training windows' length), "
                             f"got {crop_length}")
-        if base not in TEMPORAL or model not in NEURAL:  # fixed windows: the grid's, without the spare steps
+        if base not in TEMPORAL:  # fixed windows: the grid's, without the spare steps
             X_train = X_train[:, :crop_length]
         if crop_length == X_train.shape[1]:
             crop_length = None
