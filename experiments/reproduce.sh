@@ -145,6 +145,12 @@ if [ "$mode" = quick ]; then
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 \
     train.learning_rate=1e-3 train.max_epochs=70 train.ema_decay=0.999 train.monitor=val_acc train.weight_decay=0.05 \
     hydra.run.dir="$out/ten_classes_lstm_l100_s10_lr1e-3_wd0.05_ema_acc/noise"
+  #    ... and seed 0 with its training windows jittered by 0-9 samples every step (session 34, tcmalloc; stopped
+  #    at epoch 50 for the session's time, then scored by this command with the 50-epoch cap; 66 min)
+  python -m auvjax.run experiment=ten_classes model=lstm data.stride=10 data.eval_stride=100 \
+    'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 \
+    train.learning_rate=1e-3 train.max_epochs=50 train.ema_decay=0.999 train.monitor=val_acc data.train_jitter=9 \
+    hydra.run.dir="$out/ten_classes_lstm_l100_s10_lr1e-3_j9_ema_acc/noise"
   #    ... and the Light LSTM the same way (session 23, 16 min; to the 100-epoch cap, best epoch 98)
   python -m auvjax.run experiment=ten_classes model=light_lstm data.stride=10 data.eval_stride=100 \
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 train.learning_rate=2e-3 \

@@ -1,0 +1,12 @@
+- experiment=ten_classes
+- model=lstm
+- data.stride=10
+- data.eval_stride=100
+- data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]
+- train.batch_size=128
+- train.learning_rate=1e-3
+- train.max_epochs=50
+- train.ema_decay=0.999
+- train.monitor=val_acc
+- data.train_jitter=9
+- train.progress=false
