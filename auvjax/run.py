@@ -178,6 +178,8 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
             log.info("%s: scored on %d windows per class (train %d, val %d, test %d)", name, per_class,
                      len(tr_eval.y), len(va.y), len(te.y))
 
+        if name in NEURAL:  # a checkpoint another config left here is replaced, as its results are
+            opts["restart_mismatched"] = True
         train = functools.partial(fit, tr.X, tr.y, va.X, va.y, model=name,
                                   workdir=workdir / "checkpoints" / name if name in NEURAL else None, **opts)
         score = functools.partial(_score, name=name, splits=(tr_eval, va, te), workdir=workdir, results=results,

@@ -57,9 +57,12 @@ def test_rerun_skips_a_completed_job_and_resumes_an_interrupted_one(tmp_path, ca
     # the same seed gives the same gate again (in this process as in the CLI's)
     assert final["models"]["light_lstm"]["test_acc"] == first["models"]["light_lstm"]["test_acc"]
 
-    # a changed config is never served stale results
+    # a changed config is never served stale results, nor resumed from the old config's checkpoint
     changed = rerun("train.seed=5")
     assert "another config" in changed and "skipping" not in changed
+    assert "trained with other settings (seed = 0 there, 5 here): training from scratch" in changed
+    history = json.loads((out / "history_light_lstm.json").read_text())
+    assert history["resumed_from"] == 0 and history["settings"]["seed"] == 5
 
 
 def test_interrupted_sweep_reruns_only_the_missing_jobs(tmp_path):

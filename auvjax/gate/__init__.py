@@ -253,13 +253,15 @@ def _fit_estimator(model, Ztr, y_train, Zva, y_val, overrides) -> tuple[Any, dic
 
 
 def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: str | Path | None = None,
-        crop_length: int | None = None, **overrides) -> Gate:
+        crop_length: int | None = None, restart_mismatched: bool = False, **overrides) -> Gate:
     """Train a gate.
 
     ``crop_length`` (windows of ``X_train`` longer than it, e.g. from
     ``make_splits(..., train_jitter=J)``): the LSTM gates train on a window of this length
     at a random offset in each training window, redrawn every step; every other model
-    trains on the first ``crop_length`` samples of each.
+    trains on the first ``crop_length`` samples of each. ``restart_mismatched``: a checkpoint
+    in ``workdir`` of another training setup is deleted and the training starts from scratch
+    (default: a ``GateError``).
 
     Overrides: ``TrainConfig`` fields (neural models), layer sizes (``hidden``, ``dense``,
     ``dropout``) and ``augment_noise_std`` (neural models: fresh Gaussian noise of this std,
@@ -310,7 +312,7 @@ def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: s
         ytr, yva = y_train, y_val
     params, hist = train_network(net, Ztr, ytr, Zva, yva, tcfg, workdir=workdir, desc=f"training {model}",
                                  augment_std=None if augment is None else augment / scaler.std,
-                                 crop_length=crop_length)
+                                 crop_length=crop_length, restart_mismatched=restart_mismatched)
     info = {"train": asdict(tcfg)}
     if augment is not None:
         info["augment_noise_std"] = augment.tolist()

@@ -32,6 +32,8 @@ from __future__ import annotations
 
 import functools
 import json
+import logging
+import shutil
 import time
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -51,6 +53,8 @@ from auvjax.errors import ConfigError, GateError
 from auvjax.files import write_text_atomic
 from auvjax.gate.models import batch_draw, init_input, random_crop
 
+
+log = logging.getLogger("auvjax")
 
 MONITORS = ("val_loss", "val_acc")
 # keys added after results were committed and gates cached: at their defaults they reproduce
@@ -388,18 +392,54 @@ def _step_fn(model: nn.Module, tx: optax.GradientTransformation, axis: str | Non
     return step
 
 
+def _resume(mgr, last: int, state: dict[str, Any], workdir: Path, cfg: TrainConfig,
+            settings: dict[str, Any]) -> tuple[dict[str, Any], History]:
+    """The training state and history of checkpoint step ``last``; a ``GateError`` when they are
+    another training setup's (another state tree, monitor or :data:`RESUME_KEYS` setting)."""
+    hist = History(monitor=cfg.monitor, settings=settings)
+    items = {"default": ocp.args.StandardRestore(state)}
+    if (workdir / "checkpoints" / str(last) / "history").exists():  # absent before the item existed
+        items["history"] = ocp.args.JsonRestore()
+    try:
+        restored = mgr.restore(last, args=ocp.args.Composite(**items))
+    except ValueError as err:  # orbax: the saved tree is not this run's state
+        raise GateError(f"the checkpoint in {workdir / 'checkpoints'} was written by another training "
+                        "setup (model, class count, train.ema_decay, train.clip_norm or "
+                        "train.weight_decay set or not); "
+                        "delete it, use another output directory or set train.resume=false") from err
+    state = restored["default"]
+    hist_path = workdir / "history.json"
+    saved = (restored["history"] if "history" in items
+             else json.loads(hist_path.read_text()) if hist_path.exists() else None)
+    if saved is not None:
+        hist = History(**saved)
+        if hist.monitor != cfg.monitor:  # best_val and since_best measure another quantity
+            raise GateError(f"the checkpoint in {workdir / 'checkpoints'} early-stops on {hist.monitor}, "
+                            f"this run on train.monitor={cfg.monitor}; delete it, use another output "
+                            "directory or set train.resume=false")
+        _check_resumed_settings(hist.settings, settings, workdir / "checkpoints")
+        n = int(state["epoch"])
+        for k in ("epoch", "train_loss", "train_acc", "val_loss", "val_acc", "lr", "epoch_s"):
+            setattr(hist, k, getattr(hist, k)[:n])  # history matches the checkpoint
+        hist.stopped = ""  # this run says why it stops (a resume may raise max_epochs)
+        hist.resumed_from = n
+    return state, hist
+
+
 def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_val: np.ndarray,
                   y_val: np.ndarray, cfg: TrainConfig, workdir: str | Path | None = None,
                   desc: str = "training", init_params: Any = None,
                   augment_std: np.ndarray | None = None,
-                  crop_length: int | None = None) -> tuple[Any, History]:
+                  crop_length: int | None = None, restart_mismatched: bool = False) -> tuple[Any, History]:
     """Train ``model`` on standardised inputs; returns the best parameters and the history.
 
     ``init_params`` starts from given weights (fine-tuning) instead of a fresh init.
     ``augment_std`` (one per feature, standardised units) adds fresh Gaussian noise to
     every training batch; ``crop_length`` trains on a random window of that many time
     steps of each (longer) training window, redrawn every step. The validation windows
-    are used as given.
+    are used as given. A checkpoint in ``workdir`` of another training setup stops the call
+    with a ``GateError``, or, with ``restart_mismatched``, is deleted (with a warning) and the
+    training starts from scratch.
 
     With several devices the training is data-parallel (see :func:`make_train_step`):
     each batch is split over the ``data`` mesh axis and the parameters and optimiser
@@ -446,32 +486,16 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
                                     options=ocp.CheckpointManagerOptions(max_to_keep=2, create=True))
         last = mgr.latest_step()
         if last is not None and cfg.resume:
-            items = {"default": ocp.args.StandardRestore(state)}
-            if (workdir / "checkpoints" / str(last) / "history").exists():  # absent before the item existed
-                items["history"] = ocp.args.JsonRestore()
             try:
-                restored = mgr.restore(last, args=ocp.args.Composite(**items))
-            except ValueError as err:  # orbax: the saved tree is not this run's state
-                raise GateError(f"the checkpoint in {workdir / 'checkpoints'} was written by another training "
-                                "setup (model, class count, train.ema_decay, train.clip_norm or "
-                                "train.weight_decay set or not); "
-                                "delete it, use another output directory or set train.resume=false") from err
-            state = restored["default"]
-            hist_path = workdir / "history.json"
-            saved = (restored["history"] if "history" in items
-                     else json.loads(hist_path.read_text()) if hist_path.exists() else None)
-            if saved is not None:
-                hist = History(**saved)
-                if hist.monitor != cfg.monitor:  # best_val and since_best measure another quantity
-                    raise GateError(f"the checkpoint in {workdir / 'checkpoints'} early-stops on {hist.monitor}, "
-                                    f"this run on train.monitor={cfg.monitor}; delete it, use another output "
-                                    "directory or set train.resume=false")
-                _check_resumed_settings(hist.settings, settings, workdir / "checkpoints")
-                n = int(state["epoch"])
-                for k in ("epoch", "train_loss", "train_acc", "val_loss", "val_acc", "lr", "epoch_s"):
-                    setattr(hist, k, getattr(hist, k)[:n])  # history matches the checkpoint
-                hist.stopped = ""  # this run says why it stops (a resume may raise max_epochs)
-                hist.resumed_from = n
+                state, hist = _resume(mgr, last, state, workdir, cfg, settings)
+            except GateError as err:
+                if not restart_mismatched or multiprocess():  # (several processes share the folder)
+                    raise
+                log.warning("%s: training from scratch", str(err).split("; ")[0])
+                mgr.close()
+                shutil.rmtree(workdir / "checkpoints")
+                mgr = ocp.CheckpointManager(workdir / "checkpoints", item_names=CHECKPOINT_ITEMS,
+                                            options=ocp.CheckpointManagerOptions(max_to_keep=2, create=True))
 
     predict = make_predict(model, cfg.eval_batch_size)
     n = len(X_train)
