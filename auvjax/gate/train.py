@@ -180,14 +180,30 @@ def _kernels(params):
     return jax.tree.map(lambda p: p.ndim >= 2, params)
 
 
+class CheckpointMismatchError(GateError):
+    """A checkpoint in the training's ``workdir`` was written by another training setup;
+    ``reason`` says how, without the advice the message adds."""
+
+    def __init__(self, where: Path, reason: str, fix: str = "delete it"):
+        self.reason = f"the checkpoint in {where} {reason}"
+        super().__init__(f"{self.reason}; {fix}, use another output directory or set train.resume=false")
+
+
 def _check_resumed_settings(saved: dict[str, Any], current: dict[str, Any], where: Path) -> None:
     """Refuse to resume a checkpoint whose epochs trained with other settings (``saved``, the
     history's; empty for histories that predate the record, which are not checked)."""
     changed = [k for k in current if saved and saved.get(k) != current[k]]
     if changed:
         diff = ", ".join(f"{k} = {saved.get(k)!r} there, {current[k]!r} here" for k in changed)
-        raise GateError(f"the checkpoint in {where} trained with other settings ({diff}); resume with its "
-                        "settings, delete it, use another output directory or set train.resume=false")
+        raise CheckpointMismatchError(where, f"trained with other settings ({diff})",
+                                      fix="resume with its settings, delete it")
+
+
+def _checkpoint_manager(workdir: Path) -> ocp.CheckpointManager:
+    """The orbax manager of ``workdir``/checkpoints: the last two epochs, each step holding the
+    training state and the history of its epochs (``CHECKPOINT_ITEMS``)."""
+    return ocp.CheckpointManager(workdir / "checkpoints", item_names=CHECKPOINT_ITEMS,
+                                 options=ocp.CheckpointManagerOptions(max_to_keep=2, create=True))
 
 
 def make_optimizer(cfg: TrainConfig) -> optax.GradientTransformation:
@@ -392,21 +408,21 @@ def _step_fn(model: nn.Module, tx: optax.GradientTransformation, axis: str | Non
     return step
 
 
-def _resume(mgr, last: int, state: dict[str, Any], workdir: Path, cfg: TrainConfig,
-            settings: dict[str, Any]) -> tuple[dict[str, Any], History]:
-    """The training state and history of checkpoint step ``last``; a ``GateError`` when they are
-    another training setup's (another state tree, monitor or :data:`RESUME_KEYS` setting)."""
-    hist = History(monitor=cfg.monitor, settings=settings)
+def _resume(mgr, last: int, state: dict[str, Any], hist: History, workdir: Path,
+            cfg: TrainConfig) -> tuple[dict[str, Any], History]:
+    """The training state and history of checkpoint step ``last``; a :class:`CheckpointMismatchError`
+    when they are another training setup's (another state tree, monitor or :data:`RESUME_KEYS` setting).
+    ``state`` and ``hist`` are this run's fresh ones (``hist`` is kept where the step has no history)."""
+    settings = hist.settings
     items = {"default": ocp.args.StandardRestore(state)}
     if (workdir / "checkpoints" / str(last) / "history").exists():  # absent before the item existed
         items["history"] = ocp.args.JsonRestore()
     try:
         restored = mgr.restore(last, args=ocp.args.Composite(**items))
     except ValueError as err:  # orbax: the saved tree is not this run's state
-        raise GateError(f"the checkpoint in {workdir / 'checkpoints'} was written by another training "
-                        "setup (model, class count, train.ema_decay, train.clip_norm or "
-                        "train.weight_decay set or not); "
-                        "delete it, use another output directory or set train.resume=false") from err
+        raise CheckpointMismatchError(workdir / "checkpoints", "was written by another training setup (model, "
+                                      "class count, train.ema_decay, train.clip_norm or train.weight_decay "
+                                      "set or not)") from err
     state = restored["default"]
     hist_path = workdir / "history.json"
     saved = (restored["history"] if "history" in items
@@ -414,9 +430,8 @@ def _resume(mgr, last: int, state: dict[str, Any], workdir: Path, cfg: TrainConf
     if saved is not None:
         hist = History(**saved)
         if hist.monitor != cfg.monitor:  # best_val and since_best measure another quantity
-            raise GateError(f"the checkpoint in {workdir / 'checkpoints'} early-stops on {hist.monitor}, "
-                            f"this run on train.monitor={cfg.monitor}; delete it, use another output "
-                            "directory or set train.resume=false")
+            raise CheckpointMismatchError(workdir / "checkpoints", f"early-stops on {hist.monitor}, "
+                                          f"this run on train.monitor={cfg.monitor}")
         _check_resumed_settings(hist.settings, settings, workdir / "checkpoints")
         n = int(state["epoch"])
         for k in ("epoch", "train_loss", "train_acc", "val_loss", "val_acc", "lr", "epoch_s"):
@@ -482,20 +497,18 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
         workdir.mkdir(parents=True, exist_ok=True)
         # each step holds the state and the history of its epochs ("history"), committed together,
         # so a kill at any moment resumes with both; history.json is the readable copy
-        mgr = ocp.CheckpointManager(workdir / "checkpoints", item_names=CHECKPOINT_ITEMS,
-                                    options=ocp.CheckpointManagerOptions(max_to_keep=2, create=True))
+        mgr = _checkpoint_manager(workdir)
         last = mgr.latest_step()
         if last is not None and cfg.resume:
             try:
-                state, hist = _resume(mgr, last, state, workdir, cfg, settings)
-            except GateError as err:
+                state, hist = _resume(mgr, last, state, hist, workdir, cfg)
+            except CheckpointMismatchError as err:
                 if not restart_mismatched or multiprocess():  # (several processes share the folder)
                     raise
-                log.warning("%s: training from scratch", str(err).split("; ")[0])
+                log.warning("%s: training from scratch", err.reason)
                 mgr.close()
                 shutil.rmtree(workdir / "checkpoints")
-                mgr = ocp.CheckpointManager(workdir / "checkpoints", item_names=CHECKPOINT_ITEMS,
-                                            options=ocp.CheckpointManagerOptions(max_to_keep=2, create=True))
+                mgr = _checkpoint_manager(workdir)
 
     predict = make_predict(model, cfg.eval_batch_size)
     n = len(X_train)
