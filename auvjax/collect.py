@@ -76,9 +76,11 @@ def load_rows(sweep: Path) -> list[dict[str, Any]]:
         hydra_ema = (hydra.get("train") or {}).get("ema_decay")
         hydra_monitor = (hydra.get("train") or {}).get("monitor", "val_loss")
         for model, r in res.get("models", {}).items():
+            # another head on the same layers is another method, not another try of the paper's
+            label = model if r.get("readout", "last") == "last" else f"{model} (readout={r['readout']})"
             rows.append({"job": str(path.parent.relative_to(sweep)), "experiment": res["experiment"],
                          "num_classes": res["num_classes"], "series_length": res["series_length"],
-                         "stride": stride, "noisy": noisy, "model": model, **{k: r.get(k) for k in
+                         "stride": stride, "noisy": noisy, "model": label, **{k: r.get(k) for k in
                          ("train_acc", "val_acc", "test_acc", "epochs", "train_time_s",
                           "predict_time_per_window_s", "num_params")},
                          "level": "sample" if r.get("per_sample", model in ("mlp", "svm", "rf")) else "window",

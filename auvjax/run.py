@@ -81,7 +81,8 @@ NOISE_CONDITIONS = ("clean", "noise")
 # before them: left out of the config hash at that default, so those results still count as completed
 ADDED_KEYS = {("data", "train_noise"): "fixed", ("data", "eval_stride"): None, ("data", "train_jitter"): 0,
               **{("train", f.name): f.default for f in dataclasses.fields(TrainConfig) if f.name in LATER_KEYS},
-              ("model", "svm", "eval_windows_per_class"): None, ("model", "svm_window", "eval_windows_per_class"): None}
+              ("model", "svm", "eval_windows_per_class"): None, ("model", "svm_window", "eval_windows_per_class"): None,
+              ("model", "lstm", "readout"): "last", ("model", "light_lstm", "readout"): "last"}
 # keys that do not change what a job computes: where files go, progress output, the settings of
 # another entry point (auvjax.identify's sysid group) and the vehicle's provenance text
 UNHASHED_KEYS = (("data", "cache_dir"), ("data", "path"), ("train", "progress"), ("train", "resume"),
@@ -236,6 +237,8 @@ def _score(gate, *, name: str, splits, workdir: Path, results: dict[str, Any], g
     }
     if gate.info.get("best") is not None:
         row["selected"] = gate.info["best"]
+    if gate.model_kwargs.get("readout", "last") != "last":  # recorded where it is not the paper's
+        row["readout"] = gate.model_kwargs["readout"]
     if eval_windows_per_class is not None:
         row["eval_windows"] = {"per_class": int(eval_windows_per_class), "train": len(tr.y), "val": len(va.y),
                                "test": len(te.y)}

@@ -32,6 +32,23 @@ def test_parameter_counts_match_the_paper(name, classes, shape, expected):
     assert count_params(params) == expected
 
 
+def test_mean_readout_heads_the_window_mean_of_the_top_hidden_states_with_the_same_parameters():
+    """readout="mean": the head reads the mean over the window of the top LSTM's hidden states.
+    With no hidden dense layer the head is affine, so its logits are the window mean of the
+    per-step head's; the parameter tree (and the paper's count) is the last-state gate's."""
+    import jax
+
+    x = np.random.default_rng(0).normal(size=(3, 11, 9)).astype(np.float32)
+    mean, steps = (build_model("light_lstm", 4, dense=(), **kw) for kw in ({"readout": "mean"}, {"per_step": True}))
+    params = mean.init(jax.random.key(0), x)["params"]
+    np.testing.assert_allclose(mean.apply({"params": params}, x),
+                               steps.apply({"params": params}, x).mean(axis=1), rtol=1e-5, atol=1e-6)
+    last = build_model("light_lstm", 3)
+    shapes = jax.eval_shape(build_model("light_lstm", 3, readout="mean").init, jax.random.key(0), x)
+    assert count_params(shapes["params"]) == 17_155
+    assert jax.tree.structure(shapes) == jax.tree.structure(jax.eval_shape(last.init, jax.random.key(0), x))
+
+
 def test_lstm_parameters_do_not_depend_on_the_window_length():
     """``init_input`` (what ``train_network`` and ``load`` initialise on) is one time step for the
     recurrent models: the same key gives the same parameters as a whole window."""
@@ -250,6 +267,27 @@ def test_fit_predict_evaluate_save_load(model, tmp_path):
         assert gate.num_params > 0 and len(gate.history.val_acc) >= 1
     again = load(gate.save(tmp_path / model))
     np.testing.assert_array_equal(again.predict(Xv), gate.predict(Xv))
+
+
+def test_a_mean_readout_gate_trains_saves_loads_and_refuses_to_stream(tmp_path):
+    from auvjax.gate.streaming import streaming_gate
+
+    X, y = toy()
+    Xv, yv = toy(seed=1)
+    kw = dict(model="light_lstm", max_epochs=30, batch_size=16, learning_rate=3e-3, progress=False)
+    gate = fit(X, y, Xv, yv, readout="mean", **kw)
+    assert gate.evaluate(Xv, yv)["accuracy"] > 0.8 and gate.model_kwargs == {"readout": "mean"}
+    last = fit(X, y, Xv, yv, **{**kw, "max_epochs": 1})
+    assert gate.history.settings["readout"] == "mean" and last.history.settings["readout"] == "last"
+    assert gate.num_params == last.num_params
+    again = load(gate.save(tmp_path / "gate"))
+    np.testing.assert_array_equal(again.predict_proba(Xv), gate.predict_proba(Xv))
+    with pytest.raises(GateError, match="readout='mean' classifies whole windows"):
+        streaming_gate(again)
+    with pytest.raises(GateError, match=r"readout = 'max'; valid: \['last', 'mean'\]"):
+        fit(X, y, Xv, yv, readout="max", **kw)
+    with pytest.raises(GateError, match="readout is an option of the recurrent gates"):
+        fit(X, y, Xv, yv, model="mlp", readout="mean", max_epochs=1, progress=False)
 
 
 def test_a_gate_saved_over_another_kind_of_gate_loads_as_itself(tmp_path, monkeypatch):
@@ -492,18 +530,28 @@ def test_resuming_with_other_training_settings_is_refused_and_older_histories_re
     for change, message in (({"learning_rate": 2e-3}, "learning_rate = 0.001 there, 0.002 here"),
                             ({"seed": 3}, "seed = 2 there, 3 here"),
                             ({"crop_length": 21}, "crop_length = 20 there, 21 here"),
-                            ({"augment_noise_std": 0.1}, "augment_std = None there")):
+                            ({"augment_noise_std": 0.1}, "augment_std = None there"),
+                            # the same parameter tree, so orbax restores it: the record must tell
+                            ({"readout": "mean"}, "readout = 'last' there, 'mean' here"),
+                            ({"dropout": 0.3}, "dropout = 0.5 there, 0.3 here")):
         with pytest.raises(GateError, match=message):
             fit(X, y, Xv, yv, **{**kw, "max_epochs": 2, **change}, workdir=tmp_path / "run")
     resumed = fit(X, y, Xv, yv, **{**kw, "max_epochs": 2, "patience": 50}, workdir=tmp_path / "run")
     assert resumed.history.resumed_from == 1 and len(resumed.history.epoch) == 2
-    # a checkpoint from before the record: its history item without "settings"
     mgr = ocp.CheckpointManager(tmp_path / "run" / "checkpoints", item_names=("default", "history"))
     step = mgr.latest_step()
     item = mgr.restore(step, args=ocp.args.Composite(history=ocp.args.JsonRestore()))["history"]
     mgr.close()
+    metadata = tmp_path / "run" / "checkpoints" / str(step) / "history" / "metadata"
+    # a checkpoint of session 34: settings without the model's keys, which then all read out the last state
+    del item["settings"]["readout"], item["settings"]["dropout"]
+    metadata.write_text(json.dumps(item))
+    with pytest.raises(GateError, match="readout = 'last' there, 'mean' here"):
+        fit(X, y, Xv, yv, **{**kw, "max_epochs": 3, "readout": "mean"}, workdir=tmp_path / "run")
+    fit(X, y, Xv, yv, **{**kw, "max_epochs": 2, "dropout": 0.3}, workdir=tmp_path / "run")  # unrecorded: unchecked
+    # a checkpoint from before the record: its history item without "settings"
     del item["settings"]
-    (tmp_path / "run" / "checkpoints" / str(step) / "history" / "metadata").write_text(json.dumps(item))
+    metadata.write_text(json.dumps(item))
     older = fit(X, y, Xv, yv, **{**kw, "max_epochs": 3, "learning_rate": 2e-3}, workdir=tmp_path / "run")
     assert older.history.resumed_from == 2 and older.history.settings == {}
 

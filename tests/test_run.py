@@ -301,6 +301,24 @@ def test_jittered_training_windows_reach_the_lstm_gates_as_random_crops(tmp_path
         assert 0 < res["models"][name]["train_acc"] <= 1
 
 
+def test_a_mean_readout_is_recorded_and_collected_as_another_method(tmp_path, cache):
+    from auvjax.collect import collect
+    from auvjax.gate import load
+    from auvjax.run import _config_hash, train_and_evaluate
+
+    cfg = compose_run("model=light_lstm", "model.light_lstm.readout=mean", f"data.cache_dir={cache}")
+    res = train_and_evaluate(cfg, tmp_path / "mean")
+    assert res["models"]["light_lstm"]["readout"] == "mean"
+    assert load(tmp_path / "mean" / "gates" / "light_lstm").model_kwargs == {"readout": "mean"}
+    # the paper's readout, now in the config, leaves the hash of the runs made before it was
+    assert _config_hash(compose_run("model=light_lstm", "model.light_lstm.readout=last")) == \
+        _config_hash(compose_run("model=light_lstm", "~model.light_lstm.readout"))
+    assert _config_hash(cfg) != _config_hash(compose_run("model=light_lstm", f"data.cache_dir={cache}"))
+    collect(tmp_path, tmp_path / "out")
+    with (tmp_path / "out" / "all_runs.csv").open() as fh:
+        assert [r["model"] for r in csv.DictReader(fh)] == ["light_lstm (readout=mean)"]
+
+
 @pytest.mark.parametrize("override,message", [
     ("model=transformer", "transformer"),  # Hydra's own composition error
     ("data.noise_std=-1", "noise_std must be >= 0"),  # ours: one line, exit code 2

@@ -46,7 +46,7 @@ from auvjax.distributed import is_primary, process_local_checkpointing
 from auvjax.errors import GateError
 from auvjax.files import write_text_atomic
 from auvjax.gate.baselines import fit_baseline, fit_minirocket, pool_log_proba
-from auvjax.gate.models import TEMPORAL, build_model, count_params, init_input
+from auvjax.gate.models import READOUTS, TEMPORAL, build_model, count_params, init_input
 from auvjax.gate.residual import fit_residual
 from auvjax.gate.train import History, TrainConfig, log_softmax_np, make_predict, train_network
 from auvjax.windows import Scaler
@@ -264,11 +264,12 @@ def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: s
     (default: a ``GateError``).
 
     Overrides: ``TrainConfig`` fields (neural models), layer sizes (``hidden``, ``dense``,
-    ``dropout``) and ``augment_noise_std`` (neural models: fresh Gaussian noise of this std,
-    one value or one per feature in the physical units of X, added to every training
-    batch), ``grid``, ``svm_max_samples``, ``seed``,
-    ``n_jobs`` (SVM, RF), ``n_kernels``, ``seed``, ``n_jobs`` (MiniRocket) or
-    ``features``, ``fit_samples``, ``ridge``, ``sigma_floor`` (residual)."""
+    ``dropout``), ``readout`` (LSTM gates: the head reads the ``"last"`` hidden state, the
+    default, or the ``"mean"`` over the window), ``augment_noise_std`` (neural models: fresh
+    Gaussian noise of this std, one value or one per feature in the physical units of X,
+    added to every training batch), ``grid``, ``svm_max_samples``, ``seed``, ``n_jobs``
+    (SVM, RF), ``n_kernels``, ``seed``, ``n_jobs`` (MiniRocket) or ``features``,
+    ``fit_samples``, ``ridge``, ``sigma_floor`` (residual)."""
     if model not in MODELS:
         raise GateError(f"unknown model {model!r}; valid models: {list(MODELS)}")
     X_train, y_train = _check_inputs(X_train, y_train, name="X_train")
@@ -298,7 +299,12 @@ def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: s
         return Gate(model, K, scaler, est, info=info, train_time_s=time.perf_counter() - t0)
     train_keys = {f.name for f in fields(TrainConfig)}
     tcfg = TrainConfig(**{k: overrides.pop(k) for k in list(overrides) if k in train_keys})
-    arch = {k: overrides.pop(k) for k in ("hidden", "dense", "dropout") if k in overrides}
+    arch = {k: overrides.pop(k) for k in ("hidden", "dense", "dropout", "readout") if k in overrides}
+    if "readout" in arch and base not in TEMPORAL:
+        raise GateError(f"readout is an option of the recurrent gates {sorted(TEMPORAL)}, not of {model}")
+    if "readout" in arch and arch["readout"] not in READOUTS:
+        raise GateError(f"readout = {arch['readout']!r}; valid: {list(READOUTS)} (the top LSTM's last hidden "
+                        f"state, or the mean of its hidden states over the window)")
     augment = _augment_std(overrides.pop("augment_noise_std", None), X_train.shape[2])
     if overrides:
         raise GateError(f"unknown options {sorted(overrides)}; training options: "

@@ -69,8 +69,10 @@ class Dropout(nn.Module):
 class LSTMClassifier(nn.Module):
     """Stacked LSTMs, then a dense head with dropout. Input (batch, time, features).
 
-    The head reads the last hidden state (one label per window), or every hidden state
-    with ``per_step`` (the parameters are the same either way)."""
+    The head reads the top LSTM's last hidden state (``readout="last"``, the paper's), or
+    the mean of its hidden states over the window (``readout="mean"``: every step's features
+    weigh alike, as every step's likelihood does in the physics-residual gate), or, with
+    ``per_step``, every hidden state (the parameters are the same in all three)."""
 
     num_classes: int
     hidden: Sequence[int] = (128, 256)
@@ -78,6 +80,7 @@ class LSTMClassifier(nn.Module):
     dropout: float = 0.5
     unroll: int = 1  # time steps per iteration of the recurrent scan
     per_step: bool = False  # head on every step: logits (batch, time, K), for streaming training
+    readout: str = "last"  # "last" or "mean" hidden state of the top LSTM (see READOUTS)
     batch_axis: str | None = None  # set by data-parallel training (see :class:`Dropout`)
 
     @nn.compact
@@ -87,8 +90,8 @@ class LSTMClassifier(nn.Module):
             rnn = nn.RNN(nn.OptimizedLSTMCell(size, param_dtype=jnp.float32), unroll=self.unroll,
                          name=f"lstm_{i}")
             h = rnn(h)
-        if not self.per_step:
-            h = h[:, -1]  # last hidden state of the top LSTM
+        if not self.per_step:  # one label per window, from the top LSTM's hidden states
+            h = h.mean(axis=1) if self.readout == "mean" else h[:, -1]
         for i, size in enumerate(self.dense):
             h = nn.relu(nn.Dense(size, name=f"dense_{i}")(h))
             h = Dropout(self.dropout, deterministic=not train, batch_axis=self.batch_axis)(h)
@@ -143,6 +146,7 @@ ARCHITECTURES = {
     "mlp": dict(cls=MLPClassifier, dense=(256, 512, 128)),
 }
 TEMPORAL = {"lstm", "light_lstm"}
+READOUTS = ("last", "mean")  # what the recurrent gates' head reads (LSTMClassifier.readout)
 
 
 def build_model(name: str, num_classes: int, **overrides) -> nn.Module:

@@ -66,6 +66,10 @@ CHECKPOINT_ITEMS = ("default", "history")
 # patience, devices, eval_batch_size, progress) may change, e.g. to train on past the old cap
 RESUME_KEYS = ("batch_size", "learning_rate", "lr_patience", "lr_factor", "min_delta", "seed", "ema_decay",
                "clip_norm", "weight_decay")
+# the model's fields that do not change its parameter tree (orbax cannot tell them apart), recorded
+# with those since session 35; of a history written before, what every run did then, where known
+MODEL_RESUME_KEYS = ("dropout", "readout")
+BEFORE_RECORDED = {"readout": "last"}
 
 
 @dataclass
@@ -140,8 +144,8 @@ class History:
     stopped: str = ""
     resumed_from: int = 0  # epochs this run restored from a checkpoint (0: a fresh run)
     monitor: str = "val_loss"  # what best_epoch is best in (histories before the key: the loss)
-    # the settings the epochs trained with (RESUME_KEYS, the noise augmentation and the crop length);
-    # empty in histories written before session 34
+    # the settings the epochs trained with (RESUME_KEYS, the noise augmentation, the crop length and
+    # MODEL_RESUME_KEYS, these since session 35); empty in histories written before session 34
     settings: dict[str, Any] = field(default_factory=dict)
 
     @property
@@ -192,9 +196,12 @@ class CheckpointMismatchError(GateError):
 def _check_resumed_settings(saved: dict[str, Any], current: dict[str, Any], where: Path) -> None:
     """Refuse to resume a checkpoint whose epochs trained with other settings (``saved``, the
     history's; empty for histories that predate the record, which are not checked)."""
-    changed = [k for k in current if saved and saved.get(k) != current[k]]
+    def was(k):  # a key the history predates: its value then where known, else unchecked
+        return saved.get(k, BEFORE_RECORDED.get(k, current[k]))
+
+    changed = [k for k in current if saved and was(k) != current[k]]
     if changed:
-        diff = ", ".join(f"{k} = {saved.get(k)!r} there, {current[k]!r} here" for k in changed)
+        diff = ", ".join(f"{k} = {was(k)!r} there, {current[k]!r} here" for k in changed)
         raise CheckpointMismatchError(where, f"trained with other settings ({diff})",
                                       fix="resume with its settings, delete it")
 
@@ -483,7 +490,7 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
              "since_best": jnp.asarray(0)}
     settings = {**{k: getattr(cfg, k) for k in RESUME_KEYS},
                 "augment_std": None if augment_std is None else np.asarray(augment_std, float).tolist(),
-                "crop_length": crop_length}
+                "crop_length": crop_length, **{k: getattr(model, k) for k in MODEL_RESUME_KEYS if hasattr(model, k)}}
     hist = History(monitor=cfg.monitor, settings=settings)
 
     mgr = None

@@ -1,3 +1,4 @@
 # @package model.lstm
 # lstm gate options (passed to auvjax.gate.fit); 'name' marks the model as selected
 name: lstm
+readout: last  # what the head reads: the top LSTM's last hidden state (the paper's) or their mean over the window
