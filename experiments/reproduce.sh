@@ -273,6 +273,12 @@ if [ "$mode" = quick ]; then
     model=light_lstm data.stride=25 data.eval_stride=100 'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' \
     train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=120 train.ema_decay=0.999 train.monitor=val_acc \
     data.train_jitter=24 hydra.run.dir="$out/hundred_classes_light_lstm_l100_s25_j24_ema_acc/noise"
+  #    ... and with the head on the mean of the hidden states over the window (session 35, tcmalloc, 120-epoch cap)
+  XLA_FLAGS=--xla_force_host_platform_device_count=2 python -m auvjax.run experiment=hundred_classes \
+    model=light_lstm model.light_lstm.readout=mean data.stride=25 data.eval_stride=100 \
+    'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 train.learning_rate=2e-3 \
+    train.max_epochs=120 train.ema_decay=0.999 train.monitor=val_acc \
+    hydra.run.dir="$out/hundred_classes_light_lstm_l100_s25_mean_ema_acc/noise"
   #    The same at training stride 10 (session 14; data-parallel on the two cores)
   XLA_FLAGS=--xla_force_host_platform_device_count=2 python -m auvjax.run experiment=hundred_classes \
     model=light_lstm data.stride=10 data.eval_stride=100 train.batch_size=128 train.learning_rate=2e-3 \
