@@ -304,6 +304,12 @@ if [ "$mode" = quick ]; then
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 \
     train.learning_rate=2e-3 train.max_epochs=120 train.ema_decay=0.999 train.monitor=val_acc \
     hydra.run.dir="$out/hundred_classes_light_lstm_l200_s20_ema_acc/noise"
+  #    ... with the training windows jittered by 0-19 samples (session 35, 2 host devices, tcmalloc, 90-epoch cap)
+  XLA_FLAGS=--xla_force_host_platform_device_count=2 python -m auvjax.run experiment=hundred_classes \
+    model=light_lstm data.series_length=200 data.stride=20 data.eval_stride=200 data.train_jitter=19 \
+    'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 \
+    train.learning_rate=2e-3 train.max_epochs=90 train.ema_decay=0.999 train.monitor=val_acc \
+    hydra.run.dir="$out/hundred_classes_light_lstm_l200_s20_j19_ema_acc/noise"
   #    ... with the head on the mean of the hidden states and the training windows jittered by 0-19 samples
   #    (session 35, 2 host devices, tcmalloc; early stopping at epoch 51)
   XLA_FLAGS=--xla_force_host_platform_device_count=2 python -m auvjax.run experiment=hundred_classes \
@@ -378,7 +384,8 @@ if [ "$mode" = quick ]; then
     "$out"/hundred_classes_light_lstm_l100_s25_wd0.05_ema_acc/noise \
     "$out"/hundred_classes_light_lstm_l100_s25_j24_ema_acc/noise \
     "$out"/hundred_classes_light_lstm_l100_s25_mean_ema_acc/noise \
-    "$out"/hundred_classes_light_lstm_l200_s20_j19_mean_ema_acc/noise --out "$out/context_twins"
+    "$out"/hundred_classes_light_lstm_l200_s20_j19_mean_ema_acc/noise \
+    "$out"/hundred_classes_light_lstm_l200_s20_j19_ema_acc/noise --out "$out/context_twins"
   python experiments/stopping_rules.py "$out" --out "$out/stopping_rules"
   #    Vehicle or commands? Each context simulated with the next context's excitation, labelled by saved gates
   #    (session 32; the three D10 jobs repeat configs of ten_classes_baselines and ten_classes_light_lstm_l100_s10)
