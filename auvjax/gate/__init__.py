@@ -46,7 +46,7 @@ from auvjax.distributed import is_primary, process_local_checkpointing
 from auvjax.errors import GateError
 from auvjax.files import write_text_atomic
 from auvjax.gate.baselines import fit_baseline, fit_minirocket, pool_log_proba
-from auvjax.gate.models import READOUTS, TEMPORAL, build_model, count_params, init_input
+from auvjax.gate.models import TEMPORAL, build_model, count_params, init_input
 from auvjax.gate.residual import fit_residual
 from auvjax.gate.train import History, TrainConfig, log_softmax_np, make_predict, train_network
 from auvjax.windows import Scaler
@@ -302,9 +302,6 @@ def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: s
     arch = {k: overrides.pop(k) for k in ("hidden", "dense", "dropout", "readout") if k in overrides}
     if "readout" in arch and base not in TEMPORAL:
         raise GateError(f"readout is an option of the recurrent gates {sorted(TEMPORAL)}, not of {model}")
-    if "readout" in arch and arch["readout"] not in READOUTS:
-        raise GateError(f"readout = {arch['readout']!r}; valid: {list(READOUTS)} (the top LSTM's last hidden "
-                        f"state, or the mean of its hidden states over the window)")
     augment = _augment_std(overrides.pop("augment_noise_std", None), X_train.shape[2])
     if overrides:
         raise GateError(f"unknown options {sorted(overrides)}; training options: "

@@ -21,6 +21,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from auvjax.errors import GateError
+
 
 def batch_draw(sample, shape: tuple[int, ...], batch_axis: str | None) -> jax.Array:
     """``sample(shape)`` for one batch; inside ``shard_map`` over ``batch_axis``, the draw of
@@ -150,7 +152,11 @@ READOUTS = ("last", "mean")  # what the recurrent gates' head reads (LSTMClassif
 
 
 def build_model(name: str, num_classes: int, **overrides) -> nn.Module:
-    """A fresh model by name (see ``ARCHITECTURES``); overrides change layer sizes or dropout."""
+    """A fresh model by name (see ``ARCHITECTURES``); overrides change layer sizes, dropout or
+    the recurrent gates' ``readout`` (checked here, so a gate loaded from disk is checked too)."""
+    if overrides.get("readout", READOUTS[0]) not in READOUTS:
+        raise GateError(f"readout = {overrides['readout']!r}; valid: {list(READOUTS)} (the top LSTM's last hidden "
+                        f"state, or the mean of its hidden states over the window)")
     spec = dict(ARCHITECTURES[name])
     cls = spec.pop("cls")
     spec.update(overrides)

@@ -85,8 +85,9 @@ class StreamingLSTM(StreamingGate):
         if gate.model not in TEMPORAL:
             raise GateError(f"only recurrent gates stream with a carried state; got {gate.model!r}")
         spec = {**ARCHITECTURES[gate.model], **gate.model_kwargs}
-        if spec.pop("readout", "last") != "last":  # a carried state has no window to average over
-            raise GateError(f"a gate with readout={gate.model_kwargs['readout']!r} classifies whole windows; "
+        readout = spec.pop("readout", "last")
+        if readout != "last":  # a carried state has no window to average over
+            raise GateError(f"a gate with readout={readout!r} classifies whole windows; "
                             f"only readout='last' streams with a carried state")
         spec.pop("cls")
         spec.pop("unroll", None)
