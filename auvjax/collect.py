@@ -23,7 +23,9 @@ and writes, as Markdown, CSV and PNG:
 Runs on other data than most of the runs used appear as methods of their own: another
 vehicle (``vehicle.name``), e.g. ``residual (dagon_asymmetric)``, or other generation
 settings (``data.period_hold_s``, ``data.duration_s``, ``data.seed``, ...; not the number of
-contexts), e.g. ``light_lstm (period_hold_s=100.0)``.
+contexts), e.g. ``light_lstm (period_hold_s=100.0)``. So do gates of the paper's layers
+trained otherwise than by the paper: another readout, ``light_lstm (readout=mean)``, or a
+teacher's targets, ``light_lstm (distilled from residual, weight 0.5)``.
 """
 
 from __future__ import annotations
@@ -76,8 +78,11 @@ def load_rows(sweep: Path) -> list[dict[str, Any]]:
         hydra_ema = (hydra.get("train") or {}).get("ema_decay")
         hydra_monitor = (hydra.get("train") or {}).get("monitor", "val_loss")
         for model, r in res.get("models", {}).items():
-            # another head on the same layers is another method, not another try of the paper's
+            # another head on the same layers, or a teacher's targets, make another method, not
+            # another try of the paper's
             label = model if r.get("readout", "last") == "last" else f"{model} (readout={r['readout']})"
+            if r.get("distill_weight"):
+                label = f"{label} (distilled from {r['teacher']['teacher']}, weight {r['distill_weight']:g})"
             rows.append({"job": str(path.parent.relative_to(sweep)), "experiment": res["experiment"],
                          "num_classes": res["num_classes"], "series_length": res["series_length"],
                          "stride": stride, "noisy": noisy, "model": label, **{k: r.get(k) for k in

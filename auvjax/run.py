@@ -71,6 +71,8 @@ from auvjax.errors import ConfigError
 from auvjax.files import write_text_atomic
 from auvjax.gate import MODELS, NEURAL, fit, load
 from auvjax.gate.baselines import warm_up_minirocket
+from auvjax.gate.distill import residual_teacher
+from auvjax.gate.models import TEMPORAL
 from auvjax.gate.train import LATER_KEYS, TrainConfig
 from auvjax.generate import cached_dataset, dataset_path, resolved_yaml
 from auvjax.vehicle import load_vehicle
@@ -151,6 +153,9 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
 
     if primary and any(m in NEURAL and m not in reusable for m in models):
         _hint_allocator()  # once a job: process 0 alone, as for its other notices
+    teacher: list = []  # (probabilities of the training windows, info) of the distillation teacher, once a job
+    if train_cfg.distill_weight > 0:
+        _check_distillation(models, data, resample)
     for name in models:
         if name in reusable:
             primary_alone(f"loading {name}", functools.partial(reuse, name))
@@ -181,6 +186,16 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
 
         if name in NEURAL:  # a checkpoint another config left here is replaced, as its results are
             opts["restart_mismatched"] = True
+        if name in NEURAL and train_cfg.distill_weight > 0:
+            if not teacher:  # every process scores the windows it trains on (deterministic)
+                fit_windows = make_splits(ds, num_classes, data.features, data.series_length, None,
+                                          noise_std=data.noise_std, noise_seed=data.noise_seed)["train"]
+                teacher.extend(residual_teacher(fit_windows.X, fit_windows.y, va.X, va.y, tr.X, data.features,
+                                                progress=train_cfg.progress and primary))
+                log.info("distillation teacher: the residual gate on %d samples a context, temperature %.3g, "
+                         "val %.4f (%.0f s)", teacher[1]["fit_samples"], teacher[1]["temperature"],
+                         teacher[1]["teacher_val_acc"], teacher[1]["teacher_s"])
+            opts["teacher_proba"] = teacher[0]
         train = functools.partial(fit, tr.X, tr.y, va.X, va.y, model=name,
                                   workdir=workdir / "checkpoints" / name if name in NEURAL else None, **opts)
         score = functools.partial(_score, name=name, splits=(tr_eval, va, te), workdir=workdir, results=results,
@@ -188,7 +203,10 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
                                   later_settings=train_cfg.later_settings() if name in NEURAL else {},
                                   eval_windows_per_class=per_class)
         if name in NEURAL:  # every process trains it, process 0 scores it
-            primary_alone(f"scoring {name}", functools.partial(score, train()))
+            gate = train()
+            if "teacher_proba" in opts:
+                gate.info["teacher"] = teacher[1]
+            primary_alone(f"scoring {name}", functools.partial(score, gate))
         else:
             primary_alone(f"fitting {name}", lambda: score(train()))  # called at once: this model's partials
 
@@ -199,6 +217,17 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
 
     primary_alone("writing the results", finish)
     return results
+
+
+def _check_distillation(models: list[str], data: DataConfig, resample: bool) -> None:
+    """``train.distill_weight`` > 0: the teacher scores the training windows the recurrent gates train on."""
+    other = [m for m in models if m in NEURAL and m not in TEMPORAL]
+    if other:
+        raise ConfigError(f"train.distill_weight trains the recurrent gates {sorted(TEMPORAL)} on a teacher's "
+                          f"probabilities; {other} selected too (choose e.g. model=light_lstm)")
+    if data.train_jitter or resample:
+        raise ConfigError("train.distill_weight needs the training windows the teacher scores: not with "
+                          + ("data.train_jitter" if data.train_jitter else "data.train_noise=resample"))
 
 
 @functools.cache
@@ -237,6 +266,8 @@ def _score(gate, *, name: str, splits, workdir: Path, results: dict[str, Any], g
     }
     if gate.info.get("best") is not None:
         row["selected"] = gate.info["best"]
+    if "teacher" in gate.info:  # distilled: what the teacher was
+        row["teacher"] = gate.info["teacher"]
     if gate.model_kwargs.get("readout", "last") != "last":  # recorded where it is not the paper's
         row["readout"] = gate.model_kwargs["readout"]
     if eval_windows_per_class is not None:

@@ -794,3 +794,56 @@ def test_resume_after_kill_matches_uninterrupted_run(tmp_path):
     np.testing.assert_array_equal(np.load(tmp_path / "k.npy"), clean.predict_proba(Xv))
     assert json.loads((killed_dir / "history.json").read_text())["val_loss"] == \
         json.loads((clean_dir / "history.json").read_text())["val_loss"]
+
+
+def test_distillation_targets_mix_the_labels_with_the_teacher_and_a_fitted_temperature_calibrates():
+    from auvjax.gate.distill import distillation_targets, fit_temperature
+
+    y = np.array([0, 2, 1])
+    p = np.array([[0.6, 0.4, 0.0], [0.1, 0.1, 0.8], [0.5, 0.25, 0.25]])
+    t = distillation_targets(y, p, 0.25, 3)
+    np.testing.assert_allclose(t, 0.75 * np.eye(3)[y] + 0.25 * p, rtol=1e-6)
+    assert t.dtype == np.float32 and np.allclose(t.sum(1), 1.0)
+    with pytest.raises(GateError, match=r"teacher_proba must have shape \(3, 4\)"):
+        distillation_targets(y, p, 0.5, 4)
+    with pytest.raises(GateError, match="each row summing to 1"):
+        distillation_targets(y, 2 * p, 0.5, 3)
+    # labels drawn from softmax(z / 2): the fitted temperature finds the 2
+    rng = np.random.default_rng(0)
+    z = 3.0 * rng.normal(size=(20_000, 5))
+    q = np.exp(z / 2 - (z / 2).max(1, keepdims=True))
+    labels = (rng.random((len(z), 1)) > np.cumsum(q / q.sum(1, keepdims=True), 1)).sum(1)
+    assert fit_temperature(z, labels) == pytest.approx(2.0, rel=0.05)
+
+
+def test_distillation_from_a_teacher_that_agrees_with_the_labels_trains_the_same_network(tmp_path):
+    """Soft targets equal to the one-hot labels train the network the labels train; a teacher
+    that spreads its mass moves it, the history records the weight, and a resume that changes
+    it is refused."""
+    X, y = toy(n_per_class=10)
+    Xv, yv = toy(n_per_class=5, seed=1)
+    kw = dict(model="light_lstm", batch_size=16, progress=False, patience=100, seed=2, max_epochs=4,
+              learning_rate=3e-3)
+    plain = fit(X, y, Xv, yv, **kw)
+    same = fit(X, y, Xv, yv, distill_weight=0.5, teacher_proba=np.eye(3)[y], workdir=tmp_path / "run", **kw)
+    np.testing.assert_allclose(same.predict_proba(Xv), plain.predict_proba(Xv), atol=1e-5)
+    np.testing.assert_allclose(same.history.train_loss, plain.history.train_loss, rtol=1e-5)
+    assert same.history.train_acc == plain.history.train_acc  # agreement with the targets' argmax
+    assert same.history.settings["distill_weight"] == 0.5
+    X2, y2 = toy()
+    kw2 = {**kw, "max_epochs": 10}
+    confident, flat = (fit(X2, y2, Xv, yv, **kw2).predict_proba(Xv),
+                       fit(X2, y2, Xv, yv, distill_weight=1.0, teacher_proba=np.full((len(y2), 3), 1 / 3),
+                           **kw2).predict_proba(Xv))
+    assert confident.max(1).mean() > 0.8 and flat.max(1).mean() < 0.5
+    with pytest.raises(GateError, match="distill_weight = 0.5 there, 0.0 here"):
+        fit(X, y, Xv, yv, **{**kw, "max_epochs": 5}, workdir=tmp_path / "run")
+    with pytest.raises(GateError, match="needs both teacher_proba and distill_weight > 0"):
+        fit(X, y, Xv, yv, distill_weight=0.5, **kw)
+    with pytest.raises(GateError, match="not on random crops"):
+        fit(np.concatenate([X, X[:, :2]], 1), y, Xv, yv, distill_weight=0.5, teacher_proba=np.eye(3)[y],
+            crop_length=20, **kw)
+    with pytest.raises(GateError, match="not mlp"):
+        fit(X, y, Xv, yv, **{**kw, "model": "mlp"}, distill_weight=0.5, teacher_proba=np.eye(3)[y])
+    with pytest.raises(ConfigError, match=r"train.distill_weight must be in \[0, 1\]"):
+        fit(X, y, Xv, yv, distill_weight=1.5, teacher_proba=np.eye(3)[y], **kw)

@@ -212,8 +212,8 @@ def test_collect_keeps_runs_on_another_vehicle_out_of_the_cells_of_the_rest(tmp_
 
 
 def test_config_hash_of_the_default_training_noise_is_that_of_older_configs():
-    """Committed results (from before data.train_noise, train.ema_decay, train.clip_norm and
-    train.weight_decay existed) still count as completed."""
+    """Committed results (from before data.train_noise, train.ema_decay, train.clip_norm,
+    train.weight_decay and train.distill_weight existed) still count as completed."""
     from omegaconf import OmegaConf
 
     from auvjax.run import _config_hash
@@ -225,12 +225,14 @@ def test_config_hash_of_the_default_training_noise_is_that_of_older_configs():
     del older.train["monitor"]
     del older.train["clip_norm"]
     del older.train["weight_decay"]
+    del older.train["distill_weight"]
     assert _config_hash(cfg) == _config_hash(older)
     assert _config_hash(compose_run("data.train_noise=resample")) != _config_hash(cfg)
     assert _config_hash(compose_run("train.ema_decay=0.999")) != _config_hash(cfg)
     assert _config_hash(compose_run("train.monitor=val_acc")) != _config_hash(cfg)
     assert _config_hash(compose_run("train.clip_norm=1.0")) != _config_hash(cfg)
     assert _config_hash(compose_run("train.weight_decay=0.05")) != _config_hash(cfg)
+    assert _config_hash(compose_run("train.distill_weight=0.5")) != _config_hash(cfg)
 
 
 def test_config_hash_ignores_other_entry_points_and_provenance():
@@ -317,6 +319,29 @@ def test_a_mean_readout_is_recorded_and_collected_as_another_method(tmp_path, ca
     collect(tmp_path, tmp_path / "out")
     with (tmp_path / "out" / "all_runs.csv").open() as fh:
         assert [r["model"] for r in csv.DictReader(fh)] == ["light_lstm (readout=mean)"]
+
+
+def test_a_distilled_gate_records_its_teacher_and_is_collected_as_another_method(tmp_path, cache):
+    from auvjax.collect import collect
+    from auvjax.errors import ConfigError
+    from auvjax.run import train_and_evaluate
+
+    res = train_and_evaluate(compose_run("model=light_lstm", "train.distill_weight=0.5", f"data.cache_dir={cache}"),
+                             tmp_path / "distilled")
+    row = res["models"]["light_lstm"]
+    assert row["distill_weight"] == 0.5
+    teacher = row["teacher"]
+    assert teacher["teacher"] == "residual" and teacher["temperature"] > 0
+    # experts on the whole training block of each context: 60% of the smoke dataset's 3,000 samples
+    assert teacher["fit_samples"] == 1800 and teacher["teacher_val_acc"] > 0.9
+    collect(tmp_path, tmp_path / "out")
+    with (tmp_path / "out" / "all_runs.csv").open() as fh:
+        assert [r["model"] for r in csv.DictReader(fh)] == ["light_lstm (distilled from residual, weight 0.5)"]
+    for overrides, message in ((("model=[light_lstm,mlp]",), r"\['mlp'\] selected too"),
+                               (("model=light_lstm", "data.train_jitter=5"), "not with data.train_jitter")):
+        with pytest.raises(ConfigError, match=message):
+            train_and_evaluate(compose_run(*overrides, "train.distill_weight=0.5", f"data.cache_dir={cache}"),
+                               tmp_path / "refused")
 
 
 @pytest.mark.parametrize("override,message", [

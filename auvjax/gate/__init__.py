@@ -47,6 +47,7 @@ from auvjax.errors import GateError
 from auvjax.files import write_text_atomic
 from auvjax.gate.baselines import fit_baseline, fit_minirocket, pool_log_proba
 from auvjax.gate.models import TEMPORAL, build_model, count_params, init_input
+from auvjax.gate.distill import distillation_targets
 from auvjax.gate.residual import fit_residual
 from auvjax.gate.train import History, TrainConfig, log_softmax_np, make_predict, train_network
 from auvjax.windows import Scaler
@@ -253,7 +254,8 @@ def _fit_estimator(model, Ztr, y_train, Zva, y_val, overrides) -> tuple[Any, dic
 
 
 def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: str | Path | None = None,
-        crop_length: int | None = None, restart_mismatched: bool = False, **overrides) -> Gate:
+        crop_length: int | None = None, restart_mismatched: bool = False, teacher_proba=None,
+        **overrides) -> Gate:
     """Train a gate.
 
     ``crop_length`` (windows of ``X_train`` longer than it, e.g. from
@@ -261,7 +263,10 @@ def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: s
     at a random offset in each training window, redrawn every step; every other model
     trains on the first ``crop_length`` samples of each. ``restart_mismatched``: a checkpoint
     in ``workdir`` of another training setup is deleted and the training starts from scratch
-    (default: a ``GateError``).
+    (default: a ``GateError``). ``teacher_proba`` (n, K), with ``distill_weight`` = w > 0
+    (LSTM gates): a teacher's class probabilities of the training windows, which take weight w
+    in the training targets (knowledge distillation, :mod:`auvjax.gate.distill`; validation
+    still scores the labels).
 
     Overrides: ``TrainConfig`` fields (neural models), layer sizes (``hidden``, ``dense``,
     ``dropout``), ``readout`` (LSTM gates: the head reads the ``"last"`` hidden state, the
@@ -291,6 +296,9 @@ def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: s
             X_train = X_train[:, :crop_length]
         if crop_length == X_train.shape[1]:
             crop_length = None
+    if teacher_proba is not None and (base not in TEMPORAL or crop_length is not None):
+        raise GateError(f"distillation trains the recurrent gates {sorted(TEMPORAL)} on the windows the teacher "
+                        "scored: " + (f"not {model}" if base not in TEMPORAL else "not on random crops (crop_length)"))
     scaler = Scaler.identity(X_train.shape[2]) if model == "residual" else Scaler.fit(X_train)
     Ztr, Zva = scaler(X_train), scaler(X_val)
     t0 = time.perf_counter()
@@ -298,7 +306,7 @@ def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: s
         est, info = _fit_estimator(model, Ztr, y_train, Zva, y_val, overrides)
         return Gate(model, K, scaler, est, info=info, train_time_s=time.perf_counter() - t0)
     train_keys = {f.name for f in fields(TrainConfig)}
-    tcfg = TrainConfig(**{k: overrides.pop(k) for k in list(overrides) if k in train_keys})
+    tcfg = TrainConfig(**{k: overrides.pop(k) for k in list(overrides) if k in train_keys}).validate()
     arch = {k: overrides.pop(k) for k in ("hidden", "dense", "dropout", "readout") if k in overrides}
     if "readout" in arch and base not in TEMPORAL:
         raise GateError(f"readout is an option of the recurrent gates {sorted(TEMPORAL)}, not of {model}")
@@ -306,6 +314,10 @@ def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: s
     if overrides:
         raise GateError(f"unknown options {sorted(overrides)}; training options: "
                         f"{sorted(train_keys | {'augment_noise_std'})}")
+    if (teacher_proba is None) != (tcfg.distill_weight == 0):
+        raise GateError("knowledge distillation needs both teacher_proba and distill_weight > 0, got "
+                        + ("teacher_proba without distill_weight" if teacher_proba is not None
+                           else f"distill_weight = {tcfg.distill_weight} without teacher_proba"))
     net = build_model(base, K, **arch)
     if base not in TEMPORAL:  # per-sample model: every sample of every window
         f = X_train.shape[2]
@@ -313,6 +325,8 @@ def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: s
         Zva, yva = Zva.reshape(-1, f), np.repeat(y_val, X_val.shape[1])
     else:
         ytr, yva = y_train, y_val
+    if teacher_proba is not None:
+        ytr = distillation_targets(y_train, teacher_proba, tcfg.distill_weight, K)
     params, hist = train_network(net, Ztr, ytr, Zva, yva, tcfg, workdir=workdir, desc=f"training {model}",
                                  augment_std=None if augment is None else augment / scaler.std,
                                  crop_length=crop_length, restart_mismatched=restart_mismatched)

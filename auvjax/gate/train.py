@@ -23,6 +23,11 @@
   on the gradient averaged over all devices.
 * Optional decoupled weight decay (``weight_decay``): ``optax.adamw`` instead of Adam, on the
   weight matrices only (kernels; biases are left alone), as in Loshchilov & Hutter (2019).
+* Soft targets: ``y_train`` may hold one target distribution (K,) per window instead of a
+  label, e.g. a teacher's probabilities mixed with the one-hot label (knowledge
+  distillation, ``distill_weight``, :func:`auvjax.gate.distill.distillation_targets`); the loss is
+  then the cross-entropy to those targets and the training accuracy counts agreement with their
+  argmax. Validation always scores the labels.
 * Optional weight averaging (``ema_decay``): an exponential moving average of the
   parameters after every step (:func:`params_ema`), which validation, early stopping and
   the returned gate then use instead of the raw iterate.
@@ -59,17 +64,17 @@ log = logging.getLogger("auvjax")
 MONITORS = ("val_loss", "val_acc")
 # keys added after results were committed and gates cached: at their defaults they reproduce
 # what those runs did, so hashes and records leave them out there (TrainConfig.later_settings)
-LATER_KEYS = ("ema_decay", "monitor", "clip_norm", "weight_decay")
+LATER_KEYS = ("ema_decay", "monitor", "clip_norm", "weight_decay", "distill_weight")
 # the items of a checkpoint step: the training state and the history of its epochs
 CHECKPOINT_ITEMS = ("default", "history")
 # what a resumed run must share with the checkpoint's (History.settings): the rest (max_epochs,
 # patience, devices, eval_batch_size, progress) may change, e.g. to train on past the old cap
 RESUME_KEYS = ("batch_size", "learning_rate", "lr_patience", "lr_factor", "min_delta", "seed", "ema_decay",
-               "clip_norm", "weight_decay")
+               "clip_norm", "weight_decay", "distill_weight")
 # the model's fields that do not change its parameter tree (orbax cannot tell them apart), recorded
 # with those since session 35; of a history written before, what every run did then, where known
 MODEL_RESUME_KEYS = ("dropout", "readout")
-BEFORE_RECORDED = {"readout": "last"}
+BEFORE_RECORDED = {"readout": "last", "distill_weight": 0.0}
 
 
 @dataclass
@@ -92,6 +97,7 @@ class TrainConfig:
     monitor: str = "val_loss"  # what early stopping and the kept weights follow: val_loss | val_acc
     clip_norm: float | None = None  # clip each step's gradient to this global L2 norm (None: no clipping)
     weight_decay: float = 0.0  # AdamW's decoupled decay of the kernels, per unit learning rate (0: plain Adam)
+    distill_weight: float = 0.0  # weight of a teacher's probabilities in the training targets (0: the labels)
 
     def validate(self) -> TrainConfig:
         for key in ("max_epochs", "batch_size", "patience", "lr_patience", "eval_batch_size"):
@@ -111,6 +117,8 @@ class TrainConfig:
             raise ConfigError(f"train.clip_norm must be positive and finite, or null, got {self.clip_norm}")
         if not 0 <= self.weight_decay < float("inf"):
             raise ConfigError(f"train.weight_decay must be >= 0 and finite, got {self.weight_decay}")
+        if not 0 <= self.distill_weight <= 1:
+            raise ConfigError(f"train.distill_weight must be in [0, 1], got {self.distill_weight}")
         if self.monitor not in MONITORS:
             raise ConfigError(f"train.monitor must be one of {', '.join(MONITORS)}, got {self.monitor!r}")
         return self
@@ -234,7 +242,15 @@ def make_optimizer(cfg: TrainConfig) -> optax.GradientTransformation:
 
 
 def _cross_entropy(logits, y):
+    """Mean cross-entropy to labels y (B,) or to target distributions y (B, K)."""
+    if jnp.issubdtype(y.dtype, jnp.floating):
+        return optax.softmax_cross_entropy(logits, y).mean()
     return optax.softmax_cross_entropy_with_integer_labels(logits, y).mean()
+
+
+def _labels(y):
+    """Labels of labels (B,) or of target distributions (B, K): their argmax."""
+    return y if jnp.issubdtype(y.dtype, jnp.integer) else y.argmax(-1)
 
 
 @functools.lru_cache(maxsize=64)
@@ -400,7 +416,7 @@ def _step_fn(model: nn.Module, tx: optax.GradientTransformation, axis: str | Non
             return _cross_entropy(logits, yb), logits
 
         (loss, logits), grads = jax.value_and_grad(loss_fn, has_aux=True)(params)
-        acc = (logits.argmax(-1) == yb).mean()
+        acc = (logits.argmax(-1) == _labels(yb)).mean()
         if axis is not None and across_processes:
             # one all-reduce of one flat vector, not one per leaf: across processes each costs a
             # round trip (gloo on a CPU: 0.8 ms, against 0.16 ms between the devices of one
@@ -454,6 +470,9 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
                   augment_std: np.ndarray | None = None,
                   crop_length: int | None = None, restart_mismatched: bool = False) -> tuple[Any, History]:
     """Train ``model`` on standardised inputs; returns the best parameters and the history.
+
+    ``y_train`` holds integer labels (n,), or float target distributions (n, K) (soft targets,
+    see the module docstring); ``y_val`` holds labels.
 
     ``init_params`` starts from given weights (fine-tuning) instead of a fresh init.
     ``augment_std`` (one per feature, standardised units) adds fresh Gaussian noise to

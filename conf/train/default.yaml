@@ -15,3 +15,4 @@ ema_decay: null       # validate and keep an exponential moving average of the w
 monitor: val_loss     # what early stopping and the kept weights follow: val_loss | val_acc (error rate)
 clip_norm: null      # clip each step's gradient to this global L2 norm (e.g. 1.0; null: no clipping)
 weight_decay: 0.0    # AdamW's decoupled decay of the weight matrices, per unit learning rate (e.g. 0.05; 0: plain Adam)
+distill_weight: 0.0  # LSTM gates: weight of the physics-residual teacher's probabilities in the training targets (e.g. 0.5; 0: the labels)
