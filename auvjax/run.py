@@ -17,6 +17,10 @@ gates on clean windows with a fresh draw of the sensor noise every batch (val an
 keep the fixed draw; the other models train on the fixed draw), recorded as
 ``"train_noise"`` in ``results.json``.
 
+``train.distill_weight=w`` > 0 first fits the physics-residual gate on the training split as a
+teacher and trains the LSTM gates on targets mixed from the labels and its tempered
+probabilities (:mod:`auvjax.gate.distill`); ``results.json`` records the ``teacher``.
+
 A model's ``eval_windows_per_class: N`` (for example ``model.svm.eval_windows_per_class=5``)
 selects its hyperparameters and scores every split on N evenly spaced windows of each
 class (``auvjax.windows.spread_windows``), for predictors too slow to score them all

@@ -25,12 +25,14 @@ from auvjax.errors import GateError
 from auvjax.gate.residual import fit_residual
 from auvjax.gate.train import log_softmax_np
 
-LOG_T_BOUNDS = (-5.0, 8.0)  # temperatures e^-5 .. e^8: from sharpening to almost flat
+# temperatures 1 .. e^8: never sharper than the experts' likelihoods themselves (a validation block
+# the teacher gets all right would otherwise drive T to 0 and the targets to the one-hot labels)
+LOG_T_BOUNDS = (0.0, 8.0)
 
 
 def fit_temperature(log_lik: np.ndarray, y: np.ndarray) -> float:
-    """The temperature T > 0 that minimises the mean negative log-likelihood of labels y (n,)
-    under softmax(log_lik / T), log_lik (n, K) (a bounded search over log T)."""
+    """The temperature T in [1, e^8] that minimises the mean negative log-likelihood of labels
+    y (n,) under softmax(log_lik / T), log_lik (n, K) (a bounded search over log T)."""
     y = np.asarray(y)
 
     def nll(log_t):
