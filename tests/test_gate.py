@@ -814,7 +814,7 @@ def test_distillation_targets_mix_the_labels_with_the_teacher_and_a_fitted_tempe
     q = np.exp(z / 2 - (z / 2).max(1, keepdims=True))
     labels = (rng.random((len(z), 1)) > np.cumsum(q / q.sum(1, keepdims=True), 1)).sum(1)
     assert fit_temperature(z, labels) == pytest.approx(2.0, rel=0.05)
-    assert fit_temperature(10 * np.eye(5)[labels], labels) == pytest.approx(1.0, abs=1e-4)  # all right: not sharpened
+    assert fit_temperature(10 * np.eye(5)[labels], labels) == 1.0  # all right: not sharpened
 
 
 def test_distillation_from_a_teacher_that_agrees_with_the_labels_trains_the_same_network(tmp_path):

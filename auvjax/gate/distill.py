@@ -25,20 +25,20 @@ from auvjax.errors import GateError
 from auvjax.gate.residual import fit_residual
 from auvjax.gate.train import log_softmax_np
 
-# temperatures 1 .. e^8: never sharper than the experts' likelihoods themselves (a validation block
-# the teacher gets all right would otherwise drive T to 0 and the targets to the one-hot labels)
-LOG_T_BOUNDS = (0.0, 8.0)
+LOG_T_BOUNDS = (-5.0, 8.0)  # the search: temperatures e^-5 .. e^8
 
 
 def fit_temperature(log_lik: np.ndarray, y: np.ndarray) -> float:
-    """The temperature T in [1, e^8] that minimises the mean negative log-likelihood of labels
-    y (n,) under softmax(log_lik / T), log_lik (n, K) (a bounded search over log T)."""
+    """The temperature T that minimises the mean negative log-likelihood of labels y (n,) under
+    softmax(log_lik / T), log_lik (n, K) (a bounded search over log T), floored at 1: never
+    sharper than the experts' likelihoods themselves (a validation block the teacher gets all
+    right would otherwise drive T to 0 and the targets to the one-hot labels)."""
     y = np.asarray(y)
 
     def nll(log_t):
         return -np.take_along_axis(log_softmax_np(log_lik / np.exp(log_t)), y[:, None], 1).mean()
 
-    return float(np.exp(minimize_scalar(nll, bounds=LOG_T_BOUNDS, method="bounded").x))
+    return max(1.0, float(np.exp(minimize_scalar(nll, bounds=LOG_T_BOUNDS, method="bounded").x)))
 
 
 def distillation_targets(y: np.ndarray, proba: np.ndarray, weight: float, num_classes: int) -> np.ndarray:
