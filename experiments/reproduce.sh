@@ -317,6 +317,14 @@ if [ "$mode" = quick ]; then
     data.train_jitter=19 'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 \
     train.learning_rate=2e-3 train.max_epochs=100 train.ema_decay=0.999 train.monitor=val_acc \
     hydra.run.dir="$out/hundred_classes_light_lstm_l200_s20_j19_mean_ema_acc/noise"
+  #    ... the selected l = 200 recipe trained on targets half the physics-residual teacher's tempered
+  #    probabilities (session 36, train.distill_weight=0.5, 2 host devices, tcmalloc; early stopping at epoch 103)
+  LD_PRELOAD=/usr/lib/x86_64-linux-gnu/libtcmalloc_minimal.so.4 XLA_FLAGS=--xla_force_host_platform_device_count=2 \
+  python -m auvjax.run experiment=hundred_classes \
+    model=light_lstm data.series_length=200 data.stride=20 data.eval_stride=200 \
+    'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 \
+    train.learning_rate=2e-3 train.max_epochs=120 train.ema_decay=0.999 train.monitor=val_acc \
+    train.distill_weight=0.5 hydra.run.dir="$out/hundred_classes_light_lstm_l200_s20_distill0.5_ema_acc/noise"
   #    ... and at l = 400, stride 40 (session 26, 8 host devices: at this length the fastest count,
   #    benchmarks/results/train_epoch_devices_l400_session26.json; a rerun resumes from the checkpoint;
   #    session 27 resumed it from the 120-epoch cap to 160, and early stopping fired at epoch 126)
@@ -385,7 +393,8 @@ if [ "$mode" = quick ]; then
     "$out"/hundred_classes_light_lstm_l100_s25_j24_ema_acc/noise \
     "$out"/hundred_classes_light_lstm_l100_s25_mean_ema_acc/noise \
     "$out"/hundred_classes_light_lstm_l200_s20_j19_mean_ema_acc/noise \
-    "$out"/hundred_classes_light_lstm_l200_s20_j19_ema_acc/noise --out "$out/context_twins"
+    "$out"/hundred_classes_light_lstm_l200_s20_j19_ema_acc/noise \
+    "$out"/hundred_classes_light_lstm_l200_s20_distill0.5_ema_acc/noise --out "$out/context_twins"
   python experiments/stopping_rules.py "$out" --out "$out/stopping_rules"
   #    Vehicle or commands? Each context simulated with the next context's excitation, labelled by saved gates
   #    (session 32; the three D10 jobs repeat configs of ten_classes_baselines and ten_classes_light_lstm_l100_s10)
