@@ -46,8 +46,8 @@ from auvjax.distributed import is_primary, process_local_checkpointing
 from auvjax.errors import GateError
 from auvjax.files import write_text_atomic
 from auvjax.gate.baselines import fit_baseline, fit_minirocket, pool_log_proba
-from auvjax.gate.models import TEMPORAL, build_model, count_params, init_input
 from auvjax.gate.distill import distillation_targets
+from auvjax.gate.models import TEMPORAL, build_model, count_params, init_input
 from auvjax.gate.residual import fit_residual
 from auvjax.gate.train import History, TrainConfig, log_softmax_np, make_predict, train_network
 from auvjax.windows import Scaler
