@@ -325,6 +325,14 @@ if [ "$mode" = quick ]; then
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 \
     train.learning_rate=2e-3 train.max_epochs=120 train.ema_decay=0.999 train.monitor=val_acc \
     train.distill_weight=0.5 hydra.run.dir="$out/hundred_classes_light_lstm_l200_s20_distill0.5_ema_acc/noise"
+  #    ... and at l = 400, stride 40 (session 36, 2 host devices, tcmalloc; started with a 100-epoch cap, stopped
+  #    at epoch 70 for the session's time and scored from its checkpoint with the cap set to 70, as here)
+  LD_PRELOAD=/usr/lib/x86_64-linux-gnu/libtcmalloc_minimal.so.4 XLA_FLAGS=--xla_force_host_platform_device_count=2 \
+  python -m auvjax.run experiment=hundred_classes \
+    model=light_lstm data.series_length=400 data.stride=40 data.eval_stride=400 \
+    'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 \
+    train.learning_rate=2e-3 train.max_epochs=70 train.ema_decay=0.999 train.monitor=val_acc \
+    train.distill_weight=0.5 hydra.run.dir="$out/hundred_classes_light_lstm_l400_s40_distill0.5_ema_acc/noise"
   #    ... and at l = 400, stride 40 (session 26, 8 host devices: at this length the fastest count,
   #    benchmarks/results/train_epoch_devices_l400_session26.json; a rerun resumes from the checkpoint;
   #    session 27 resumed it from the 120-epoch cap to 160, and early stopping fired at epoch 126)
@@ -394,7 +402,8 @@ if [ "$mode" = quick ]; then
     "$out"/hundred_classes_light_lstm_l100_s25_mean_ema_acc/noise \
     "$out"/hundred_classes_light_lstm_l200_s20_j19_mean_ema_acc/noise \
     "$out"/hundred_classes_light_lstm_l200_s20_j19_ema_acc/noise \
-    "$out"/hundred_classes_light_lstm_l200_s20_distill0.5_ema_acc/noise --out "$out/context_twins"
+    "$out"/hundred_classes_light_lstm_l200_s20_distill0.5_ema_acc/noise \
+    "$out"/hundred_classes_light_lstm_l400_s40_distill0.5_ema_acc/noise --out "$out/context_twins"
   python experiments/stopping_rules.py "$out" --out "$out/stopping_rules"
   #    Vehicle or commands? Each context simulated with the next context's excitation, labelled by saved gates
   #    (session 32; the three D10 jobs repeat configs of ten_classes_baselines and ten_classes_light_lstm_l100_s10)
