@@ -82,7 +82,8 @@ def load_rows(sweep: Path) -> list[dict[str, Any]]:
             # another try of the paper's
             label = model if r.get("readout", "last") == "last" else f"{model} (readout={r['readout']})"
             if r.get("distill_weight"):
-                label = f"{label} (distilled from {r['teacher']['teacher']}, weight {r['distill_weight']:g})"
+                teacher = (r.get("teacher") or {}).get("teacher", "a teacher")
+                label = f"{label} (distilled from {teacher}, weight {r['distill_weight']:g})"
             rows.append({"job": str(path.parent.relative_to(sweep)), "experiment": res["experiment"],
                          "num_classes": res["num_classes"], "series_length": res["series_length"],
                          "stride": stride, "noisy": noisy, "model": label, **{k: r.get(k) for k in
