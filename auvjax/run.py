@@ -157,7 +157,7 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
 
     if primary and any(m in NEURAL and m not in reusable for m in models):
         _hint_allocator()  # once a job: process 0 alone, as for its other notices
-    teacher: list = []  # (probabilities of the training windows, info) of the distillation teacher, once a job
+    teacher = None  # (probabilities of the training windows, info) of the distillation teacher, made once a job
     if train_cfg.distill_weight > 0:
         _check_distillation(models, data, resample)
     for name in models:
@@ -191,11 +191,11 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
         if name in NEURAL:  # a checkpoint another config left here is replaced, as its results are
             opts["restart_mismatched"] = True
         if name in NEURAL and train_cfg.distill_weight > 0:
-            if not teacher:  # every process scores the windows it trains on (deterministic)
+            if teacher is None:  # every process scores the windows it trains on (deterministic)
                 fit_windows = make_splits(ds, num_classes, data.features, data.series_length, None,
                                           noise_std=data.noise_std, noise_seed=data.noise_seed)["train"]
-                teacher.extend(residual_teacher(fit_windows.X, fit_windows.y, va.X, va.y, tr.X, data.features,
-                                                progress=train_cfg.progress and primary))
+                teacher = residual_teacher(fit_windows.X, fit_windows.y, va.X, va.y, tr.X, data.features,
+                                           progress=train_cfg.progress and primary)
                 log.info("distillation teacher: the residual gate on %d samples a context, temperature %.3g, "
                          "val %.4f (%.0f s)", teacher[1]["fit_samples"], teacher[1]["temperature"],
                          teacher[1]["teacher_val_acc"], teacher[1]["teacher_s"])
