@@ -239,6 +239,13 @@ if [ "$mode" = quick ]; then
   python -m auvjax.run experiment=hundred_classes model=lstm data.stride=25 data.eval_stride=100 \
     train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=48 train.ema_decay=0.999 train.monitor=val_acc \
     hydra.run.dir="$out/hundred_classes_lstm_l100_s25_ema_acc/clean"
+  #    ... with noise, on targets half the physics-residual gate's tempered probabilities (session 37, tcmalloc
+  #    on one device, 216-331 s an epoch on a slowed host: stopped after epoch 24 and scored with the cap 24,
+  #    past the label-trained run's best epoch 22)
+  python -m auvjax.run experiment=hundred_classes model=lstm data.stride=25 data.eval_stride=100 \
+    'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 \
+    train.learning_rate=2e-3 train.max_epochs=24 train.ema_decay=0.999 train.monitor=val_acc \
+    train.distill_weight=0.5 hydra.run.dir="$out/hundred_classes_lstm_l100_s25_distill0.5_ema_acc/noise"
   python -m auvjax.run experiment=hundred_classes model=light_lstm data.stride=25 data.eval_stride=100 \
     train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=120 hydra.run.dir="$out/hundred_classes_light_lstm_l100_s25/clean"
   python -m auvjax.run experiment=hundred_classes model=light_lstm data.stride=25 data.eval_stride=100 \
@@ -403,7 +410,8 @@ if [ "$mode" = quick ]; then
     "$out"/hundred_classes_light_lstm_l200_s20_j19_mean_ema_acc/noise \
     "$out"/hundred_classes_light_lstm_l200_s20_j19_ema_acc/noise \
     "$out"/hundred_classes_light_lstm_l200_s20_distill0.5_ema_acc/noise \
-    "$out"/hundred_classes_light_lstm_l400_s40_distill0.5_ema_acc/noise --out "$out/context_twins"
+    "$out"/hundred_classes_light_lstm_l400_s40_distill0.5_ema_acc/noise \
+    "$out"/hundred_classes_lstm_l100_s25_distill0.5_ema_acc/noise --out "$out/context_twins"
   python experiments/stopping_rules.py "$out" --out "$out/stopping_rules"
   #    Vehicle or commands? Each context simulated with the next context's excitation, labelled by saved gates
   #    (session 32; the three D10 jobs repeat configs of ten_classes_baselines and ten_classes_light_lstm_l100_s10)

@@ -1,0 +1,11 @@
+- experiment=hundred_classes
+- model=lstm
+- data.stride=25
+- data.eval_stride=100
+- data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]
+- train.batch_size=128
+- train.learning_rate=2e-3
+- train.max_epochs=24
+- train.ema_decay=0.999
+- train.monitor=val_acc
+- train.distill_weight=0.5
