@@ -81,14 +81,20 @@ def load_rows(sweep: Path) -> list[dict[str, Any]]:
             # another head on the same layers, or a teacher's targets, make another method, not
             # another try of the paper's
             label = model if r.get("readout", "last") == "last" else f"{model} (readout={r['readout']})"
+            teacher = r.get("teacher") or {}
             if r.get("distill_weight"):
-                teacher = (r.get("teacher") or {}).get("teacher", "a teacher")
-                label = f"{label} (distilled from {teacher}, weight {r['distill_weight']:g})"
+                name = teacher.get("teacher", "a teacher")
+                label = f"{label} (distilled from {name}, weight {r['distill_weight']:g})"
+            # a distilled gate's fit is its teacher's and its own
+            fit_s = r.get("train_time_s")
+            if fit_s is not None and teacher.get("teacher_s") is not None:
+                fit_s += teacher["teacher_s"]
             rows.append({"job": str(path.parent.relative_to(sweep)), "experiment": res["experiment"],
                          "num_classes": res["num_classes"], "series_length": res["series_length"],
                          "stride": stride, "noisy": noisy, "model": label, **{k: r.get(k) for k in
-                         ("train_acc", "val_acc", "test_acc", "epochs", "train_time_s",
+                         ("train_acc", "val_acc", "test_acc", "epochs",
                           "predict_time_per_window_s", "num_params")},
+                         "train_time_s": fit_s, "teacher_s": teacher.get("teacher_s"),
                          "level": "sample" if r.get("per_sample", model in ("mlp", "svm", "rf")) else "window",
                          "resampled_noise": noisy and r.get("train_noise") == "resample",
                          "eval_windows_per_class": (r.get("eval_windows") or {}).get("per_class"),
@@ -331,6 +337,7 @@ def comparison_table(rows: list[dict[str, Any]], out: Path) -> Path:
     decayed = cells(lambda r: r.get("weight_decay"), lambda r: r["weight_decay"])
     jittered = cells(lambda r: r.get("train_jitter"), lambda r: f"0-{r['train_jitter']} samples")
     by_acc = cells(lambda r: r.get("monitor") == "val_acc")
+    taught = cells(lambda r: r.get("teacher_s") is not None, lambda r: f"{r['teacher_s']:.0f} s")
     ties = [f"{m} D{k}{' noise' if n else ''} (val {tied[0]['val_acc']:.4f}: "
             + ", ".join(f"{r['job']} test {r['test_acc']:.3f}" for r in tied) + ")"
             for (m, k, n), tied in sorted(val_ties(rows, ("model", "num_classes", "noisy"), best).items())]
@@ -352,6 +359,9 @@ def comparison_table(rows: list[dict[str, Any]], out: Path) -> Path:
     if by_acc:
         note.append("Early-stopped and kept at the most accurate validation epoch (train.monitor=val_acc): "
                     f"{', '.join(by_acc)}.")
+    if taught:
+        note.append("Fit time includes the distillation teacher's (its experts fitted and its temperature set, "
+                    f"its probabilities of the training windows): {', '.join(taught)}.")
     if capped:
         note.append("Selected and scored on evenly spaced windows of each class only "
                     f"(eval_windows_per_class): {', '.join(capped)}.")

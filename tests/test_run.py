@@ -336,7 +336,12 @@ def test_a_distilled_gate_records_its_teacher_and_is_collected_as_another_method
     assert teacher["fit_samples"] == 1800 and teacher["teacher_val_acc"] > 0.9
     collect(tmp_path, tmp_path / "out")
     with (tmp_path / "out" / "all_runs.csv").open() as fh:
-        assert [r["model"] for r in csv.DictReader(fh)] == ["light_lstm (distilled from residual, weight 0.5)"]
+        (collected,) = csv.DictReader(fh)
+    assert collected["model"] == "light_lstm (distilled from residual, weight 0.5)"
+    # the fit time is the teacher's and the network's
+    assert float(collected["teacher_s"]) == pytest.approx(teacher["teacher_s"])
+    assert float(collected["train_time_s"]) == pytest.approx(row["train_time_s"] + teacher["teacher_s"])
+    assert "Fit time includes the distillation teacher's" in (tmp_path / "out" / "comparison.md").read_text()
     for overrides, message in ((("model=[light_lstm,mlp]",), r"\['mlp'\] selected too"),
                                (("model=light_lstm", "data.train_jitter=5"), "not with data.train_jitter")):
         with pytest.raises(ConfigError, match=message):
