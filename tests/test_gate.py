@@ -157,6 +157,11 @@ def test_noise_is_per_feature_in_physical_units_and_seeded(small_ds):
     np.testing.assert_array_equal(d["train_clean"].X, b["train"].X)
     np.testing.assert_array_equal(d["train_clean"].y, d["train"].y)
     assert "train_clean" not in a
+    # one draw per sample, whatever the stride: the distillation teacher's stride-l windows and
+    # the overlapping windows the student trains on hold the same noisy samples
+    e = make_splits(small_ds, 3, series_length=50, stride=25, noise_std=0.01, noise_seed=3)
+    every_other = np.concatenate([np.arange(0, 35, 2) + 35 * c for c in range(3)])
+    np.testing.assert_array_equal(e["train"].X[every_other], a["train"].X)
 
 
 def test_training_noise_is_a_fresh_draw_per_step_and_the_same_under_shard_map():
