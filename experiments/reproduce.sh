@@ -319,6 +319,14 @@ if [ "$mode" = quick ]; then
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.seed=1 train.batch_size=128 \
     train.learning_rate=2e-3 train.max_epochs=120 train.ema_decay=0.999 train.monitor=val_acc \
     hydra.run.dir="$out/hundred_classes_light_lstm_l200_s20_seed1_ema_acc/noise"
+  #    ... and again with train.seed=2 (session 40, 2 host devices, tcmalloc; early stopping at epoch 106,
+  #    best epoch 86)
+  LD_PRELOAD=/usr/lib/x86_64-linux-gnu/libtcmalloc_minimal.so.4 XLA_FLAGS=--xla_force_host_platform_device_count=2 \
+  python -m auvjax.run experiment=hundred_classes \
+    model=light_lstm data.series_length=200 data.stride=20 data.eval_stride=200 \
+    'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.seed=2 train.batch_size=128 \
+    train.learning_rate=2e-3 train.max_epochs=120 train.ema_decay=0.999 train.monitor=val_acc \
+    hydra.run.dir="$out/hundred_classes_light_lstm_l200_s20_seed2_ema_acc/noise"
   #    ... with the training windows jittered by 0-19 samples (session 35, 2 host devices, tcmalloc, 90-epoch cap)
   XLA_FLAGS=--xla_force_host_platform_device_count=2 python -m auvjax.run experiment=hundred_classes \
     model=light_lstm data.series_length=200 data.stride=20 data.eval_stride=200 data.train_jitter=19 \
@@ -437,6 +445,7 @@ if [ "$mode" = quick ]; then
     "$out"/hundred_classes_light_lstm_l200_s20_distill1_ema_acc/noise \
     "$out"/hundred_classes_light_lstm_l200_s20_distill0.5_seed1_ema_acc/noise \
     "$out"/hundred_classes_light_lstm_l200_s20_seed1_ema_acc/noise \
+    "$out"/hundred_classes_light_lstm_l200_s20_seed2_ema_acc/noise \
     "$out"/hundred_classes_light_lstm_l400_s40_distill0.5_ema_acc/noise \
     "$out"/hundred_classes_lstm_l100_s25_distill0.5_ema_acc/noise --out "$out/context_twins"
   python experiments/stopping_rules.py "$out" --out "$out/stopping_rules"
