@@ -364,6 +364,14 @@ if [ "$mode" = quick ]; then
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.seed=1 train.batch_size=128 \
     train.learning_rate=2e-3 train.max_epochs=120 train.ema_decay=0.999 train.monitor=val_acc \
     train.distill_weight=0.5 hydra.run.dir="$out/hundred_classes_light_lstm_l200_s20_distill0.5_seed1_ema_acc/noise"
+  #    ... and with train.seed=2 (session 40, 2 host devices, tcmalloc; early stopping at epoch 113,
+  #    best epoch 93)
+  LD_PRELOAD=/usr/lib/x86_64-linux-gnu/libtcmalloc_minimal.so.4 XLA_FLAGS=--xla_force_host_platform_device_count=2 \
+  python -m auvjax.run experiment=hundred_classes \
+    model=light_lstm data.series_length=200 data.stride=20 data.eval_stride=200 \
+    'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.seed=2 train.batch_size=128 \
+    train.learning_rate=2e-3 train.max_epochs=120 train.ema_decay=0.999 train.monitor=val_acc \
+    train.distill_weight=0.5 hydra.run.dir="$out/hundred_classes_light_lstm_l200_s20_distill0.5_seed2_ema_acc/noise"
   #    ... and at l = 400, stride 40 (session 36, 2 host devices, tcmalloc; started with a 100-epoch cap, stopped
   #    at epoch 70 for the session's time and scored from its checkpoint with the cap set to 70, as here)
   LD_PRELOAD=/usr/lib/x86_64-linux-gnu/libtcmalloc_minimal.so.4 XLA_FLAGS=--xla_force_host_platform_device_count=2 \
@@ -444,6 +452,7 @@ if [ "$mode" = quick ]; then
     "$out"/hundred_classes_light_lstm_l200_s20_distill0.5_ema_acc/noise \
     "$out"/hundred_classes_light_lstm_l200_s20_distill1_ema_acc/noise \
     "$out"/hundred_classes_light_lstm_l200_s20_distill0.5_seed1_ema_acc/noise \
+    "$out"/hundred_classes_light_lstm_l200_s20_distill0.5_seed2_ema_acc/noise \
     "$out"/hundred_classes_light_lstm_l200_s20_seed1_ema_acc/noise \
     "$out"/hundred_classes_light_lstm_l200_s20_seed2_ema_acc/noise \
     "$out"/hundred_classes_light_lstm_l400_s40_distill0.5_ema_acc/noise \
