@@ -36,6 +36,7 @@ import logging
 import os
 import sys
 import threading
+import time
 from collections.abc import Callable
 from typing import Any, NoReturn, TypeVar
 
@@ -49,6 +50,7 @@ _MESSAGE_BYTES = 1024  # of process 0's error, as the others report it
 _shared_failures: list[BaseException] = []  # process 0's errors that primary_alone told the others of
 _STOPPED_KEY = "auvjax/stopped"  # in the coordination service's key-value store: who left the job, and why
 _WATCH_MS = 1000  # one wait for that key; a normal exit waits at most this long for the watcher to end
+_LEADER_GRACE_S = 1.0  # process 0's wait before it leaves, for the others to leave first
 _leaving = threading.Event()  # set once this process leaves the job, or ends normally
 
 
@@ -221,6 +223,10 @@ def leave_job(code: int, why: str | None = None) -> NoReturn:
             _jax_job().client.key_value_set(_STOPPED_KEY, post[:_MESSAGE_BYTES])
         except Exception:  # noqa: BLE001  (another process posted first, or the service is gone)
             pass
+        if jax.process_index() == 0:
+            # process 0 hosts the coordination service: ending it at once aborts (C++, status -6)
+            # a peer that is itself on its way out and still polls it
+            time.sleep(_LEADER_GRACE_S)
     logging.shutdown()  # Hydra's log file among them
     sys.stdout.flush(), sys.stderr.flush()
     os._exit(code)
