@@ -50,7 +50,9 @@ _MESSAGE_BYTES = 1024  # of process 0's error, as the others report it
 _shared_failures: list[BaseException] = []  # process 0's errors that primary_alone told the others of
 _STOPPED_KEY = "auvjax/stopped"  # in the coordination service's key-value store: who left the job, and why
 _WATCH_MS = 1000  # one wait for that key; a normal exit waits at most this long for the watcher to end
-_LEADER_GRACE_S = 1.0  # process 0's wait before it leaves, for the others to leave first
+_LEFT_KEY = "auvjax/left/{}"  # a process's last act before it ends (leave_job): process 0 waits for these
+_LEADER_WAIT_S = 5.0  # at most, for the others' _LEFT_KEY posts: a peer that is gone never posts
+_LEADER_GRACE_S = 0.2  # after the last post, for that peer's os._exit to end it
 _leaving = threading.Event()  # set once this process leaves the job, or ends normally
 
 
@@ -215,7 +217,8 @@ def leave_job(code: int, why: str | None = None) -> NoReturn:
     (:func:`peer_failure`). Before it ends, it posts ``why`` (e.g. its error) for the others'
     watchers, which end them at once wherever they wait: a peer in an orbax checkpoint
     barrier would otherwise wait for JAX's heartbeat timeout (measured: 103 s, then a
-    C++ abort). The first post of a job stands. ``atexit`` handlers do not run."""
+    C++ abort). The first post of a job stands. Process 0 leaves last (:func:`_leave_in_order`).
+    ``atexit`` handlers do not run."""
     if multiprocess():
         _leaving.set()
         post = f"process {jax.process_index()}: {why or f'exit status {code}'}"
@@ -223,13 +226,35 @@ def leave_job(code: int, why: str | None = None) -> NoReturn:
             _jax_job().client.key_value_set(_STOPPED_KEY, post[:_MESSAGE_BYTES])
         except Exception:  # noqa: BLE001  (another process posted first, or the service is gone)
             pass
-        if jax.process_index() == 0:
-            # process 0 hosts the coordination service: ending it at once aborts (C++, status -6)
-            # a peer that is itself on its way out and still polls it
-            time.sleep(_LEADER_GRACE_S)
     logging.shutdown()  # Hydra's log file among them
     sys.stdout.flush(), sys.stderr.flush()
+    if multiprocess():
+        _leave_in_order()
     os._exit(code)
+
+
+def _leave_in_order() -> None:
+    """Process 0 hosts the job's coordination service, and ending it closes the service: a
+    peer still polling it then aborts (C++, status -6), even one that is itself on its way
+    out. So every other process posts, as its last act, that it is leaving, and process 0
+    waits for those posts (at most ``_LEADER_WAIT_S``; a peer that is gone never posts)."""
+    client = _jax_job().client
+    if jax.process_index() != 0:
+        try:
+            client.key_value_set(_LEFT_KEY.format(jax.process_index()), "1")
+        except Exception:  # noqa: BLE001  (the service is gone: nothing left to wait for)
+            pass
+        return
+    deadline = time.monotonic() + _LEADER_WAIT_S
+    for peer in range(1, jax.process_count()):
+        wait_ms = int(1000 * (deadline - time.monotonic()))
+        if wait_ms <= 0:
+            return
+        try:
+            client.blocking_key_value_get(_LEFT_KEY.format(peer), wait_ms)
+        except Exception:  # noqa: BLE001  (the wait ran out, or the service failed the peer)
+            return
+    time.sleep(_LEADER_GRACE_S)
 
 
 def check_same_on_all(value: str, what: str) -> None:
