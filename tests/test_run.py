@@ -441,3 +441,40 @@ def test_compilation_cache_keeps_compiled_programs(tmp_path):
     off = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True, timeout=300,
                          env={**env, "AUVJAX_COMPILATION_CACHE": "off"})
     assert off.returncode == 0 and off.stdout.strip() == "None"
+
+
+def test_gate_ensemble_script_checks_its_members_and_combines_them(tmp_path, cache):
+    from omegaconf import OmegaConf
+
+    from auvjax.run import train_and_evaluate
+
+    def job(folder, *overrides):
+        cfg = compose_run("model=[rf_window,mlp_window]", "data.noise_std=0.05", f"data.cache_dir={cache}",
+                          *overrides)
+        (tmp_path / folder / ".hydra").mkdir(parents=True)
+        OmegaConf.save(cfg, tmp_path / folder / ".hydra" / "config.yaml")  # as auvjax.run records it
+        return train_and_evaluate(cfg, tmp_path / folder)["models"]
+
+    rows = job("a")
+    job("b", "data.series_length=10")
+
+    def ensemble(*args):
+        return subprocess.run([sys.executable, "experiments/gate_ensemble.py", *map(str, args), "--out",
+                               str(tmp_path / "out")], cwd=ROOT, capture_output=True, text=True, timeout=300)
+
+    r = ensemble(tmp_path / "a", tmp_path / "a", "--model", "rf_window", "mlp_window")
+    assert r.returncode == 0, r.stderr[-3000:]
+    report = json.loads((tmp_path / "out" / "ensemble.json").read_text())
+    for member, name in zip(report["members"], ("rf_window", "mlp_window")):  # the rebuilt windows are the run's
+        assert (member["val_acc"], member["test_acc"]) == (rows[name]["val_acc"], rows[name]["test_acc"])
+    assert set(report["ensembles"]) == {"mean log-probability", "mean probability"}
+    assert report["ensembles"]["mean probability"]["num_params"] is None  # a forest has no parameter count
+    # a gate with itself: the geometric mean of identical probabilities is the gate
+    r = ensemble(tmp_path / "a", tmp_path / "a", "--model", "mlp_window")
+    assert r.returncode == 0, r.stderr[-3000:]
+    same = json.loads((tmp_path / "out" / "ensemble.json").read_text())["ensembles"]["mean log-probability"]
+    assert (same["val_acc"], same["test_acc"]) == (rows["mlp_window"]["val_acc"], rows["mlp_window"]["test_acc"])
+    assert same["num_params"] == 2 * rows["mlp_window"]["num_params"]
+    # gates scored on other windows are refused, before any work
+    r = ensemble(tmp_path / "a", tmp_path / "b", "--model", "rf_window")
+    assert r.returncode == 2 and "(differs in ['series_length', 'eval_stride'])" in r.stderr
