@@ -134,7 +134,7 @@ def main() -> None:
     lines = ["| gate | val acc | test acc | test errors | params |", "|---|---|---|---|---|"]
     rows = [(f"{Path(m['run']).parent.name}/{Path(m['run']).name}, {m['model']}", m) for m in members]
     rows += [(f"ensemble, {rule}", e) for rule, e in report["ensembles"].items()]
-    lines += [f"| {name} | {r['val_acc']:.4f} | {r['test_acc']:.5f} | {r['test_errors']} "
+    lines += [f"| {name} | {r['val_acc']:.5f} | {r['test_acc']:.5f} | {r['test_errors']} "
               f"({r['test_errors_within_0.1']} between twins within 0.1) | "
               f"{'-' if r['num_params'] is None else format(r['num_params'], ',')} |" for name, r in rows]
     (args.out / "ensemble.md").write_text("\n".join(lines) + "\n")

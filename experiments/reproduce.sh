@@ -458,6 +458,15 @@ if [ "$mode" = quick ]; then
     "$out"/hundred_classes_light_lstm_l400_s40_distill0.5_ema_acc/noise \
     "$out"/hundred_classes_lstm_l100_s25_distill0.5_ema_acc/noise --out "$out/context_twins"
   python experiments/stopping_rules.py "$out" --out "$out/stopping_rules"
+  #    An ensemble of three D100-noise Light LSTM gates, and each pair of them (session 41; the gates of these runs)
+  e="$out"/hundred_classes_light_lstm_l200_s20
+  python experiments/gate_ensemble.py "${e}"_seed{1,2}_ema_acc/noise --out "$out/gate_ensemble/labels_seed1_seed2"
+  python experiments/gate_ensemble.py "${e}"_seed1_ema_acc/noise "${e}"_distill0.5_seed2_ema_acc/noise \
+    --out "$out/gate_ensemble/labels_seed1_distilled_seed2"
+  python experiments/gate_ensemble.py "${e}"_seed2_ema_acc/noise "${e}"_distill0.5_seed2_ema_acc/noise \
+    --out "$out/gate_ensemble/labels_seed2_distilled_seed2"
+  python experiments/gate_ensemble.py "${e}"_seed{1,2}_ema_acc/noise "${e}"_distill0.5_seed2_ema_acc/noise \
+    --out "$out/gate_ensemble/all_three"
   #    Vehicle or commands? Each context simulated with the next context's excitation, labelled by saved gates
   #    (session 32; the three D10 jobs repeat configs of ten_classes_baselines and ten_classes_light_lstm_l100_s10)
   python -m auvjax.run experiment=ten_classes noise=both 'model=[rf_window,minirocket,residual]' \
