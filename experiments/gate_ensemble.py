@@ -12,7 +12,8 @@ runs must share their evaluation windows: the same dataset, window length, evalu
 and noise. The val and test windows are made again from the first run's config, and each
 gate's own accuracy on them must equal its ``results.json`` row (else the windows differ and
 the script stops). The ensemble's label is the argmax of the mean log-probability (a
-geometric mean of the gates' probabilities); the arithmetic mean is reported beside it. Test
+geometric mean of the gates' probabilities, :class:`auvjax.gate.Ensemble`); the arithmetic
+mean is reported beside it. Test
 errors are split as in ``context_twins.py`` (between contexts within 0.1). Writes
 ``ensemble.json`` and ``ensemble.md`` (default: ``experiments/results/gate_ensemble/``).
 
@@ -30,7 +31,8 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from auvjax.config import load_data_config
-from auvjax.gate import load
+from auvjax.errors import GateError
+from auvjax.gate import Ensemble, load
 from auvjax.generate import cached_dataset
 from auvjax.vehicle import load_vehicle
 from auvjax.windows import make_splits
@@ -39,17 +41,13 @@ from context_twins import context_distance, error_split
 SAME = ("num_classes", "series_length", "eval_stride", "noise_std")  # what fixes the evaluation windows
 
 
-def mean_log_proba(log_ps: np.ndarray) -> np.ndarray:
-    """(m, n, K) members' log-probabilities -> (n, K): the geometric mean (unnormalised)."""
-    return np.mean(log_ps, 0)
-
-
 def mean_proba(log_ps: np.ndarray) -> np.ndarray:
     """(m, n, K) members' log-probabilities -> (n, K) log of their arithmetic mean."""
     return np.log(np.mean(np.exp(log_ps), 0))
 
 
-RULES = {"mean log-probability": mean_log_proba, "mean probability": mean_proba}
+def log_proba(p: np.ndarray) -> np.ndarray:
+    return np.log(np.clip(p, 1e-30, None))
 
 
 def accuracy(log_p: np.ndarray, y: np.ndarray) -> float:
@@ -98,17 +96,17 @@ def main() -> None:
     k = first["num_classes"]
     dist = context_distance(np.asarray(ds.contexts["damping_scale"], float),
                             np.asarray(ds.contexts["thruster_gain"], float))[:k, :k]
+    try:
+        ensemble = Ensemble([load(gdir) for gdir in gate_dirs])
+    except GateError as err:
+        raise SystemExit(f"gate_ensemble.py: {err}") from None
     log_p = {"val": [], "test": []}
     members = []
-    for run, res, gdir, model in zip(args.runs, results, gate_dirs, models):
-        gate = load(gdir)
+    for run, res, gate, gdir, model in zip(args.runs, results, ensemble.gates, gate_dirs, models):
         row = res["models"][model]
         got = {}
         for split, s in (("val", va), ("test", te)):
-            lp = np.log(np.clip(gate.predict_proba(s.X), 1e-30, None))
-            if len(lp) != len(s.y):
-                raise SystemExit(f"{run}: {model} labels single samples, not windows (its pooled form is "
-                                 f"{model}_window)")
+            lp = log_proba(gate.predict_proba(s.X))
             log_p[split].append(lp)
             got[split] = accuracy(lp, s.y)
             if abs(got[split] - row[f"{split}_acc"]) > 1e-9:
@@ -120,15 +118,15 @@ def main() -> None:
                         "test_errors": errs["errors"], "test_errors_within_0.1": errs["errors_within_0.1"],
                         "num_params": row["num_params"]})
 
-    params = [m["num_params"] for m in members]
     report = {"dataset": path.name, "members": members, "ensembles": {}}
-    for rule, combine in RULES.items():
-        val_lp, test_lp = combine(np.stack(log_p["val"])), combine(np.stack(log_p["test"]))
+    rules = {"mean log-probability": [log_proba(ensemble.predict_proba(s.X)) for s in (va, te)],
+             "mean probability": [mean_proba(np.stack(log_p[split])) for split in ("val", "test")]}
+    for rule, (val_lp, test_lp) in rules.items():
         errs = error_split(confusion(test_lp.argmax(-1), te.y, k), dist, [0.1])
         report["ensembles"][rule] = {"val_acc": accuracy(val_lp, va.y), "test_acc": accuracy(test_lp, te.y),
                                      "test_errors": errs["errors"],
                                      "test_errors_within_0.1": errs["errors_within_0.1"],
-                                     "num_params": None if None in params else sum(params)}
+                                     "num_params": ensemble.num_params}
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "ensemble.json").write_text(json.dumps(report, indent=1) + "\n")
     lines = ["| gate | val acc | test acc | test errors | params |", "|---|---|---|---|---|"]

@@ -362,6 +362,36 @@ def test_pooled_gate_is_the_mean_log_probability_of_its_samples():
     assert pool_log_proba(q).argmax(1)[0] == 1
 
 
+
+def test_an_ensemble_of_gates_is_the_geometric_mean_of_their_probabilities(tmp_path):
+    from auvjax.gate import Ensemble, load_ensemble
+
+    X, y = toy()
+    Xv, yv = toy(seed=1)
+    grid = {"n_estimators": [10], "max_depth": [4]}
+    forest = fit(X, y, Xv, yv, model="rf_window", grid=grid)
+    net = fit(X, y, Xv, yv, model="mlp_window", max_epochs=3, progress=False)
+    np.testing.assert_allclose(Ensemble([forest, forest]).predict_proba(Xv), forest.predict_proba(Xv), atol=1e-12)
+    both = load_ensemble([forest.save(tmp_path / "rf"), net.save(tmp_path / "mlp")])
+    p = both.predict_proba(Xv)
+    assert p.shape == (len(Xv), 3) and np.allclose(p.sum(1), 1.0)
+    expect = np.log(np.clip(forest.predict_proba(Xv), 1e-30, None)) + np.log(net.predict_proba(Xv))
+    np.testing.assert_array_equal(both.predict(Xv), expect.argmax(1))
+    assert both.evaluate(Xv, yv)["samples"] == len(Xv) and both.num_params is None  # a forest has no count
+    # a class that one member rules out loses, however sure the other is of it
+    sure = [type("Fixed", (), {"temporal": True, "num_classes": 3, "num_features": 2, "num_params": 1,
+                               "predict_proba": lambda self, X, q=q: np.tile(q, (len(X), 1))})()
+            for q in ([0.45, 0.55, 0.0], [0.3, 0.1, 0.6])]
+    vote = Ensemble(sure)
+    assert vote.predict(Xv[:1])[0] == 0 and vote.predict_proba(Xv[:1])[0, 2] < 1e-12 and vote.num_params == 2
+    with pytest.raises(GateError, match="at least two gates"):
+        Ensemble([forest])
+    with pytest.raises(GateError, match=r"\['rf'\] label single samples"):
+        Ensemble([forest, fit(X, y, Xv, yv, model="rf", grid=grid)])
+    X2, y2 = toy(classes=2)
+    with pytest.raises(GateError, match="must share their classes and features"):
+        Ensemble([forest, fit(X2, y2, X2, y2, model="rf_window", grid=grid)])
+
 def test_pooled_svm_calibrates_one_column_per_class():
     # more than 3 classes: an "ovo" decision function has K(K-1)/2 columns, which calibration
     # must not be fed (it was, once, and pooled SVM fell below chance on D10)

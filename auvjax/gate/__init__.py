@@ -23,7 +23,8 @@ of each window (0..K-1, every class present in train). Models:
   its accelerations best. It needs the feature names (``features=``).
 
 Inputs are standardised with statistics of the training data, stored with the gate
-(the residual gate works in physical units: its scaler is the identity).
+(the residual gate works in physical units: its scaler is the identity). Several
+trained window-level gates act as one through :class:`Ensemble` (``load_ensemble``).
 """
 
 from __future__ import annotations
@@ -56,8 +57,8 @@ SAMPLE_MODELS = ("mlp", "svm", "rf")
 POOLED = {"mlp_window": "mlp", "svm_window": "svm", "rf_window": "rf"}
 MODELS = ("lstm", "light_lstm", *SAMPLE_MODELS, *POOLED, "minirocket", "residual")
 NEURAL = ("lstm", "light_lstm", "mlp", "mlp_window")  # trained by the optax loop (checkpointed)
-__all__ = ["MODELS", "NEURAL", "POOLED", "SAMPLE_MODELS", "Gate", "TrainConfig", "cached_gate", "fit",
-           "fit_or_load", "load", "pool_log_proba"]
+__all__ = ["MODELS", "NEURAL", "POOLED", "SAMPLE_MODELS", "Ensemble", "Gate", "TrainConfig", "cached_gate", "fit",
+           "fit_or_load", "load", "load_ensemble", "pool_log_proba"]
 
 
 def _check_inputs(X, y=None, *, num_features=None, num_classes=None, name="X"):
@@ -155,14 +156,7 @@ class Gate:
     def evaluate(self, X, y) -> dict[str, Any]:
         """Accuracy, confusion matrix (rows: true class) and per-class recall."""
         X, y = _check_inputs(X, y, num_features=self.num_features, num_classes=self.num_classes)
-        pred = self.predict(X)
-        truth = y if self.temporal else np.repeat(y, X.shape[1])
-        cm = np.zeros((self.num_classes, self.num_classes), dtype=np.int64)
-        np.add.at(cm, (truth, pred), 1)
-        support = cm.sum(1)
-        recall = np.where(support > 0, np.diag(cm) / np.maximum(support, 1), np.nan)
-        return {"accuracy": float((pred == truth).mean()), "confusion_matrix": cm.tolist(),
-                "per_class_recall": recall.tolist(), "samples": int(len(truth))}
+        return _scores(self.predict(X), y if self.temporal else np.repeat(y, X.shape[1]), self.num_classes)
 
     def save(self, directory: str | Path) -> Path:
         """Write the gate to ``directory`` (``gate.json`` last); :func:`load` reads it back.
@@ -190,6 +184,66 @@ class Gate:
             (d / "estimator.pkl").write_bytes(pickle.dumps(self.estimator))
         write_text_atomic(d / "gate.json", json.dumps(meta, indent=1))  # last: it marks a whole save
         return d
+
+
+def _scores(pred: np.ndarray, truth: np.ndarray, num_classes: int) -> dict[str, Any]:
+    """Accuracy, confusion matrix (rows: true class) and per-class recall of labels (n,)."""
+    cm = np.zeros((num_classes, num_classes), dtype=np.int64)
+    np.add.at(cm, (truth, pred), 1)
+    support = cm.sum(1)
+    recall = np.where(support > 0, np.diag(cm) / np.maximum(support, 1), np.nan)
+    return {"accuracy": float((pred == truth).mean()), "confusion_matrix": cm.tolist(),
+            "per_class_recall": recall.tolist(), "samples": int(len(truth))}
+
+
+class Ensemble:
+    """Several trained window-level gates of one task, used as one gate.
+
+    A window's class probabilities are the normalised geometric mean of the members' (the
+    softmax of their mean log-probability), so a class that one member rules out confidently
+    loses. ``predict_proba`` (n, K), ``predict`` (n,) and ``evaluate`` work as :class:`Gate`'s;
+    ``num_params`` is the members' sum (None when one has no count). Members are saved and
+    loaded as gates of their own (:func:`load_ensemble`)."""
+
+    temporal = True
+
+    def __init__(self, gates):
+        self.gates = list(gates)
+        if len(self.gates) < 2:
+            raise GateError(f"an ensemble needs at least two gates, got {len(self.gates)}")
+        per_sample = [g.model for g in self.gates if not g.temporal]
+        if per_sample:
+            raise GateError(f"an ensemble combines gates that label windows; {per_sample} label single samples "
+                            "(their window-level forms: mlp_window, svm_window, rf_window)")
+        shapes = sorted({(g.num_classes, g.num_features) for g in self.gates})
+        if len(shapes) > 1:
+            raise GateError(f"the gates of an ensemble must share their classes and features; got (classes, "
+                            f"features) {shapes}")
+        self.num_classes, self.num_features = shapes[0]
+
+    @property
+    def num_params(self) -> int | None:
+        counts = [g.num_params for g in self.gates]
+        return None if None in counts else sum(counts)
+
+    def predict_proba(self, X) -> np.ndarray:
+        """Class probabilities (n, K) of the windows X (n, l, f)."""
+        X, _ = _check_inputs(X, num_features=self.num_features)
+        log_p = np.mean([np.log(np.clip(g.predict_proba(X), 1e-30, None)) for g in self.gates], axis=0)
+        return np.exp(log_softmax_np(log_p))
+
+    def predict(self, X) -> np.ndarray:
+        return self.predict_proba(X).argmax(-1)
+
+    def evaluate(self, X, y) -> dict[str, Any]:
+        """Accuracy, confusion matrix (rows: true class) and per-class recall."""
+        X, y = _check_inputs(X, y, num_features=self.num_features, num_classes=self.num_classes)
+        return _scores(self.predict(X), y, self.num_classes)
+
+
+def load_ensemble(directories) -> Ensemble:
+    """An :class:`Ensemble` of the gates saved in ``directories`` (:meth:`Gate.save`)."""
+    return Ensemble([load(d) for d in directories])
 
 
 def load(directory: str | Path) -> Gate:
