@@ -7,24 +7,27 @@ Each RUN_DIR is the output folder of one ``auvjax.run`` noise condition (``resul
 ``.hydra/`` as committed under ``experiments/results/``). ``--model`` names one model for all
 runs (default ``light_lstm``) or one per run (a run may be named twice, with two of its models).
 A member's gate is ``RUN_DIR/gates/MODEL`` unless ``--gates`` names one folder per run (the
-committed results leave the gates out). All
-runs must share their evaluation windows: the same dataset, window length, evaluation stride
-and noise. The val and test windows are made again from the first run's config, and each
-gate's own accuracy on them must equal its ``results.json`` row (else the windows differ and
-the script stops). The ensemble's label is the argmax of the mean log-probability (a
-geometric mean of the gates' probabilities, :class:`auvjax.gate.Ensemble`); the arithmetic
-mean is reported beside it. Test
-errors are split as in ``context_twins.py`` (between contexts within 0.1). Writes
-``ensemble.json`` and ``ensemble.md`` (default: ``experiments/results/gate_ensemble/``).
+committed results leave the gates out). All runs must share their evaluation windows: the same
+dataset, window length, evaluation stride and noise. The val and test windows are made again
+from the first run's config, and each gate's own accuracy on them must equal its
+``results.json`` row (else the windows differ and the script stops). The ensemble's label is
+the argmax of the mean log-probability (a geometric mean of the gates' probabilities,
+:class:`auvjax.gate.Ensemble`); the arithmetic mean is reported beside it. Test errors are
+split as in ``context_twins.py`` (between contexts within 0.1). Prediction time per window is
+measured on the test windows in the same run, for each member and for ``Ensemble.predict``
+(given for both rules). Writes ``ensemble.json`` and ``ensemble.md`` (default:
+``experiments/results/gate_ensemble/``).
 
-An ensemble of n gates costs n times the parameters and prediction time of one: it is a
-different method from the single gate of the paper's tables, reported beside them, not in them.
+An ensemble of n gates has n times the parameters of one and runs n forward passes a window:
+it is a different method from the single gates of the paper's tables, reported beside them,
+not in them.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import time
 from pathlib import Path
 
 import numpy as np
@@ -48,6 +51,14 @@ def mean_proba(log_ps: np.ndarray) -> np.ndarray:
 
 def log_proba(p: np.ndarray) -> np.ndarray:
     return np.log(np.clip(p, 1e-30, None))
+
+
+def predict_time(gate, X: np.ndarray) -> float:
+    """Seconds per window of ``gate.predict(X)``, after a warm-up call (compilation is not prediction)."""
+    gate.predict(X)
+    t0 = time.perf_counter()
+    gate.predict(X)
+    return (time.perf_counter() - t0) / len(X)
 
 
 def accuracy(log_p: np.ndarray, y: np.ndarray) -> float:
@@ -116,7 +127,7 @@ def main() -> None:
         members.append({"run": str(run), "model": model, "gate": str(gdir), "val_acc": got["val"],
                         "test_acc": got["test"],
                         "test_errors": errs["errors"], "test_errors_within_0.1": errs["errors_within_0.1"],
-                        "num_params": row["num_params"]})
+                        "num_params": row["num_params"], "predict_time_per_window_s": predict_time(gate, te.X)})
 
     report = {"dataset": path.name, "members": members, "ensembles": {}}
     rules = {"mean log-probability": [log_proba(ensemble.predict_proba(s.X)) for s in (va, te)],
@@ -126,15 +137,18 @@ def main() -> None:
         report["ensembles"][rule] = {"val_acc": accuracy(val_lp, va.y), "test_acc": accuracy(test_lp, te.y),
                                      "test_errors": errs["errors"],
                                      "test_errors_within_0.1": errs["errors_within_0.1"],
-                                     "num_params": ensemble.num_params}
+                                     "num_params": ensemble.num_params,
+                                     "predict_time_per_window_s": predict_time(ensemble, te.X)}
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "ensemble.json").write_text(json.dumps(report, indent=1) + "\n")
-    lines = ["| gate | val acc | test acc | test errors | params |", "|---|---|---|---|---|"]
+    lines = ["| gate | val acc | test acc | test errors | params | predict time / window (ms) |",
+             "|---|---|---|---|---|---|"]
     rows = [(f"{Path(m['run']).parent.name}/{Path(m['run']).name}, {m['model']}", m) for m in members]
     rows += [(f"ensemble, {rule}", e) for rule, e in report["ensembles"].items()]
     lines += [f"| {name} | {r['val_acc']:.5f} | {r['test_acc']:.5f} | {r['test_errors']} "
               f"({r['test_errors_within_0.1']} between twins within 0.1) | "
-              f"{'-' if r['num_params'] is None else format(r['num_params'], ',')} |" for name, r in rows]
+              f"{'-' if r['num_params'] is None else format(r['num_params'], ',')} | "
+              f"{1e3 * r['predict_time_per_window_s']:.3f} |" for name, r in rows]
     (args.out / "ensemble.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

@@ -469,6 +469,7 @@ def test_gate_ensemble_script_checks_its_members_and_combines_them(tmp_path, cac
         assert (member["val_acc"], member["test_acc"]) == (rows[name]["val_acc"], rows[name]["test_acc"])
     assert set(report["ensembles"]) == {"mean log-probability", "mean probability"}
     assert report["ensembles"]["mean probability"]["num_params"] is None  # a forest has no parameter count
+    assert all(e["predict_time_per_window_s"] > 0 for e in [*report["members"], *report["ensembles"].values()])
     # a gate with itself: the geometric mean of identical probabilities is the gate
     r = ensemble(tmp_path / "a", tmp_path / "a", "--model", "mlp_window")
     assert r.returncode == 0, r.stderr[-3000:]
