@@ -219,7 +219,8 @@ def leave_job(code: int, why: str | None = None) -> NoReturn:
     barrier would otherwise wait for JAX's heartbeat timeout (measured: 103 s, then a
     C++ abort). The first post of a job stands. Process 0 leaves last (:func:`_leave_in_order`).
     ``atexit`` handlers do not run."""
-    if multiprocess():
+    job = multiprocess()
+    if job:
         _leaving.set()
         post = f"process {jax.process_index()}: {why or f'exit status {code}'}"
         try:
@@ -228,7 +229,7 @@ def leave_job(code: int, why: str | None = None) -> NoReturn:
             pass
     logging.shutdown()  # Hydra's log file among them
     sys.stdout.flush(), sys.stderr.flush()
-    if multiprocess():
+    if job:
         _leave_in_order()
     os._exit(code)
 

@@ -11,8 +11,8 @@ committed results leave the gates out). All runs must share their evaluation win
 dataset, window length, evaluation stride and noise. The val and test windows are made again
 from the first run's config, and each gate's own accuracy on them must equal its
 ``results.json`` row (else the windows differ and the script stops). The ensemble's label is
-the argmax of the mean log-probability (a geometric mean of the gates' probabilities,
-:class:`auvjax.gate.Ensemble`); the arithmetic mean is reported beside it. Test errors are
+the argmax of the mean log-probability (a geometric mean of the gates' probabilities, as
+:class:`auvjax.gate.Ensemble` combines them); the arithmetic mean is reported beside it. Test errors are
 split as in ``context_twins.py`` (between contexts within 0.1). Prediction time per window is
 measured on the test windows in the same run, for each member and for ``Ensemble.predict``
 (given for both rules). Writes ``ensemble.json`` and ``ensemble.md`` (default:
@@ -35,7 +35,7 @@ from omegaconf import OmegaConf
 
 from auvjax.config import load_data_config
 from auvjax.errors import GateError
-from auvjax.gate import Ensemble, load
+from auvjax.gate import Ensemble, geometric_mean_proba, load, score_labels
 from auvjax.generate import cached_dataset
 from auvjax.vehicle import load_vehicle
 from auvjax.windows import make_splits
@@ -44,13 +44,9 @@ from context_twins import context_distance, error_split
 SAME = ("num_classes", "series_length", "eval_stride", "noise_std")  # what fixes the evaluation windows
 
 
-def mean_proba(log_ps: np.ndarray) -> np.ndarray:
-    """(m, n, K) members' log-probabilities -> (n, K) log of their arithmetic mean."""
-    return np.log(np.mean(np.exp(log_ps), 0))
-
-
-def log_proba(p: np.ndarray) -> np.ndarray:
-    return np.log(np.clip(p, 1e-30, None))
+def mean_proba(probas: list[np.ndarray]) -> np.ndarray:
+    """The arithmetic mean (n, K) of the members' class probabilities, each (n, K)."""
+    return np.mean(probas, 0)
 
 
 def predict_time(gate, X: np.ndarray) -> float:
@@ -59,16 +55,6 @@ def predict_time(gate, X: np.ndarray) -> float:
     t0 = time.perf_counter()
     gate.predict(X)
     return (time.perf_counter() - t0) / len(X)
-
-
-def accuracy(log_p: np.ndarray, y: np.ndarray) -> float:
-    return float((log_p.argmax(-1) == y).mean())
-
-
-def confusion(pred: np.ndarray, y: np.ndarray, k: int) -> np.ndarray:
-    cm = np.zeros((k, k), np.int64)
-    np.add.at(cm, (y, pred), 1)
-    return cm
 
 
 def main() -> None:
@@ -111,34 +97,34 @@ def main() -> None:
         ensemble = Ensemble([load(gdir) for gdir in gate_dirs])
     except GateError as err:
         raise SystemExit(f"gate_ensemble.py: {err}") from None
-    log_p = {"val": [], "test": []}
+    proba = {"val": [], "test": []}  # each member's, computed once for every rule
     members = []
     for run, res, gate, gdir, model in zip(args.runs, results, ensemble.gates, gate_dirs, models):
         row = res["models"][model]
         got = {}
         for split, s in (("val", va), ("test", te)):
-            lp = log_proba(gate.predict_proba(s.X))
-            log_p[split].append(lp)
-            got[split] = accuracy(lp, s.y)
-            if abs(got[split] - row[f"{split}_acc"]) > 1e-9:
-                raise SystemExit(f"{run}: its gate scores {got[split]:.5f} on the rebuilt {split} windows, "
-                                 f"results.json says {row[f'{split}_acc']:.5f}: not the run's windows")
-        errs = error_split(confusion(log_p["test"][-1].argmax(-1), te.y, k), dist, [0.1])
-        members.append({"run": str(run), "model": model, "gate": str(gdir), "val_acc": got["val"],
-                        "test_acc": got["test"],
+            proba[split].append(gate.predict_proba(s.X))
+            got[split] = score_labels(proba[split][-1].argmax(-1), s.y, k)
+            if abs(got[split]["accuracy"] - row[f"{split}_acc"]) > 1e-9:
+                raise SystemExit(f"{run}: its gate scores {got[split]['accuracy']:.5f} on the rebuilt {split} "
+                                 f"windows, results.json says {row[f'{split}_acc']:.5f}: not the run's windows")
+        errs = error_split(np.asarray(got["test"]["confusion_matrix"]), dist, [0.1])
+        members.append({"run": str(run), "model": model, "gate": str(gdir), "val_acc": got["val"]["accuracy"],
+                        "test_acc": got["test"]["accuracy"],
                         "test_errors": errs["errors"], "test_errors_within_0.1": errs["errors_within_0.1"],
                         "num_params": row["num_params"], "predict_time_per_window_s": predict_time(gate, te.X)})
 
     report = {"dataset": path.name, "members": members, "ensembles": {}}
-    rules = {"mean log-probability": [log_proba(ensemble.predict_proba(s.X)) for s in (va, te)],
-             "mean probability": [mean_proba(np.stack(log_p[split])) for split in ("val", "test")]}
-    for rule, (val_lp, test_lp) in rules.items():
-        errs = error_split(confusion(test_lp.argmax(-1), te.y, k), dist, [0.1])
-        report["ensembles"][rule] = {"val_acc": accuracy(val_lp, va.y), "test_acc": accuracy(test_lp, te.y),
+    ensemble_time = predict_time(ensemble, te.X)  # Ensemble.predict: the geometric rule
+    for rule, combine in (("mean log-probability", geometric_mean_proba), ("mean probability", mean_proba)):
+        val_acc = score_labels(combine(proba["val"]).argmax(-1), va.y, k)["accuracy"]
+        test = score_labels(combine(proba["test"]).argmax(-1), te.y, k)
+        errs = error_split(np.asarray(test["confusion_matrix"]), dist, [0.1])
+        report["ensembles"][rule] = {"val_acc": val_acc, "test_acc": test["accuracy"],
                                      "test_errors": errs["errors"],
                                      "test_errors_within_0.1": errs["errors_within_0.1"],
                                      "num_params": ensemble.num_params,
-                                     "predict_time_per_window_s": predict_time(ensemble, te.X)}
+                                     "predict_time_per_window_s": ensemble_time}
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "ensemble.json").write_text(json.dumps(report, indent=1) + "\n")
     lines = ["| gate | val acc | test acc | test errors | params | predict time / window (ms) |",

@@ -157,9 +157,9 @@ if [ "$mode" = quick ]; then
     train.max_epochs=100 train.ema_decay=0.999 hydra.run.dir="$out/ten_classes_light_lstm_l100_s10_ema/noise"
   #    Two more seeds of the noisy Light LSTM at stride 10 (session 13, ~13 min each)
   for seed in 1 2; do
-    python -m auvjax.run experiment=ten_classes model=light_lstm data.stride=10 data.eval_stride=100 \
-      'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.seed=$seed train.batch_size=128 \
-      train.learning_rate=2e-3 train.max_epochs=100 hydra.run.dir="$out/ten_classes_light_lstm_l100_s10_seed$seed/noise"
+      python -m auvjax.run experiment=ten_classes model=light_lstm data.stride=10 data.eval_stride=100 \
+        'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.seed=$seed train.batch_size=128 \
+        train.learning_rate=2e-3 train.max_epochs=100 hydra.run.dir="$out/ten_classes_light_lstm_l100_s10_seed$seed/noise"
   done
   python -m auvjax.run experiment=ten_classes model=light_lstm data.stride=5 data.eval_stride=100 \
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 train.learning_rate=2e-3 \
@@ -311,22 +311,16 @@ if [ "$mode" = quick ]; then
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 \
     train.learning_rate=2e-3 train.max_epochs=120 train.ema_decay=0.999 train.monitor=val_acc \
     hydra.run.dir="$out/hundred_classes_light_lstm_l200_s20_ema_acc/noise"
-  #    ... and again with train.seed=1 (session 39, 2 host devices, tcmalloc; early stopping at epoch 117,
-  #    best epoch 97)
-  LD_PRELOAD=/usr/lib/x86_64-linux-gnu/libtcmalloc_minimal.so.4 XLA_FLAGS=--xla_force_host_platform_device_count=2 \
-  python -m auvjax.run experiment=hundred_classes \
-    model=light_lstm data.series_length=200 data.stride=20 data.eval_stride=200 \
-    'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.seed=1 train.batch_size=128 \
-    train.learning_rate=2e-3 train.max_epochs=120 train.ema_decay=0.999 train.monitor=val_acc \
-    hydra.run.dir="$out/hundred_classes_light_lstm_l200_s20_seed1_ema_acc/noise"
-  #    ... and again with train.seed=2 (session 40, 2 host devices, tcmalloc; early stopping at epoch 106,
-  #    best epoch 86)
-  LD_PRELOAD=/usr/lib/x86_64-linux-gnu/libtcmalloc_minimal.so.4 XLA_FLAGS=--xla_force_host_platform_device_count=2 \
-  python -m auvjax.run experiment=hundred_classes \
-    model=light_lstm data.series_length=200 data.stride=20 data.eval_stride=200 \
-    'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.seed=2 train.batch_size=128 \
-    train.learning_rate=2e-3 train.max_epochs=120 train.ema_decay=0.999 train.monitor=val_acc \
-    hydra.run.dir="$out/hundred_classes_light_lstm_l200_s20_seed2_ema_acc/noise"
+  #    ... and again with train.seed=1 and 2 (sessions 39 and 40, 2 host devices, tcmalloc; early stopping
+  #    at epochs 117 and 106, best epochs 97 and 86)
+  for seed in 1 2; do
+    LD_PRELOAD=/usr/lib/x86_64-linux-gnu/libtcmalloc_minimal.so.4 XLA_FLAGS=--xla_force_host_platform_device_count=2 \
+    python -m auvjax.run experiment=hundred_classes \
+      model=light_lstm data.series_length=200 data.stride=20 data.eval_stride=200 \
+      'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.seed=$seed train.batch_size=128 \
+      train.learning_rate=2e-3 train.max_epochs=120 train.ema_decay=0.999 train.monitor=val_acc \
+      hydra.run.dir="$out/hundred_classes_light_lstm_l200_s20_seed${seed}_ema_acc/noise"
+  done
   #    ... with the training windows jittered by 0-19 samples (session 35, 2 host devices, tcmalloc, 90-epoch cap)
   XLA_FLAGS=--xla_force_host_platform_device_count=2 python -m auvjax.run experiment=hundred_classes \
     model=light_lstm data.series_length=200 data.stride=20 data.eval_stride=200 data.train_jitter=19 \
@@ -356,22 +350,16 @@ if [ "$mode" = quick ]; then
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 \
     train.learning_rate=2e-3 train.max_epochs=120 train.ema_decay=0.999 train.monitor=val_acc \
     train.distill_weight=1.0 hydra.run.dir="$out/hundred_classes_light_lstm_l200_s20_distill1_ema_acc/noise"
-  #    ... and w = 0.5 again with train.seed=1 (session 38, 2 host devices, tcmalloc; early stopping at epoch 77,
-  #    best epoch 57)
-  LD_PRELOAD=/usr/lib/x86_64-linux-gnu/libtcmalloc_minimal.so.4 XLA_FLAGS=--xla_force_host_platform_device_count=2 \
-  python -m auvjax.run experiment=hundred_classes \
-    model=light_lstm data.series_length=200 data.stride=20 data.eval_stride=200 \
-    'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.seed=1 train.batch_size=128 \
-    train.learning_rate=2e-3 train.max_epochs=120 train.ema_decay=0.999 train.monitor=val_acc \
-    train.distill_weight=0.5 hydra.run.dir="$out/hundred_classes_light_lstm_l200_s20_distill0.5_seed1_ema_acc/noise"
-  #    ... and with train.seed=2 (session 40, 2 host devices, tcmalloc; early stopping at epoch 113,
-  #    best epoch 93)
-  LD_PRELOAD=/usr/lib/x86_64-linux-gnu/libtcmalloc_minimal.so.4 XLA_FLAGS=--xla_force_host_platform_device_count=2 \
-  python -m auvjax.run experiment=hundred_classes \
-    model=light_lstm data.series_length=200 data.stride=20 data.eval_stride=200 \
-    'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.seed=2 train.batch_size=128 \
-    train.learning_rate=2e-3 train.max_epochs=120 train.ema_decay=0.999 train.monitor=val_acc \
-    train.distill_weight=0.5 hydra.run.dir="$out/hundred_classes_light_lstm_l200_s20_distill0.5_seed2_ema_acc/noise"
+  #    ... and w = 0.5 again with train.seed=1 and 2 (sessions 38 and 40, 2 host devices, tcmalloc; early
+  #    stopping at epochs 77 and 113, best epochs 57 and 93)
+  for seed in 1 2; do
+    LD_PRELOAD=/usr/lib/x86_64-linux-gnu/libtcmalloc_minimal.so.4 XLA_FLAGS=--xla_force_host_platform_device_count=2 \
+    python -m auvjax.run experiment=hundred_classes \
+      model=light_lstm data.series_length=200 data.stride=20 data.eval_stride=200 \
+      'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.seed=$seed train.batch_size=128 \
+      train.learning_rate=2e-3 train.max_epochs=120 train.ema_decay=0.999 train.monitor=val_acc \
+      train.distill_weight=0.5 hydra.run.dir="$out/hundred_classes_light_lstm_l200_s20_distill0.5_seed${seed}_ema_acc/noise"
+  done
   #    ... and at l = 400, stride 40 (session 36, 2 host devices, tcmalloc; started with a 100-epoch cap, stopped
   #    at epoch 70 for the session's time and scored from its checkpoint with the cap set to 70, as here)
   LD_PRELOAD=/usr/lib/x86_64-linux-gnu/libtcmalloc_minimal.so.4 XLA_FLAGS=--xla_force_host_platform_device_count=2 \

@@ -362,7 +362,6 @@ def test_pooled_gate_is_the_mean_log_probability_of_its_samples():
     assert pool_log_proba(q).argmax(1)[0] == 1
 
 
-
 def test_an_ensemble_of_gates_is_the_geometric_mean_of_their_probabilities(tmp_path):
     from auvjax.gate import Ensemble, load_ensemble
 
@@ -391,6 +390,7 @@ def test_an_ensemble_of_gates_is_the_geometric_mean_of_their_probabilities(tmp_p
     X2, y2 = toy(classes=2)
     with pytest.raises(GateError, match="must share their classes and features"):
         Ensemble([forest, fit(X2, y2, X2, y2, model="rf_window", grid=grid)])
+
 
 def test_pooled_svm_calibrates_one_column_per_class():
     # more than 3 classes: an "ovo" decision function has K(K-1)/2 columns, which calibration

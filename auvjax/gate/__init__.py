@@ -58,7 +58,7 @@ POOLED = {"mlp_window": "mlp", "svm_window": "svm", "rf_window": "rf"}
 MODELS = ("lstm", "light_lstm", *SAMPLE_MODELS, *POOLED, "minirocket", "residual")
 NEURAL = ("lstm", "light_lstm", "mlp", "mlp_window")  # trained by the optax loop (checkpointed)
 __all__ = ["MODELS", "NEURAL", "POOLED", "SAMPLE_MODELS", "Ensemble", "Gate", "TrainConfig", "cached_gate", "fit",
-           "fit_or_load", "load", "load_ensemble", "pool_log_proba"]
+           "fit_or_load", "geometric_mean_proba", "load", "load_ensemble", "pool_log_proba", "score_labels"]
 
 
 def _check_inputs(X, y=None, *, num_features=None, num_classes=None, name="X"):
@@ -156,7 +156,7 @@ class Gate:
     def evaluate(self, X, y) -> dict[str, Any]:
         """Accuracy, confusion matrix (rows: true class) and per-class recall."""
         X, y = _check_inputs(X, y, num_features=self.num_features, num_classes=self.num_classes)
-        return _scores(self.predict(X), y if self.temporal else np.repeat(y, X.shape[1]), self.num_classes)
+        return score_labels(self.predict(X), y if self.temporal else np.repeat(y, X.shape[1]), self.num_classes)
 
     def save(self, directory: str | Path) -> Path:
         """Write the gate to ``directory`` (``gate.json`` last); :func:`load` reads it back.
@@ -186,14 +186,22 @@ class Gate:
         return d
 
 
-def _scores(pred: np.ndarray, truth: np.ndarray, num_classes: int) -> dict[str, Any]:
-    """Accuracy, confusion matrix (rows: true class) and per-class recall of labels (n,)."""
+def score_labels(pred: np.ndarray, truth: np.ndarray, num_classes: int) -> dict[str, Any]:
+    """Accuracy, confusion matrix (rows: true class) and per-class recall of predicted labels
+    ``pred`` (n,) against ``truth`` (n,)."""
     cm = np.zeros((num_classes, num_classes), dtype=np.int64)
     np.add.at(cm, (truth, pred), 1)
     support = cm.sum(1)
     recall = np.where(support > 0, np.diag(cm) / np.maximum(support, 1), np.nan)
     return {"accuracy": float((pred == truth).mean()), "confusion_matrix": cm.tolist(),
             "per_class_recall": recall.tolist(), "samples": int(len(truth))}
+
+
+def geometric_mean_proba(probas) -> np.ndarray:
+    """Normalised geometric mean (n, K) of several gates' class probabilities, each (n, K): the
+    softmax of their mean log-probability (a zero is taken as 1e-30)."""
+    log_p = np.mean([np.log(np.clip(p, 1e-30, None)) for p in probas], axis=0)
+    return np.exp(log_softmax_np(log_p))
 
 
 class Ensemble:
@@ -229,8 +237,7 @@ class Ensemble:
     def predict_proba(self, X) -> np.ndarray:
         """Class probabilities (n, K) of the windows X (n, l, f)."""
         X, _ = _check_inputs(X, num_features=self.num_features)
-        log_p = np.mean([np.log(np.clip(g.predict_proba(X), 1e-30, None)) for g in self.gates], axis=0)
-        return np.exp(log_softmax_np(log_p))
+        return geometric_mean_proba([g.predict_proba(X) for g in self.gates])
 
     def predict(self, X) -> np.ndarray:
         return self.predict_proba(X).argmax(-1)
@@ -238,7 +245,7 @@ class Ensemble:
     def evaluate(self, X, y) -> dict[str, Any]:
         """Accuracy, confusion matrix (rows: true class) and per-class recall."""
         X, y = _check_inputs(X, y, num_features=self.num_features, num_classes=self.num_classes)
-        return _scores(self.predict(X), y, self.num_classes)
+        return score_labels(self.predict(X), y, self.num_classes)
 
 
 def load_ensemble(directories) -> Ensemble:
