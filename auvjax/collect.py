@@ -25,7 +25,8 @@ vehicle (``vehicle.name``), e.g. ``residual (dagon_asymmetric)``, or other gener
 settings (``data.period_hold_s``, ``data.duration_s``, ``data.seed``, ...; not the number of
 contexts), e.g. ``light_lstm (period_hold_s=100.0)``. So do gates of the paper's layers
 trained otherwise than by the paper: another readout, ``light_lstm (readout=mean)``, or a
-teacher's targets, ``light_lstm (distilled from residual, weight 0.5)``.
+teacher's targets, ``light_lstm (distilled from residual, weight 0.5)``; and so do ensembles
+of several gates, ``light_lstm (ensemble of 3)``.
 """
 
 from __future__ import annotations
@@ -85,6 +86,8 @@ def load_rows(sweep: Path) -> list[dict[str, Any]]:
             if r.get("distill_weight"):
                 name = teacher.get("teacher", "a teacher")
                 label = f"{label} (distilled from {name}, weight {r['distill_weight']:g})"
+            if r.get("members", 1) > 1:  # several gates as one
+                label = f"{label} (ensemble of {r['members']})"
             # a distilled gate's fit is its teacher's and its own
             fit_s = r.get("train_time_s")
             if fit_s is not None and teacher.get("teacher_s") is not None:

@@ -17,6 +17,13 @@ gates on clean windows with a fresh draw of the sensor noise every batch (val an
 keep the fixed draw; the other models train on the fixed draw), recorded as
 ``"train_noise"`` in ``results.json``.
 
+A neural window-level gate's ``members: n`` (for example ``model.light_lstm.members=3``) trains
+n gates with the seeds ``train.seed``, ``train.seed`` + 1, ... (member 0 is the gate the job
+trains without it) and scores them as one :class:`~auvjax.gate.Ensemble` (mean log-probability):
+one row with ``"members"`` and each member's scores under ``"member_scores"``, the members in
+``gates/<model>/member_<k>/`` (each kept as soon as it is trained, so a killed job resumes
+at the next), their histories in ``history_<model>_member<k>.json``.
+
 ``train.distill_weight=w`` > 0 first fits the physics-residual gate on the training split as a
 teacher and trains the LSTM gates on targets mixed from the labels and its tempered
 probabilities (:mod:`auvjax.gate.distill`); ``results.json`` records the ``teacher``.
@@ -73,7 +80,7 @@ from auvjax.distributed import (
 )
 from auvjax.errors import ConfigError
 from auvjax.files import write_text_atomic
-from auvjax.gate import MODELS, NEURAL, fit, load
+from auvjax.gate import ENSEMBLE_FILE, MODELS, NEURAL, Ensemble, fit, load, load_ensemble
 from auvjax.gate.baselines import warm_up_minirocket
 from auvjax.gate.distill import residual_teacher
 from auvjax.gate.models import TEMPORAL
@@ -88,7 +95,10 @@ NOISE_CONDITIONS = ("clean", "noise")
 ADDED_KEYS = {("data", "train_noise"): "fixed", ("data", "eval_stride"): None, ("data", "train_jitter"): 0,
               **{("train", f.name): f.default for f in dataclasses.fields(TrainConfig) if f.name in LATER_KEYS},
               ("model", "svm", "eval_windows_per_class"): None, ("model", "svm_window", "eval_windows_per_class"): None,
-              ("model", "lstm", "readout"): "last", ("model", "light_lstm", "readout"): "last"}
+              ("model", "lstm", "readout"): "last", ("model", "light_lstm", "readout"): "last",
+              **{("model", m, "members"): 1 for m in ("lstm", "light_lstm", "mlp_window")}}
+# the gates an ensemble (a model's ``members`` > 1) can be made of: trained by the optax loop, per window
+ENSEMBLE_MODELS = ("lstm", "light_lstm", "mlp_window")
 # keys that do not change what a job computes: where files go, progress output, the settings of
 # another entry point (auvjax.identify's sysid group) and the vehicle's provenance text
 UNHASHED_KEYS = (("data", "cache_dir"), ("data", "path"), ("train", "progress"), ("train", "resume"),
@@ -117,7 +127,7 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
         return prev
     # gates a killed run of this config finished and saved: reused, not trained again
     reusable = {name for name in models if prev is not None and name in prev["models"]
-                and (workdir / "gates" / name / "gate.json").exists()}
+                and _saved(workdir / "gates" / name)}
     # several processes: all train the neural gates together; process 0 alone makes the
     # dataset, fits the other models and writes every file but the joint checkpoints, and
     # the others wait for each of those steps (primary_alone), so that its failure stops them
@@ -149,11 +159,13 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
                                "stride": stride, "eval_stride": eval_stride, "train_noise": data.train_noise,
                                "train_jitter": data.train_jitter,
                                "dataset": str(path), "config_hash": config_hash, "complete": False, "models": {}}
+    if primary and prev is None:  # from now on a killed job is resumed, not run again
+        _write_results(workdir, results)
     gates = {}
 
     def reuse(name):
         log.info("reusing %s from the interrupted run in %s", name, workdir)
-        gates[name], results["models"][name] = load(workdir / "gates" / name), prev["models"][name]
+        gates[name], results["models"][name] = _load_saved(workdir / "gates" / name), prev["models"][name]
 
     if primary and any(m in NEURAL and m not in reusable for m in models):
         _hint_allocator()  # once a job: process 0 alone, as for its other notices
@@ -170,6 +182,7 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
         opts = OmegaConf.to_container(cfg.model[name], resolve=True) or {}
         opts.pop("name", None)
         per_class = opts.pop("eval_windows_per_class", None)
+        members = _members(name, opts.pop("members", 1))
         tr, va, te = splits["train"], splits["val"], splits["test"]
         # scored on the grid windows with the fixed noise draw, whatever the training drew
         tr_eval = Split(tr.X[:, :data.series_length], tr.y) if data.train_jitter else tr
@@ -207,9 +220,13 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
                                   later_settings=train_cfg.later_settings() if name in NEURAL else {},
                                   eval_windows_per_class=per_class)
         if name in NEURAL:  # every process trains it, process 0 scores it
-            gate = train()
-            if "teacher_proba" in opts:
-                gate.info["teacher"] = teacher[1]
+            if members > 1:
+                gate = _train_members(name, members, train, train_cfg.seed, workdir, fresh=prev is None,
+                                      teacher=teacher[1] if "teacher_proba" in opts else None)
+            else:
+                gate = train()
+                if "teacher_proba" in opts:
+                    gate.info["teacher"] = teacher[1]
             primary_alone(f"scoring {name}", functools.partial(score, gate))
         else:
             primary_alone(f"fitting {name}", lambda: score(train()))  # called at once: this model's partials
@@ -221,6 +238,58 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
 
     primary_alone("writing the results", finish)
     return results
+
+
+def _members(name: str, members) -> int:
+    """A model's ``members`` option, checked: 1 (one gate) or the size of an ensemble."""
+    if isinstance(members, bool) or not isinstance(members, int) or members < 1:
+        raise ConfigError(f"model.{name}.members must be an integer >= 1 (the gates of an ensemble), got {members!r}")
+    if members > 1 and name not in ENSEMBLE_MODELS:
+        raise ConfigError(f"model.{name}.members: ensembles are made of the neural window-level gates "
+                          f"{list(ENSEMBLE_MODELS)}, not of {name}")
+    return members
+
+
+def _saved(directory: Path) -> bool:
+    """Whether ``directory`` holds a whole saved gate or ensemble."""
+    return (directory / "gate.json").exists() or (directory / ENSEMBLE_FILE).exists()
+
+
+def _load_saved(directory: Path):
+    """The gate or the ensemble saved in ``directory``."""
+    return load_ensemble(directory) if (directory / ENSEMBLE_FILE).exists() else load(directory)
+
+
+def _train_members(name: str, members: int, train, seed: int, workdir: Path, *, fresh: bool,
+                   teacher: dict | None) -> Ensemble | None:
+    """Train the ``members`` gates of model ``name``'s ensemble, member k with seed ``seed`` + k,
+    each checkpointed into ``checkpoints/<name>/member_<k>`` and saved (with its history) as
+    soon as it is trained. A member saved by a killed run of this config (not ``fresh``) is
+    reused. Returns the ensemble in process 0 (None in the others, which do not score it)."""
+    where = workdir / "gates" / name
+    if fresh and is_primary() and where.exists():  # members of another config, or of none on record
+        shutil.rmtree(where)
+    gates = []
+    for k in range(members):
+        member = where / f"member_{k}"
+        if not fresh and (member / "gate.json").exists():
+            log.info("reusing %s member %d (seed %d) from the interrupted run", name, k, seed + k)
+            gates.append(primary_alone(f"loading {name} member {k}", functools.partial(load, member)))
+            continue
+        log.info("training %s member %d of %d (seed %d)", name, k + 1, members, seed + k)
+        gate = train(seed=seed + k, workdir=workdir / "checkpoints" / name / f"member_{k}")
+        if teacher is not None:
+            gate.info["teacher"] = teacher
+        primary_alone(f"saving {name} member {k}", functools.partial(_save_member, gate, member, workdir,
+                                                                       f"{name}_member{k}"))
+        gates.append(gate)
+    return Ensemble(gates) if is_primary() else None
+
+
+def _save_member(gate, directory: Path, workdir: Path, label: str) -> None:
+    if gate.history:
+        write_text_atomic(workdir / f"history_{label}.json", json.dumps(gate.history.as_dict(), indent=1))
+    gate.save(directory)
 
 
 def _check_distillation(models: list[str], data: DataConfig, resample: bool) -> None:
@@ -246,8 +315,8 @@ def _hint_allocator() -> None:
 
 def _score(gate, *, name: str, splits, workdir: Path, results: dict[str, Any], gates: dict[str, Any],
            train_noise: str, later_settings: dict[str, Any], eval_windows_per_class: int | None) -> None:
-    """Score a trained gate on the (train, val, test) ``splits``, save it with its history,
-    and rewrite ``results.json`` with its row: nothing is lost if the job is killed later."""
+    """Score a trained gate (or ensemble) on the (train, val, test) ``splits``, save it with its
+    history, and rewrite ``results.json`` with its row: nothing is lost if the job is killed later."""
     tr, va, te = splits
     gates[name] = gate
     test = gate.evaluate(te.X, te.y)  # also the warm-up: compilation is not prediction time
@@ -258,7 +327,7 @@ def _score(gate, *, name: str, splits, workdir: Path, results: dict[str, Any], g
         "train_acc": gate.evaluate(tr.X, tr.y)["accuracy"],
         "val_acc": gate.evaluate(va.X, va.y)["accuracy"],
         "test_acc": test["accuracy"],
-        "epochs": len(gate.history.epoch) if gate.history else None,
+        "epochs": None,
         "train_time_s": gate.train_time_s,
         "predict_time_per_window_s": predict_s,
         "num_params": gate.num_params,
@@ -268,24 +337,42 @@ def _score(gate, *, name: str, splits, workdir: Path, results: dict[str, Any], g
         "test_per_class_recall": test["per_class_recall"],
         **later_settings,  # e.g. ema_decay: scored with the averaged weights
     }
-    if gate.info.get("best") is not None:
-        row["selected"] = gate.info["best"]
-    if "teacher" in gate.info:  # distilled: what the teacher was
-        row["teacher"] = gate.info["teacher"]
-    if gate.model_kwargs.get("readout", "last") != "last":  # recorded where it is not the paper's
-        row["readout"] = gate.model_kwargs["readout"]
+    if isinstance(gate, Ensemble):
+        members = gate.gates
+        row.update(_training_fields(members[0]))  # the members share all but their seed
+        row["epochs"] = sum(len(g.history.epoch) for g in members)
+        row["members"] = len(members)
+        row["member_scores"] = [
+            {"seed": g.info["train"]["seed"], "epochs": len(g.history.epoch), "train_time_s": g.train_time_s,
+             **{f"{s}_acc": g.evaluate(x.X, x.y)["accuracy"] for s, x in zip(("train", "val", "test"), splits)},
+             **({"selected": g.info["best"]} if g.info.get("best") is not None else {})} for g in members]
+    else:
+        row.update(_training_fields(gate))
+        if gate.info.get("best") is not None:
+            row["selected"] = gate.info["best"]
+        if gate.history:
+            write_text_atomic(workdir / f"history_{name}.json", json.dumps(gate.history.as_dict(), indent=1))
     if eval_windows_per_class is not None:
         row["eval_windows"] = {"per_class": int(eval_windows_per_class), "train": len(tr.y), "val": len(va.y),
                                "test": len(te.y)}
-    if "train_samples_used" in gate.info:
-        row["train_samples_used"] = gate.info["train_samples_used"]
     results["models"][name] = row
-    if gate.history:
-        write_text_atomic(workdir / f"history_{name}.json", json.dumps(gate.history.as_dict(), indent=1))
     gate.save(workdir / "gates" / name)
     log.info("%s: train %.3f val %.3f test %.3f (%.1f s)", name, row["train_acc"], row["val_acc"],
              row["test_acc"], row["train_time_s"])
     _write_results(workdir, results)
+
+
+def _training_fields(gate) -> dict[str, Any]:
+    """What a gate's row records of how it was trained: epochs, the distillation teacher, a
+    readout other than the paper's, the training samples a capped fit used."""
+    out: dict[str, Any] = {"epochs": len(gate.history.epoch) if gate.history else None}
+    if "teacher" in gate.info:  # distilled: what the teacher was
+        out["teacher"] = gate.info["teacher"]
+    if gate.model_kwargs.get("readout", "last") != "last":  # recorded where it is not the paper's
+        out["readout"] = gate.model_kwargs["readout"]
+    if "train_samples_used" in gate.info:
+        out["train_samples_used"] = gate.info["train_samples_used"]
+    return out
 
 
 def condition_config(cfg: DictConfig, cond: str) -> DictConfig:
@@ -371,9 +458,11 @@ def plot_results(workdir: Path, results: dict[str, Any], gates: dict[str, Any]) 
 
     title = f"{results['experiment']} ({results['num_classes']} classes, l = {results['series_length']})"
     fig, ax = plt.subplots(figsize=(6, 4))
-    for name, gate in gates.items():
-        if gate.history and gate.history.val_acc:
-            ax.plot(gate.history.epoch, gate.history.val_acc, label=name)
+    for name, gate in gates.items():  # an ensemble: one line a member
+        members = gate.gates if isinstance(gate, Ensemble) else [gate]
+        for k, g in enumerate(members):
+            if g.history and g.history.val_acc:
+                ax.plot(g.history.epoch, g.history.val_acc, label=f"{name} member {k}" if len(members) > 1 else name)
     ax.set_xlabel("epoch"), ax.set_ylabel("validation accuracy"), ax.set_title(title, fontsize=10)
     ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
     ax.grid(alpha=0.3)

@@ -392,6 +392,37 @@ def test_an_ensemble_of_gates_is_the_geometric_mean_of_their_probabilities(tmp_p
         Ensemble([forest, fit(X2, y2, X2, y2, model="rf_window", grid=grid)])
 
 
+def test_fit_ensemble_trains_members_by_seed_and_an_ensemble_saves_and_loads_whole(tmp_path):
+    from auvjax.gate import fit_ensemble, load_ensemble
+
+    X, y = toy()
+    Xv, yv = toy(seed=1)
+    kw = {"max_epochs": 2, "progress": False}
+    ens = fit_ensemble(X, y, Xv, yv, model="mlp_window", members=2, seed=3, workdir=tmp_path / "ckpt", **kw)
+    assert [g.info["train"]["seed"] for g in ens.gates] == [3, 4] and ens.model == "mlp_window"
+    assert sorted(p.name for p in (tmp_path / "ckpt").iterdir()) == ["member_0", "member_1"]
+    # member 0 is the gate fit trains with the first seed
+    np.testing.assert_array_equal(ens.gates[0].predict_proba(Xv),
+                                  fit(X, y, Xv, yv, model="mlp_window", seed=3, **kw).predict_proba(Xv))
+    assert ens.train_time_s == pytest.approx(sum(g.train_time_s for g in ens.gates))
+    back = load_ensemble(ens.save(tmp_path / "ens"))
+    np.testing.assert_array_equal(back.predict_proba(Xv), ens.predict_proba(Xv))
+    assert back.num_params == ens.num_params == 2 * ens.gates[0].num_params
+    with pytest.raises(GateError, match="holds an ensemble of gates: load it with auvjax.gate.load_ensemble"):
+        load(tmp_path / "ens")
+    # a gate saved over the ensemble replaces it whole, and an ensemble over a gate
+    forest = fit(X, y, Xv, yv, model="rf_window", grid={"n_estimators": [10], "max_depth": [4]})
+    forest.save(tmp_path / "ens")
+    assert load(tmp_path / "ens").model == "rf_window" and not list((tmp_path / "ens").glob("member_*"))
+    with pytest.raises(GateError, match="not a saved auvjax ensemble"):
+        load_ensemble(tmp_path / "ens")
+    ens.save(tmp_path / "ens")
+    assert not (tmp_path / "ens" / "gate.json").exists() and len(load_ensemble(tmp_path / "ens").gates) == 2
+    for bad, message in (({"members": 1}, "members >= 2"), ({"model": "rf"}, "rf_window")):
+        with pytest.raises(GateError, match=message):
+            fit_ensemble(X, y, Xv, yv, **{"model": "mlp_window", **bad})
+
+
 def test_pooled_svm_calibrates_one_column_per_class():
     # more than 3 classes: an "ovo" decision function has K(K-1)/2 columns, which calibration
     # must not be fed (it was, once, and pooled SVM fell below chance on D10)

@@ -3,6 +3,7 @@
 import csv
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -347,6 +348,61 @@ def test_a_distilled_gate_records_its_teacher_and_is_collected_as_another_method
         with pytest.raises(ConfigError, match=message):
             train_and_evaluate(compose_run(*overrides, "train.distill_weight=0.5", f"data.cache_dir={cache}"),
                                tmp_path / "refused")
+
+
+def test_an_ensemble_job_trains_its_members_by_seed_and_resumes_at_the_next_member(tmp_path, cache, caplog):
+    from auvjax.collect import collect
+    from auvjax.errors import ConfigError, GateError
+    from auvjax.gate import load, load_ensemble
+    from auvjax.run import _config_hash, train_and_evaluate
+
+    out = tmp_path / "ensemble"
+    cfg = compose_run("model=light_lstm", "model.light_lstm.members=2", f"data.cache_dir={cache}")
+    row = train_and_evaluate(cfg, out)["models"]["light_lstm"]
+    single = train_and_evaluate(compose_run("model=light_lstm", f"data.cache_dir={cache}"),
+                                tmp_path / "single")["models"]["light_lstm"]
+    assert row["members"] == 2 and [m["seed"] for m in row["member_scores"]] == [0, 1]
+    # member 0 is the job's gate without members: the same seed, the same scores
+    assert {k: row["member_scores"][0][k] for k in ("train_acc", "val_acc", "test_acc", "epochs")} == \
+        {k: single[k] for k in ("train_acc", "val_acc", "test_acc", "epochs")}
+    assert row["member_scores"][1]["val_acc"] != single["val_acc"] or \
+        row["member_scores"][1]["train_acc"] != single["train_acc"]  # another seed, another gate
+    assert row["num_params"] == 2 * single["num_params"] and row["epochs"] == 2 * single["epochs"]
+    assert row["train_time_s"] == pytest.approx(sum(m["train_time_s"] for m in row["member_scores"]))
+    ensemble = load_ensemble(out / "gates" / "light_lstm")
+    assert len(ensemble.gates) == 2 and ensemble.num_params == row["num_params"]
+    with pytest.raises(GateError, match="load_ensemble"):
+        load(out / "gates" / "light_lstm")
+    for k in (0, 1):
+        assert json.loads((out / f"history_light_lstm_member{k}.json").read_text())["settings"]["seed"] == k
+    # the members' settings of one, the default, leave the hash of the runs made before the key
+    assert _config_hash(compose_run("model=light_lstm", "model.light_lstm.members=1")) == \
+        _config_hash(compose_run("model=light_lstm", "~model.light_lstm.members"))
+
+    # as if the job had been killed while training member 1: member 0 saved, nothing else
+    first = json.loads((out / "results.json").read_text())
+    (out / "results.json").write_text(json.dumps(dict(first, complete=False, models={})))
+    for gone in ("gates/light_lstm/member_1", "checkpoints/light_lstm/member_1"):
+        shutil.rmtree(out / gone)
+    (out / "gates" / "light_lstm" / "ensemble.json").unlink()
+    caplog.clear()
+    with caplog.at_level("INFO", logger="auvjax"):
+        resumed = train_and_evaluate(cfg, out)["models"]["light_lstm"]
+    assert "reusing light_lstm member 0 (seed 0)" in caplog.text
+    assert "training light_lstm member 2 of 2 (seed 1)" in caplog.text and "member 1 of 2" not in caplog.text
+    def scores(r):  # all but the (measured) training times
+        return {k: r[k] for k in ("train_acc", "val_acc", "test_acc")}, \
+            [{k: v for k, v in m.items() if k != "train_time_s"} for m in r["member_scores"]]
+
+    assert scores(resumed) == scores(row)
+
+    collect(out, tmp_path / "out")
+    with (tmp_path / "out" / "all_runs.csv").open() as fh:
+        assert [r["model"] for r in csv.DictReader(fh)] == ["light_lstm (ensemble of 2)"]
+    for overrides, message in ((("model=rf_window", "++model.rf_window.members=2"), "not of rf_window"),
+                               (("model=light_lstm", "model.light_lstm.members=0"), "an integer >= 1")):
+        with pytest.raises(ConfigError, match=message):
+            train_and_evaluate(compose_run(*overrides, f"data.cache_dir={cache}"), tmp_path / "refused")
 
 
 @pytest.mark.parametrize("override,message", [

@@ -24,7 +24,8 @@ of each window (0..K-1, every class present in train). Models:
 
 Inputs are standardised with statistics of the training data, stored with the gate
 (the residual gate works in physical units: its scaler is the identity). Several
-trained window-level gates act as one through :class:`Ensemble` (``load_ensemble``).
+trained window-level gates act as one through :class:`Ensemble`: ``fit_ensemble`` trains
+its members with successive seeds, ``Ensemble.save`` and ``load_ensemble`` keep it.
 """
 
 from __future__ import annotations
@@ -58,7 +59,9 @@ POOLED = {"mlp_window": "mlp", "svm_window": "svm", "rf_window": "rf"}
 MODELS = ("lstm", "light_lstm", *SAMPLE_MODELS, *POOLED, "minirocket", "residual")
 NEURAL = ("lstm", "light_lstm", "mlp", "mlp_window")  # trained by the optax loop (checkpointed)
 __all__ = ["MODELS", "NEURAL", "POOLED", "SAMPLE_MODELS", "Ensemble", "Gate", "TrainConfig", "cached_gate", "fit",
-           "fit_or_load", "geometric_mean_proba", "load", "load_ensemble", "pool_log_proba", "score_labels"]
+           "fit_ensemble", "fit_or_load", "geometric_mean_proba", "load", "load_ensemble", "pool_log_proba",
+           "score_labels"]
+ENSEMBLE_FILE = "ensemble.json"  # marks a whole saved Ensemble, as gate.json marks a Gate
 
 
 def _check_inputs(X, y=None, *, num_features=None, num_classes=None, name="X"):
@@ -164,12 +167,7 @@ class Gate:
         d = Path(directory).absolute()
         if not is_primary():
             return d
-        d.mkdir(parents=True, exist_ok=True)
-        # over an earlier save: first unmark it, then drop what a gate of another kind left
-        (d / "gate.json").unlink(missing_ok=True)
-        if (d / "params").exists():
-            shutil.rmtree(d / "params")
-        (d / "estimator.pkl").unlink(missing_ok=True)
+        _clear_saved(d)
         meta = {"model": self.model, "num_classes": self.num_classes,
                 "scaler": {"mean": self.scaler.mean.tolist(), "std": self.scaler.std.tolist()},
                 "history": self.history.as_dict() if self.history else None, "info": self.info,
@@ -184,6 +182,18 @@ class Gate:
             (d / "estimator.pkl").write_bytes(pickle.dumps(self.estimator))
         write_text_atomic(d / "gate.json", json.dumps(meta, indent=1))  # last: it marks a whole save
         return d
+
+
+def _clear_saved(d: Path) -> None:
+    """Make ``d`` an empty place to save into: over an earlier save, first unmark it (a kill
+    half-way leaves nothing loadable), then drop what a gate or an ensemble left there."""
+    d.mkdir(parents=True, exist_ok=True)
+    for marker in ("gate.json", ENSEMBLE_FILE):
+        (d / marker).unlink(missing_ok=True)
+    for part in ("params", *(p.name for p in d.glob("member_*"))):
+        if (d / part).exists():
+            shutil.rmtree(d / part)
+    (d / "estimator.pkl").unlink(missing_ok=True)
 
 
 def score_labels(pred: np.ndarray, truth: np.ndarray, num_classes: int) -> dict[str, Any]:
@@ -230,9 +240,33 @@ class Ensemble:
         self.num_classes, self.num_features = shapes[0]
 
     @property
+    def model(self) -> str:
+        """The members' model, or ``"ensemble"`` when they are of several kinds."""
+        kinds = {g.model for g in self.gates}
+        return kinds.pop() if len(kinds) == 1 else "ensemble"
+
+    @property
     def num_params(self) -> int | None:
         counts = [g.num_params for g in self.gates]
         return None if None in counts else sum(counts)
+
+    @property
+    def train_time_s(self) -> float:
+        """The members' training times, summed (s)."""
+        return float(sum(g.train_time_s for g in self.gates))
+
+    def save(self, directory: str | Path) -> Path:
+        """Write the members to ``directory``/member_0, member_1, ... and ``ensemble.json``
+        last; :func:`load_ensemble` reads it back."""
+        d = Path(directory).absolute()
+        if not is_primary():
+            return d
+        _clear_saved(d)
+        for k, g in enumerate(self.gates):
+            g.save(d / f"member_{k}")
+        meta = {"members": len(self.gates), "model": self.model, "format": "auvjax.ensemble", "format_version": 1}
+        write_text_atomic(d / ENSEMBLE_FILE, json.dumps(meta, indent=1))
+        return d
 
     def predict_proba(self, X) -> np.ndarray:
         """Class probabilities (n, K) of the windows X (n, l, f)."""
@@ -249,13 +283,41 @@ class Ensemble:
 
 
 def load_ensemble(directories) -> Ensemble:
-    """An :class:`Ensemble` of the gates saved in ``directories`` (:meth:`Gate.save`)."""
+    """An :class:`Ensemble`: the one saved in a directory (:meth:`Ensemble.save`), or one of the
+    gates saved in a list of directories (:meth:`Gate.save`)."""
+    if isinstance(directories, (str, os.PathLike)):
+        d = Path(directories).absolute()
+        try:
+            meta = json.loads((d / ENSEMBLE_FILE).read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise GateError(f"{d}: not a saved auvjax ensemble ({exc})") from None
+        if meta.get("format") != "auvjax.ensemble":
+            raise GateError(f"{d}: not a saved auvjax ensemble")
+        directories = [d / f"member_{k}" for k in range(int(meta["members"]))]
     return Ensemble([load(d) for d in directories])
+
+
+def fit_ensemble(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, members: int = 3, seed: int = 0,
+                 workdir: str | Path | None = None, **overrides) -> Ensemble:
+    """Train ``members`` gates that differ in their seed only (``seed``, ``seed`` + 1, ...: the
+    initial weights, batch order and dropout of the neural gates) and combine them as an
+    :class:`Ensemble`. Member k checkpoints into ``workdir``/member_k; the other arguments
+    are :func:`fit`'s."""
+    if isinstance(members, bool) or not isinstance(members, (int, np.integer)) or members < 2:
+        raise GateError(f"an ensemble needs members >= 2 (an integer), got {members!r}")
+    if model in SAMPLE_MODELS:
+        raise GateError(f"an ensemble combines gates that label windows, not {model!r} (its window-level form: "
+                        f"{model}_window)")
+    return Ensemble([fit(X_train, y_train, X_val, y_val, model=model, seed=seed + k,
+                         workdir=None if workdir is None else Path(workdir) / f"member_{k}", **overrides)
+                     for k in range(members)])
 
 
 def load(directory: str | Path) -> Gate:
     """A gate saved by :meth:`Gate.save`."""
     d = Path(directory).absolute()
+    if (d / ENSEMBLE_FILE).exists():
+        raise GateError(f"{d} holds an ensemble of gates: load it with auvjax.gate.load_ensemble")
     try:
         meta = json.loads((d / "gate.json").read_text())
     except (OSError, json.JSONDecodeError) as exc:
