@@ -161,6 +161,11 @@ if [ "$mode" = quick ]; then
         'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.seed=$seed train.batch_size=128 \
         train.learning_rate=2e-3 train.max_epochs=100 hydra.run.dir="$out/ten_classes_light_lstm_l100_s10_seed$seed/noise"
   done
+  #    ... seeds 0, 1 and 2 of it as one job and one gate, an ensemble (session 42, tcmalloc, ~18 min)
+  LD_PRELOAD=/usr/lib/x86_64-linux-gnu/libtcmalloc_minimal.so.4 python -m auvjax.run experiment=ten_classes \
+    model=light_lstm data.stride=10 data.eval_stride=100 'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' \
+    model.light_lstm.members=3 train.batch_size=128 train.learning_rate=2e-3 train.max_epochs=100 \
+    hydra.run.dir="$out/ten_classes_light_lstm_l100_s10_members3/noise"
   python -m auvjax.run experiment=ten_classes model=light_lstm data.stride=5 data.eval_stride=100 \
     'data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]' train.batch_size=128 train.learning_rate=2e-3 \
     train.max_epochs=100 hydra.run.dir="$out/ten_classes_light_lstm_l100_s5/noise"

@@ -1,0 +1,10 @@
+- experiment=ten_classes
+- model=light_lstm
+- data.stride=10
+- data.eval_stride=100
+- data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]
+- model.light_lstm.members=3
+- train.batch_size=128
+- train.learning_rate=2e-3
+- train.max_epochs=100
+- train.progress=false
