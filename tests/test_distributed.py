@@ -137,7 +137,8 @@ def test_run_over_two_processes_matches_one_process_on_two_devices(tmp_path):
 def test_on_slurm_distributed_enabled_alone_joins_the_job(tmp_path):
     """Under SLURM (its variables, set here for two tasks on this host), `distributed.enabled=true`
     needs no address, count or rank: JAX reads them from the environment, and the run's own
-    per-process choices (the log labels, the .hydra record of process 0 alone) follow."""
+    per-process choices (the log labels, the .hydra record of process 0 alone) follow, and so do an
+    ensemble's members (trained by both, saved and scored by process 0)."""
     for job_id in np.random.default_rng().permutation(2**12):  # JAX's port: 61440 + job id mod 4096
         with socket.socket() as s:
             try:
@@ -148,16 +149,20 @@ def test_on_slurm_distributed_enabled_alone_joins_the_job(tmp_path):
 
     def job(pid):
         return [sys.executable, "-m", "auvjax.run", "experiment=smoke", "model=[light_lstm]", "data.num_contexts=4",
-                f"data.cache_dir={tmp_path / 'cache'}", "train.max_epochs=1", "distributed.enabled=true",
-                f"hydra.run.dir={tmp_path / 'run'}"]
+                f"data.cache_dir={tmp_path / 'cache'}", "train.max_epochs=1", "model.light_lstm.members=2",
+                "distributed.enabled=true", f"hydra.run.dir={tmp_path / 'run'}"]
 
     rcs, outs = two_processes(job, env_of=lambda pid: {
         **os.environ, "SLURM_JOB_ID": str(job_id), "SLURM_STEP_NODELIST": "localhost", "SLURM_NTASKS": "2",
         "SLURM_PROCID": str(pid), "SLURM_LOCALID": str(pid)})
     assert rcs == [0, 0], "\n".join(o[-3000:] for o in outs)
     assert "generated dataset" in outs[0] and "[process 1] reusing cached dataset" in outs[1]
-    assert "[process 1] training light_lstm" in outs[1]
-    assert json.loads((tmp_path / "run" / "results.json").read_text())["complete"]
+    assert "[process 1] training light_lstm member 2 of 2 (seed 1)" in outs[1]
+    res = json.loads((tmp_path / "run" / "results.json").read_text())
+    assert res["complete"] and [m["seed"] for m in res["models"]["light_lstm"]["member_scores"]] == [0, 1]
+    from auvjax.gate import load_ensemble
+
+    assert len(load_ensemble(tmp_path / "run" / "gates" / "light_lstm").gates) == 2
     assert (tmp_path / "run" / ".hydra" / "overrides.yaml").exists()
 
 
