@@ -407,6 +407,12 @@ def test_fit_ensemble_trains_members_by_seed_and_an_ensemble_saves_and_loads_who
     assert ens.train_time_s == pytest.approx(sum(g.train_time_s for g in ens.gates))
     back = load_ensemble(ens.save(tmp_path / "ens"))
     np.testing.assert_array_equal(back.predict_proba(Xv), ens.predict_proba(Xv))
+    # saved again where its members were loaded from, it keeps them as they are (a kill loses none)
+    written = [(tmp_path / "ens" / f"member_{k}" / "gate.json").stat().st_mtime_ns for k in (0, 1)]
+    (tmp_path / "ens" / "ensemble.json").unlink()
+    back.save(tmp_path / "ens")
+    assert [(tmp_path / "ens" / f"member_{k}" / "gate.json").stat().st_mtime_ns for k in (0, 1)] == written
+    assert len(load_ensemble(tmp_path / "ens").gates) == 2
     assert back.num_params == ens.num_params == 2 * ens.gates[0].num_params
     with pytest.raises(GateError, match="holds an ensemble of gates: load it with auvjax.gate.load_ensemble"):
         load(tmp_path / "ens")

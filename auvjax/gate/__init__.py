@@ -104,6 +104,7 @@ class Gate:
         self.model_kwargs = model_kwargs or {}
         self.train_time_s = train_time_s
         self._predict = make_predict(estimator) if params is not None else None
+        self.saved_to: Path | None = None  # the folder this gate was last saved to or loaded from
 
     @property
     def base_model(self) -> str:
@@ -168,6 +169,7 @@ class Gate:
         if not is_primary():
             return d
         _clear_saved(d)
+        self.saved_to = d
         meta = {"model": self.model, "num_classes": self.num_classes,
                 "scaler": {"mean": self.scaler.mean.tolist(), "std": self.scaler.std.tolist()},
                 "history": self.history.as_dict() if self.history else None, "info": self.info,
@@ -184,13 +186,14 @@ class Gate:
         return d
 
 
-def _clear_saved(d: Path) -> None:
-    """Make ``d`` an empty place to save into: over an earlier save, first unmark it (a kill
-    half-way leaves nothing loadable), then drop what a gate or an ensemble left there."""
+def _clear_saved(d: Path, keep: set[str] = frozenset()) -> None:
+    """Make ``d`` an empty place to save into, but for the member folders in ``keep``: over an
+    earlier save, first unmark it (a kill half-way leaves nothing loadable), then drop what a
+    gate or an ensemble left there."""
     d.mkdir(parents=True, exist_ok=True)
     for marker in ("gate.json", ENSEMBLE_FILE):
         (d / marker).unlink(missing_ok=True)
-    for part in ("params", *(p.name for p in d.glob("member_*"))):
+    for part in ("params", *(p.name for p in d.glob("member_*") if p.name not in keep)):
         if (d / part).exists():
             shutil.rmtree(d / part)
     (d / "estimator.pkl").unlink(missing_ok=True)
@@ -257,13 +260,17 @@ class Ensemble:
 
     def save(self, directory: str | Path) -> Path:
         """Write the members to ``directory``/member_0, member_1, ... and ``ensemble.json``
-        last; :func:`load_ensemble` reads it back."""
+        last; :func:`load_ensemble` reads it back. A member saved to (or loaded from) its folder
+        there already is kept as it is, not written again (so a kill cannot lose it)."""
         d = Path(directory).absolute()
         if not is_primary():
             return d
-        _clear_saved(d)
+        there = {f"member_{k}" for k, g in enumerate(self.gates)
+                 if g.saved_to == d / f"member_{k}" and (d / f"member_{k}" / "gate.json").exists()}
+        _clear_saved(d, keep=there)
         for k, g in enumerate(self.gates):
-            g.save(d / f"member_{k}")
+            if f"member_{k}" not in there:
+                g.save(d / f"member_{k}")
         meta = {"members": len(self.gates), "model": self.model, "format": "auvjax.ensemble", "format_version": 1}
         write_text_atomic(d / ENSEMBLE_FILE, json.dumps(meta, indent=1))
         return d
@@ -342,11 +349,13 @@ def load(directory: str | Path) -> Gate:
                                 jax.eval_shape(lambda: model.init(jax.random.key(0), x0)["params"]))
         with ocp.StandardCheckpointer(**process_local_checkpointing()) as ckpt:
             params = ckpt.restore(d / "params", abstract)
-        return Gate(meta["model"], meta["num_classes"], scaler, model, params=params, history=hist,
+        gate = Gate(meta["model"], meta["num_classes"], scaler, model, params=params, history=hist,
                     info=meta["info"], model_kwargs=meta["model_kwargs"], train_time_s=meta["train_time_s"])
-    estimator = pickle.loads((d / "estimator.pkl").read_bytes())
-    return Gate(meta["model"], meta["num_classes"], scaler, estimator, history=hist, info=meta["info"],
-                train_time_s=meta["train_time_s"])
+    else:
+        gate = Gate(meta["model"], meta["num_classes"], scaler, pickle.loads((d / "estimator.pkl").read_bytes()),
+                    history=hist, info=meta["info"], train_time_s=meta["train_time_s"])
+    gate.saved_to = d
+    return gate
 
 
 # options of the models that are not trained by the optax loop
