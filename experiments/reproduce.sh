@@ -317,8 +317,9 @@ if [ "$mode" = quick ]; then
     train.learning_rate=2e-3 train.max_epochs=120 train.ema_decay=0.999 train.monitor=val_acc \
     hydra.run.dir="$out/hundred_classes_light_lstm_l200_s20_ema_acc/noise"
   #    ... and again with train.seed=1 and 2 (sessions 39 and 40, 2 host devices, tcmalloc; early stopping
-  #    at epochs 117 and 106, best epochs 97 and 86)
-  for seed in 1 2; do
+  #    at epochs 117 and 106, best epochs 97 and 86), and seed 0 on 2 host devices (session 42; the
+  #    4-device run above is another draw: the device count changes the gradient sums' rounding)
+  for seed in 0 1 2; do
     LD_PRELOAD=/usr/lib/x86_64-linux-gnu/libtcmalloc_minimal.so.4 XLA_FLAGS=--xla_force_host_platform_device_count=2 \
     python -m auvjax.run experiment=hundred_classes \
       model=light_lstm data.series_length=200 data.stride=20 data.eval_stride=200 \
@@ -446,8 +447,7 @@ if [ "$mode" = quick ]; then
     "$out"/hundred_classes_light_lstm_l200_s20_distill1_ema_acc/noise \
     "$out"/hundred_classes_light_lstm_l200_s20_distill0.5_seed1_ema_acc/noise \
     "$out"/hundred_classes_light_lstm_l200_s20_distill0.5_seed2_ema_acc/noise \
-    "$out"/hundred_classes_light_lstm_l200_s20_seed1_ema_acc/noise \
-    "$out"/hundred_classes_light_lstm_l200_s20_seed2_ema_acc/noise \
+    "$out"/hundred_classes_light_lstm_l200_s20_seed{0,1,2}_ema_acc/noise \
     "$out"/hundred_classes_light_lstm_l400_s40_distill0.5_ema_acc/noise \
     "$out"/hundred_classes_lstm_l100_s25_distill0.5_ema_acc/noise --out "$out/context_twins"
   python experiments/stopping_rules.py "$out" --out "$out/stopping_rules"
@@ -460,6 +460,7 @@ if [ "$mode" = quick ]; then
     --out "$out/gate_ensemble/labels_seed2_distilled_seed2"
   python experiments/gate_ensemble.py "${e}"_seed{1,2}_ema_acc/noise "${e}"_distill0.5_seed2_ema_acc/noise \
     --out "$out/gate_ensemble/all_three"
+  python experiments/gate_ensemble.py "${e}"_seed{0,1,2}_ema_acc/noise --out "$out/gate_ensemble/labels_seed0_seed1_seed2"
   #    Vehicle or commands? Each context simulated with the next context's excitation, labelled by saved gates
   #    (session 32; the three D10 jobs repeat configs of ten_classes_baselines and ten_classes_light_lstm_l100_s10)
   python -m auvjax.run experiment=ten_classes noise=both 'model=[rf_window,minirocket,residual]' \

@@ -1,0 +1,13 @@
+- experiment=hundred_classes
+- model=light_lstm
+- data.series_length=200
+- data.stride=20
+- data.eval_stride=200
+- data.noise_std=[0.01,0.01,0.02,0.01,0.01,0.02,0.2,0.2,0.2]
+- train.seed=0
+- train.batch_size=128
+- train.learning_rate=2e-3
+- train.max_epochs=120
+- train.ema_decay=0.999
+- train.monitor=val_acc
+- train.progress=false
