@@ -424,7 +424,8 @@ def test_fit_ensemble_trains_members_by_seed_and_an_ensemble_saves_and_loads_who
         load_ensemble(tmp_path / "ens")
     ens.save(tmp_path / "ens")
     assert not (tmp_path / "ens" / "gate.json").exists() and len(load_ensemble(tmp_path / "ens").gates) == 2
-    for bad, message in (({"members": 1}, "members >= 2"), ({"model": "rf"}, "rf_window")):
+    for bad, message in (({"members": 1}, "members >= 2"), ({"model": "rf"}, "rf_window"),
+                         ({"model": "residual"}, "no seed")):
         with pytest.raises(GateError, match=message):
             fit_ensemble(X, y, Xv, yv, **{"model": "mlp_window", **bad})
 

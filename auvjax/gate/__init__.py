@@ -315,6 +315,8 @@ def fit_ensemble(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, m
     if model in SAMPLE_MODELS:
         raise GateError(f"an ensemble combines gates that label windows, not {model!r} (its window-level form: "
                         f"{model}_window)")
+    if model == "residual":
+        raise GateError("the residual gate has no seed: its members would all be one gate")
     return Ensemble([fit(X_train, y_train, X_val, y_val, model=model, seed=seed + k,
                          workdir=None if workdir is None else Path(workdir) / f"member_{k}", **overrides)
                      for k in range(members)])
