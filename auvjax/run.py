@@ -287,9 +287,14 @@ def _train_members(name: str, members: int, train, seed: int, workdir: Path, *, 
 
 
 def _save_member(gate, directory: Path, workdir: Path, label: str) -> None:
+    _write_history(workdir, label, gate)
+    gate.save(directory)
+
+
+def _write_history(workdir: Path, label: str, gate) -> None:
+    """``history_<label>.json``: the per-epoch record of a gate trained by the optax loop."""
     if gate.history:
         write_text_atomic(workdir / f"history_{label}.json", json.dumps(gate.history.as_dict(), indent=1))
-    gate.save(directory)
 
 
 def _check_distillation(models: list[str], data: DataConfig, resample: bool) -> None:
@@ -319,13 +324,19 @@ def _score(gate, *, name: str, splits, workdir: Path, results: dict[str, Any], g
     history, and rewrite ``results.json`` with its row: nothing is lost if the job is killed later."""
     tr, va, te = splits
     gates[name] = gate
-    test = gate.evaluate(te.X, te.y)  # also the warm-up: compilation is not prediction time
+    ensemble = isinstance(gate, Ensemble)
+
+    def evaluate(split):  # the gate's scores, and for an ensemble each member's (one pass of each)
+        return gate.evaluate_members(split.X, split.y) if ensemble else (gate.evaluate(split.X, split.y), None)
+
+    test, test_members = evaluate(te)  # also the warm-up: compilation is not prediction time
     t0 = time.perf_counter()
     gate.predict(te.X)
     predict_s = (time.perf_counter() - t0) / len(te.y)
+    (train, train_members), (val, val_members) = evaluate(tr), evaluate(va)
     row = {
-        "train_acc": gate.evaluate(tr.X, tr.y)["accuracy"],
-        "val_acc": gate.evaluate(va.X, va.y)["accuracy"],
+        "train_acc": train["accuracy"],
+        "val_acc": val["accuracy"],
         "test_acc": test["accuracy"],
         "epochs": None,
         "train_time_s": gate.train_time_s,
@@ -337,21 +348,21 @@ def _score(gate, *, name: str, splits, workdir: Path, results: dict[str, Any], g
         "test_per_class_recall": test["per_class_recall"],
         **later_settings,  # e.g. ema_decay: scored with the averaged weights
     }
-    if isinstance(gate, Ensemble):
+    if ensemble:
         members = gate.gates
         row.update(_training_fields(members[0]))  # the members share all but their seed
         row["epochs"] = sum(len(g.history.epoch) for g in members)
         row["members"] = len(members)
         row["member_scores"] = [
             {"seed": g.info["train"]["seed"], "epochs": len(g.history.epoch), "train_time_s": g.train_time_s,
-             **{f"{s}_acc": g.evaluate(x.X, x.y)["accuracy"] for s, x in zip(("train", "val", "test"), splits)},
-             **({"selected": g.info["best"]} if g.info.get("best") is not None else {})} for g in members]
+             "train_acc": a["accuracy"], "val_acc": b["accuracy"], "test_acc": c["accuracy"],
+             **({"selected": g.info["best"]} if g.info.get("best") is not None else {})}
+            for g, a, b, c in zip(members, train_members, val_members, test_members)]
     else:
         row.update(_training_fields(gate))
         if gate.info.get("best") is not None:
             row["selected"] = gate.info["best"]
-        if gate.history:
-            write_text_atomic(workdir / f"history_{name}.json", json.dumps(gate.history.as_dict(), indent=1))
+        _write_history(workdir, name, gate)
     if eval_windows_per_class is not None:
         row["eval_windows"] = {"per_class": int(eval_windows_per_class), "train": len(tr.y), "val": len(va.y),
                                "test": len(te.y)}

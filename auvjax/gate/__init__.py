@@ -285,8 +285,14 @@ class Ensemble:
 
     def evaluate(self, X, y) -> dict[str, Any]:
         """Accuracy, confusion matrix (rows: true class) and per-class recall."""
+        return self.evaluate_members(X, y)[0]
+
+    def evaluate_members(self, X, y) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+        """:meth:`evaluate` of the ensemble and of each member, from one forward pass of each."""
         X, y = _check_inputs(X, y, num_features=self.num_features, num_classes=self.num_classes)
-        return score_labels(self.predict(X), y, self.num_classes)
+        probas = [g.predict_proba(X) for g in self.gates]
+        return (score_labels(geometric_mean_proba(probas).argmax(-1), y, self.num_classes),
+                [score_labels(p.argmax(-1), y, self.num_classes) for p in probas])
 
 
 def load_ensemble(directories) -> Ensemble:
