@@ -488,6 +488,12 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
     float reductions."""
     cfg.validate()
     X_train = np.asarray(X_train, np.float32)
+    n = len(X_train)
+    bs = min(cfg.batch_size, n)
+    mesh = data_mesh(cfg.devices)  # a bad device setting stops the call before any compilation
+    if mesh is not None and bs % mesh.devices.size:
+        raise ConfigError(f"train.batch_size = {bs} must be divisible by the {mesh.devices.size} devices of "
+                          f"data-parallel training (or set train.devices)")
     if crop_length is not None and not (X_train.ndim == 3 and 1 <= crop_length <= X_train.shape[1]):
         raise GateError(f"crop_length = {crop_length} needs training windows (n, L, f) with L >= crop_length, "
                         f"got shape {X_train.shape}")
@@ -537,14 +543,7 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
                 mgr = _checkpoint_manager(workdir)
 
     predict = make_predict(model, cfg.eval_batch_size)
-    n = len(X_train)
-    bs = min(cfg.batch_size, n)
-    mesh = data_mesh(cfg.devices)
     if mesh is not None:
-        ndev = mesh.devices.size
-        if bs % ndev:
-            raise ConfigError(f"train.batch_size = {bs} must be divisible by the {ndev} devices of data-parallel "
-                              f"training (or set train.devices)")
         replicated, batched = data_shardings(mesh)
         state = global_put(state, replicated)
         train_step = make_train_step(model, tx, mesh, augment_std, crop_length)
