@@ -1,6 +1,14 @@
 import os
 import tempfile
 
+# The suite's programs are small and run briefly, so XLA's compiling them is most of its time
+# (tests/test_gate.py alone, session 43: 184 s of its 304 s). At level 0 of XLA's CPU backend
+# (LLVM's optimisation) they compile in 40% less time (110 s). The library and its benchmarks
+# compile at XLA's default level; AUVJAX_TEST_XLA_OPT=default runs the suite at it too. First in
+# XLA_FLAGS, so that a level set there wins; the subprocesses the tests start inherit it.
+if os.environ.get("AUVJAX_TEST_XLA_OPT") != "default":
+    os.environ["XLA_FLAGS"] = f"--xla_backend_optimization_level=0 {os.environ.get('XLA_FLAGS', '')}".strip()
+
 # One fresh persistent XLA cache for the whole session, shared with the CLI subprocesses
 # (they inherit the variable): the suite still starts cold, but compiles each program once.
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", tempfile.mkdtemp(prefix="auvjax-xla-"))

@@ -64,7 +64,7 @@ def two_processes(args_of, timeout=300, env_of=lambda pid: None):
 
 
 def two_devices_env():
-    return {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
+    return {**os.environ, "XLA_FLAGS": f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=2"}
 
 
 def test_two_processes_train_and_resume_the_gate_of_one_process_on_two_devices(tmp_path):
@@ -95,17 +95,36 @@ def test_two_processes_train_and_resume_the_gate_of_one_process_on_two_devices(t
     assert (tmp_path / "p0_5_gate" / "gate.json").exists() and not (tmp_path / "p1_5_gate").exists()
 
 
+def slurm_env(job_id):
+    """``env_of(pid)`` for two SLURM tasks of job ``job_id`` on this host."""
+    return lambda pid: {**os.environ, "SLURM_JOB_ID": str(job_id), "SLURM_STEP_NODELIST": "localhost",
+                        "SLURM_NTASKS": "2", "SLURM_PROCID": str(pid), "SLURM_LOCALID": str(pid)}
+
+
+def free_slurm_job_id() -> int:
+    """A job id whose coordinator port (JAX's: 61440 + job id mod 4096) is free here."""
+    for job_id in np.random.default_rng().permutation(2**12):
+        with socket.socket() as s:
+            try:
+                s.bind(("127.0.0.1", 61440 + int(job_id)))
+                return int(job_id)
+            except OSError:
+                continue
+    raise RuntimeError("no free port in 61440-65535")
+
+
 def test_run_over_two_processes_matches_one_process_on_two_devices(tmp_path):
+    """A job of two processes scores the gates of one process on two devices. It runs under SLURM
+    (its variables, set here for two tasks on this host), where `distributed.enabled=true` needs no
+    address, count or rank: JAX reads them from the environment, and the run's own per-process
+    choices (the log labels, the .hydra record of process 0 alone, the sample baselines of process 0)
+    follow, and so do an ensemble's members (trained by both, saved and scored by process 0)."""
     cache = tmp_path / "cache"  # empty: process 0 generates the dataset, process 1 waits for it
     # 4 contexts: a number the 2 devices of the job divide, which process 0 alone must not shard over
-    common = ["experiment=smoke", "model=[light_lstm,rf]", "data.num_contexts=4", f"data.cache_dir={cache}"]
-
-    def job(port, folder):
-        return lambda pid: [sys.executable, "-m", "auvjax.run", *common, "distributed.enabled=true",
-                            f"distributed.coordinator_address=127.0.0.1:{port}", "distributed.num_processes=2",
-                            f"distributed.process_id={pid}", f"hydra.run.dir={folder(pid)}"]
-
-    rcs, outs = two_processes(job(free_port(), lambda pid: tmp_path / "two"))
+    common = ["experiment=smoke", "model=[light_lstm,rf]", "data.num_contexts=4", f"data.cache_dir={cache}",
+              "train.max_epochs=2", "model.light_lstm.members=2"]
+    rcs, outs = two_processes(lambda pid: [sys.executable, "-m", "auvjax.run", *common, "distributed.enabled=true",
+                                           f"hydra.run.dir={tmp_path / 'two'}"], env_of=slurm_env(free_slurm_job_id()))
     assert rcs == [0, 0], "\n".join(o[-3000:] for o in outs)
     ref = subprocess.run([sys.executable, "-m", "auvjax.run", *common, f"hydra.run.dir={tmp_path / 'one'}"], cwd=ROOT,
                          env=two_devices_env(), capture_output=True, text=True, timeout=300)
@@ -115,55 +134,36 @@ def test_run_over_two_processes_matches_one_process_on_two_devices(tmp_path):
     for name in ("light_lstm", "rf"):
         for key in ("train_acc", "val_acc", "test_acc", "epochs", "test_confusion_matrix"):
             assert two["models"][name][key] == one["models"][name][key], (name, key)
-    np.testing.assert_allclose(json.loads((tmp_path / "two" / "history_light_lstm.json").read_text())["val_loss"],
-                               json.loads((tmp_path / "one" / "history_light_lstm.json").read_text())["val_loss"],
-                               rtol=1e-6)
-    assert "generated dataset" in outs[0] and "reusing cached dataset" in outs[1]
+    members = two["models"]["light_lstm"]["member_scores"]
+    assert [m["seed"] for m in members] == [0, 1]
+    for k in range(2):
+        assert {key: members[k][key] for key in ("epochs", "val_acc", "test_acc")} == {
+            key: one["models"]["light_lstm"]["member_scores"][k][key] for key in ("epochs", "val_acc", "test_acc")}
+        history = f"history_light_lstm_member{k}.json"
+        np.testing.assert_allclose(json.loads((tmp_path / "two" / history).read_text())["val_loss"],
+                                   json.loads((tmp_path / "one" / history).read_text())["val_loss"], rtol=1e-6)
+    assert "generated dataset" in outs[0] and "[process 1] reusing cached dataset" in outs[1]
     assert "training rf" in outs[0] and "training rf" not in outs[1]  # the sample baselines: process 0
-    assert "[process 1] training light_lstm" in outs[1]  # its lines in the shared log say whose they are
+    # its lines in the shared log say whose they are
+    assert "[process 1] training light_lstm member 2 of 2 (seed 1)" in outs[1]
     # process 0 alone records the job's config and overrides in the shared folder
-    assert "distributed.process_id=0" in (tmp_path / "two" / ".hydra" / "overrides.yaml").read_text()
-    # the gate saved by process 0 loads in an ordinary process
-    from auvjax.gate import load
+    assert "distributed.enabled=true" in (tmp_path / "two" / ".hydra" / "overrides.yaml").read_text()
+    # the ensemble saved by process 0 loads in an ordinary process
+    from auvjax.gate import load_ensemble
 
-    assert load(tmp_path / "two" / "gates" / "light_lstm").num_params == one["models"]["light_lstm"]["num_params"]
-    # processes that would write to different folders stop with one line, before any work
-    rcs, outs = two_processes(job(free_port(), lambda pid: tmp_path / f"apart{pid}"))
+    ensemble = load_ensemble(tmp_path / "two" / "gates" / "light_lstm")
+    assert len(ensemble.gates) == 2
+    assert sum(g.num_params for g in ensemble.gates) == one["models"]["light_lstm"]["num_params"]
+    # processes that would write to different folders stop with one line, before any work; here the
+    # job is spelled out (address, count, rank), as off a cluster
+    port = free_port()
+    rcs, outs = two_processes(lambda pid: [
+        sys.executable, "-m", "auvjax.run", *common, "distributed.enabled=true",
+        f"distributed.coordinator_address=127.0.0.1:{port}", "distributed.num_processes=2",
+        f"distributed.process_id={pid}", f"hydra.run.dir={tmp_path / f'apart{pid}'}"])
     assert rcs == [2, 2], "\n".join(o[-3000:] for o in outs)
     for out in outs:
         assert "processes of the job have different output folders" in out and "Traceback" not in out
-
-
-def test_on_slurm_distributed_enabled_alone_joins_the_job(tmp_path):
-    """Under SLURM (its variables, set here for two tasks on this host), `distributed.enabled=true`
-    needs no address, count or rank: JAX reads them from the environment, and the run's own
-    per-process choices (the log labels, the .hydra record of process 0 alone) follow, and so do an
-    ensemble's members (trained by both, saved and scored by process 0)."""
-    for job_id in np.random.default_rng().permutation(2**12):  # JAX's port: 61440 + job id mod 4096
-        with socket.socket() as s:
-            try:
-                s.bind(("127.0.0.1", 61440 + int(job_id)))
-                break
-            except OSError:
-                continue
-
-    def job(pid):
-        return [sys.executable, "-m", "auvjax.run", "experiment=smoke", "model=[light_lstm]", "data.num_contexts=4",
-                f"data.cache_dir={tmp_path / 'cache'}", "train.max_epochs=1", "model.light_lstm.members=2",
-                "distributed.enabled=true", f"hydra.run.dir={tmp_path / 'run'}"]
-
-    rcs, outs = two_processes(job, env_of=lambda pid: {
-        **os.environ, "SLURM_JOB_ID": str(job_id), "SLURM_STEP_NODELIST": "localhost", "SLURM_NTASKS": "2",
-        "SLURM_PROCID": str(pid), "SLURM_LOCALID": str(pid)})
-    assert rcs == [0, 0], "\n".join(o[-3000:] for o in outs)
-    assert "generated dataset" in outs[0] and "[process 1] reusing cached dataset" in outs[1]
-    assert "[process 1] training light_lstm member 2 of 2 (seed 1)" in outs[1]
-    res = json.loads((tmp_path / "run" / "results.json").read_text())
-    assert res["complete"] and [m["seed"] for m in res["models"]["light_lstm"]["member_scores"]] == [0, 1]
-    from auvjax.gate import load_ensemble
-
-    assert len(load_ensemble(tmp_path / "run" / "gates" / "light_lstm").gates) == 2
-    assert (tmp_path / "run" / ".hydra" / "overrides.yaml").exists()
 
 
 def test_a_failure_of_process_0_alone_stops_the_others_with_one_line(tmp_path):

@@ -194,7 +194,7 @@ def test_data_parallel_epoch_of_thousands_of_steps_does_not_deadlock():
     # XLA:CPU host devices stalled in the first gradient all-reduce and aborted the process
     script = textwrap.dedent("""
         import os
-        os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=2"
+        os.environ["XLA_FLAGS"] = os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2"
         import numpy as np
         from auvjax.gate.models import build_model
         from auvjax.gate.train import TrainConfig, train_network
@@ -219,7 +219,7 @@ def test_data_parallel_training_on_two_devices_matches_one_device(tmp_path):
 
     script = textwrap.dedent("""
         import os, sys
-        os.environ["XLA_FLAGS"] = "--xla_force_host_platform_device_count=2"
+        os.environ["XLA_FLAGS"] = os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2"
         import jax, numpy as np
         from auvjax.errors import ConfigError
         from auvjax.gate import fit

@@ -499,7 +499,9 @@ def test_compilation_cache_keeps_compiled_programs(tmp_path):
     assert off.returncode == 0 and off.stdout.strip() == "None"
 
 
-def test_gate_ensemble_script_checks_its_members_and_combines_them(tmp_path, cache):
+def test_gate_ensemble_script_checks_its_members_and_combines_them(tmp_path, cache, monkeypatch, capsys):
+    import runpy
+
     from omegaconf import OmegaConf
 
     from auvjax.run import train_and_evaluate
@@ -514,9 +516,17 @@ def test_gate_ensemble_script_checks_its_members_and_combines_them(tmp_path, cac
     rows = job("a")
     job("b", "data.series_length=10")
 
-    def ensemble(*args):
-        return subprocess.run([sys.executable, "experiments/gate_ensemble.py", *map(str, args), "--out",
-                               str(tmp_path / "out")], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    def ensemble(*args):  # the script's command line, in this process (its start-up is that of every CLI)
+        script = os.path.join(ROOT, "experiments", "gate_ensemble.py")
+        monkeypatch.setattr(sys, "argv", [script, *map(str, args), "--out", str(tmp_path / "out")])
+        monkeypatch.syspath_prepend(os.path.dirname(script))  # as `python experiments/gate_ensemble.py` has it
+        capsys.readouterr()
+        try:
+            runpy.run_path(script, run_name="__main__")
+            code = 0
+        except SystemExit as exit:
+            code = exit.code if isinstance(exit.code, int) else 1
+        return subprocess.CompletedProcess(sys.argv, code, *capsys.readouterr())
 
     r = ensemble(tmp_path / "a", tmp_path / "a", "--model", "rf_window", "mlp_window")
     assert r.returncode == 0, r.stderr[-3000:]

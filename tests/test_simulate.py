@@ -184,7 +184,8 @@ def test_sharding_over_two_devices_matches_one(tmp_path):
     script = tmp_path / "shard.py"
     script.write_text(
         "import os, sys\n"
-        "os.environ['XLA_FLAGS'] = '--xla_force_host_platform_device_count=' + sys.argv[1]\n"
+        "os.environ['XLA_FLAGS'] = (os.environ.get('XLA_FLAGS', '')\n"
+        "                           + ' --xla_force_host_platform_device_count=' + sys.argv[1])\n"
         "import numpy as np, jax\n"
         "import auvjax\n"
         "from auvjax.vehicle import load_vehicle, to_planar\n"
