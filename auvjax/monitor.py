@@ -19,7 +19,8 @@ another seed (``calibration``; ``calibration.missions=0``: the configured ``k`` 
   switch and the detection marked;
 * ``monitor.md`` — the gates side by side.
 
-``gate=PATH`` streams a saved recurrent or residual gate instead; ``log=PATH`` replays a
+``gate=PATH`` streams a saved recurrent or residual gate instead, or a saved ensemble of them
+(``Ensemble.save``, as a ``members=n`` job saves ``gates/<name>``); ``log=PATH`` replays a
 log file (CSV/HDF5, see ``auvjax.logs``) and writes the declared context changes of
 each run with the configured ``k`` and ``min_prob`` (``log_replay.json``,
 ``log_replay.png``). ``noise=true`` adds the data config's sensor noise
@@ -44,7 +45,7 @@ from auvjax._cli import check_writable, clean_errors, entry, log, output_dir
 from auvjax.config import DataConfig, load_data_config, structured
 from auvjax.errors import ConfigError
 from auvjax.files import write_text_atomic
-from auvjax.gate import Gate, cached_gate, fit, fit_or_load, load
+from auvjax.gate import ENSEMBLE_FILE, Gate, cached_gate, fit, fit_or_load, load, load_ensemble
 from auvjax.gate.streaming import streaming_gate, train_streaming_gate
 from auvjax.gate.train import LATER_KEYS, TrainConfig
 from auvjax.generate import cache_key, cached_dataset, default_cache_dir
@@ -91,8 +92,12 @@ def prepare_gates(cfg: DictConfig, data: DataConfig, vehicle, noise_std) -> dict
     crop = {"crop_length": data.series_length} if data.train_jitter else {}
     gates: dict[str, Gate] = {}
     if cfg.gate:
-        gate = load(cfg.gate)
-        log.info("streaming the saved %s gate %s", gate.model, cfg.gate)
+        if (Path(cfg.gate) / ENSEMBLE_FILE).exists():  # saved by Ensemble.save, e.g. a members=n job's
+            gate = load_ensemble(cfg.gate)
+            log.info("streaming the saved ensemble of %d %s gates %s", len(gate.gates), gate.model, cfg.gate)
+        else:
+            gate = load(cfg.gate)
+            log.info("streaming the saved %s gate %s", gate.model, cfg.gate)
         gates[gate.model] = gate
     else:
         train = structured(TrainConfig, cfg.train, "train")

@@ -6,7 +6,7 @@ defaults:
   - hydra: default
   - _self_
 
-gate: null                  # a saved gate directory (recurrent or residual); null: train gate_model
+gate: null                  # a saved gate directory (recurrent or residual, or an ensemble of them); null: train gate_model
 gate_model: light_lstm      # the default gate's network, trained for `data`'s contexts and cached
 gate_training: [stream, windows]   # stream: on switch missions, per-step loss (the selected gate);
                                    # windows: on the dataset's windows (the paper's); first is selected

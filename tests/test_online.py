@@ -72,6 +72,29 @@ def test_streaming_lstm_carries_its_state_and_matches_the_window_gate():
         streaming_gate(fit(X, y, X, y, model="rf", grid={"n_estimators": [5], "max_depth": [3]}))
 
 
+def test_an_ensemble_streams_each_members_state_and_matches_the_ensemble():
+    from auvjax.gate import Ensemble
+
+    X, y = toy()
+    kw = dict(model="light_lstm", max_epochs=2, batch_size=16, progress=False)
+    ens = Ensemble([fit(X, y, X, y, seed=seed, **kw) for seed in (0, 1)])
+    sg = streaming_gate(ens)
+    probs = sg.run(X)
+    assert probs.shape == (len(X), X.shape[1], 3) and len(sg.init(2)) == 2
+    # after l steps from zero states, the stream's output is the ensemble's (not a member's)
+    np.testing.assert_allclose(probs[:, -1], ens.predict_proba(X), atol=1e-5)
+    assert np.abs(probs[:, -1] - ens.gates[0].predict_proba(X)).max() > 1e-3
+    state = sg.init(len(X))
+    for t in range(X.shape[1]):
+        state, p = sg.step(state, X[:, t])
+        np.testing.assert_allclose(np.asarray(p), probs[:, t], atol=1e-5)
+    rf = fit(X, y, X, y, model="rf_window", grid={"n_estimators": [5], "max_depth": [3]})
+    with pytest.raises(GateError, match="only recurrent gates"):
+        streaming_gate(Ensemble([ens.gates[0], rf]))
+    with pytest.raises(GateError, match="apply to the residual gate only"):
+        streaming_gate(ens, memory_s=10.0)
+
+
 def test_resegmented_excitation_is_the_same_signal():
     exc = draw_excitation(0, 0, 3, 3000.0, amplitude=12.0)
     fine = resegment(exc, 1.0)
@@ -252,6 +275,26 @@ def test_monitor_cli_missions_and_cached_gates(tmp_path, caplog):
                               ("missions=0", "missions must be >= 1")):
         with pytest.raises(ConfigError, match=message):
             monitor(compose_monitor(override, f"data.cache_dir={cache}"), tmp_path / "bad2")
+
+
+def test_monitor_streams_a_saved_ensemble(tmp_path, caplog):
+    """``gate=PATH`` of an ensemble (a ``members=n`` job's gates/<name>) streams it as one gate."""
+    from auvjax.gate import fit_ensemble
+    from auvjax.monitor import monitor
+    from auvjax.vehicle import load_vehicle
+
+    data = DataConfig(num_contexts=4, duration_s=2000.0, series_length=40)
+    sp = make_splits(build_dataset(data, load_vehicle("dagon"), progress=False), 4, FEATURES, 40)
+    ens = fit_ensemble(sp["train"].X, sp["train"].y, sp["val"].X, sp["val"].y, model="light_lstm", members=2,
+                       max_epochs=2, batch_size=32, progress=False)
+    saved = ens.save(tmp_path / "ensemble")
+    with caplog.at_level("INFO", logger="auvjax"):
+        res = monitor(compose_monitor(f"gate={saved}", "compare_residual=false", "calibration.missions=0",
+                                      f"data.cache_dir={tmp_path / 'cache'}"), tmp_path / "out")
+    assert f"streaming the saved ensemble of 2 light_lstm gates {saved}" in caplog.text
+    assert res["gate"] == "light_lstm" and res["model"] == "light_lstm" and set(res["gates"]) == {"light_lstm"}
+    assert res["gates"]["light_lstm"]["num_params"] == ens.num_params == 2 * ens.gates[0].num_params
+    assert res["step_latency_us"] > 0 and (tmp_path / "out" / "monitor.png").exists()
 
 
 def test_monitor_replays_a_log_through_a_saved_gate(tmp_path):

@@ -524,8 +524,8 @@ def test_gate_ensemble_script_checks_its_members_and_combines_them(tmp_path, cac
         try:
             runpy.run_path(script, run_name="__main__")
             code = 0
-        except SystemExit as exit:
-            code = exit.code if isinstance(exit.code, int) else 1
+        except SystemExit as stop:  # None: success; a message: status 1, as the interpreter has it
+            code = 0 if stop.code is None else stop.code if isinstance(stop.code, int) else 1
         return subprocess.CompletedProcess(sys.argv, code, *capsys.readouterr())
 
     r = ensemble(tmp_path / "a", tmp_path / "a", "--model", "rf_window", "mlp_window")

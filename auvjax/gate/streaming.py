@@ -15,7 +15,10 @@ simulated missions that switch context, with a cross-entropy loss at every step
 (``per_step`` head), so it learns to forget the old context. The result is an
 ordinary gate (its last-step output classifies windows too).
 
-Both expose ``init(batch) -> state``, ``step(state, x) -> (state, probs)`` (x: (B, f)
+An :class:`auvjax.gate.Ensemble` of such gates streams too: each member carries its state,
+and each step combines their probabilities by the ensemble's own rule.
+
+All expose ``init(batch) -> state``, ``step(state, x) -> (state, probs)`` (x: (B, f)
 raw features in physical units, jitted) and ``run(X) -> probs`` for whole recorded
 streams (B, T, f) -> (B, T, K), a ``lax.scan`` over the same step.
 """
@@ -31,7 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from auvjax.errors import GateError
-from auvjax.gate import Gate
+from auvjax.gate import Ensemble, Gate
 from auvjax.gate.models import ARCHITECTURES, TEMPORAL, LSTMStep, build_model
 from auvjax.gate.residual import log_likelihood
 from auvjax.gate.train import TrainConfig, train_network
@@ -135,8 +138,31 @@ class StreamingResidual(StreamingGate):
         return state, jax.nn.softmax(state, axis=-1)
 
 
+class StreamingEnsemble(StreamingGate):
+    """An :class:`auvjax.gate.Ensemble` streamed: each member carries its own state, and each
+    step's probabilities are the members' normalised geometric mean (the softmax of their mean
+    log-probability, a zero taken as 1e-30), the rule of :meth:`Ensemble.predict_proba`; so
+    after l steps from zero states the stream's output is the ensemble's on those l samples.
+    ``kwargs`` go to every member (:func:`streaming_gate`)."""
+
+    def __init__(self, ensemble, **kwargs):
+        self.members = [streaming_gate(g, **kwargs) for g in ensemble.gates]
+        self.num_classes, self.num_features = ensemble.num_classes, ensemble.num_features
+        super().__init__()
+
+    def init(self, batch: int = 1):
+        return tuple(m.init(batch) for m in self.members)
+
+    def _step(self, state, x):
+        out = [m._step(s, x) for m, s in zip(self.members, state)]
+        log_p = jnp.mean(jnp.stack([jnp.log(jnp.clip(p, 1e-30, None)) for _, p in out]), axis=0)
+        return tuple(s for s, _ in out), jax.nn.softmax(log_p, axis=-1)
+
+
 def streaming_gate(gate, **kwargs) -> StreamingGate:
-    """The streaming form of a trained gate (recurrent or residual)."""
+    """The streaming form of a trained gate (recurrent or residual) or of an ensemble of them."""
+    if isinstance(gate, Ensemble):
+        return StreamingEnsemble(gate, **kwargs)
     if gate.model == "residual":
         return StreamingResidual(gate, **kwargs)
     if kwargs:
