@@ -45,7 +45,7 @@ from auvjax._cli import check_writable, clean_errors, entry, log, output_dir
 from auvjax.config import DataConfig, load_data_config, structured
 from auvjax.errors import ConfigError
 from auvjax.files import write_text_atomic
-from auvjax.gate import ENSEMBLE_FILE, Gate, cached_gate, fit, fit_or_load, load, load_ensemble
+from auvjax.gate import Ensemble, Gate, cached_gate, fit, fit_or_load, load, load_saved
 from auvjax.gate.streaming import streaming_gate, train_streaming_gate
 from auvjax.gate.train import LATER_KEYS, TrainConfig
 from auvjax.generate import cache_key, cached_dataset, default_cache_dir
@@ -92,11 +92,10 @@ def prepare_gates(cfg: DictConfig, data: DataConfig, vehicle, noise_std) -> dict
     crop = {"crop_length": data.series_length} if data.train_jitter else {}
     gates: dict[str, Gate] = {}
     if cfg.gate:
-        if (Path(cfg.gate) / ENSEMBLE_FILE).exists():  # saved by Ensemble.save, e.g. a members=n job's
-            gate = load_ensemble(cfg.gate)
+        gate = load_saved(cfg.gate)  # a gate, or an ensemble (e.g. a members=n job's gates/<name>)
+        if isinstance(gate, Ensemble):
             log.info("streaming the saved ensemble of %d %s gates %s", len(gate.gates), gate.model, cfg.gate)
         else:
-            gate = load(cfg.gate)
             log.info("streaming the saved %s gate %s", gate.model, cfg.gate)
         gates[gate.model] = gate
     else:

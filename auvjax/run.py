@@ -80,7 +80,7 @@ from auvjax.distributed import (
 )
 from auvjax.errors import ConfigError
 from auvjax.files import write_text_atomic
-from auvjax.gate import ENSEMBLE_FILE, MODELS, NEURAL, Ensemble, fit, load, load_ensemble
+from auvjax.gate import ENSEMBLE_FILE, MODELS, NEURAL, Ensemble, fit, load, load_saved
 from auvjax.gate.baselines import warm_up_minirocket
 from auvjax.gate.distill import residual_teacher
 from auvjax.gate.models import TEMPORAL
@@ -165,7 +165,7 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
 
     def reuse(name):
         log.info("reusing %s from the interrupted run in %s", name, workdir)
-        gates[name], results["models"][name] = _load_saved(workdir / "gates" / name), prev["models"][name]
+        gates[name], results["models"][name] = load_saved(workdir / "gates" / name), prev["models"][name]
 
     if primary and any(m in NEURAL and m not in reusable for m in models):
         _hint_allocator()  # once a job: process 0 alone, as for its other notices
@@ -253,11 +253,6 @@ def _members(name: str, members) -> int:
 def _saved(directory: Path) -> bool:
     """Whether ``directory`` holds a whole saved gate or ensemble."""
     return (directory / "gate.json").exists() or (directory / ENSEMBLE_FILE).exists()
-
-
-def _load_saved(directory: Path):
-    """The gate or the ensemble saved in ``directory``."""
-    return load_ensemble(directory) if (directory / ENSEMBLE_FILE).exists() else load(directory)
 
 
 def _train_members(name: str, members: int, train, seed: int, workdir: Path, *, fresh: bool,

@@ -59,8 +59,8 @@ POOLED = {"mlp_window": "mlp", "svm_window": "svm", "rf_window": "rf"}
 MODELS = ("lstm", "light_lstm", *SAMPLE_MODELS, *POOLED, "minirocket", "residual")
 NEURAL = ("lstm", "light_lstm", "mlp", "mlp_window")  # trained by the optax loop (checkpointed)
 __all__ = ["MODELS", "NEURAL", "POOLED", "SAMPLE_MODELS", "Ensemble", "Gate", "TrainConfig", "cached_gate", "fit",
-           "fit_ensemble", "fit_or_load", "geometric_mean_proba", "load", "load_ensemble", "pool_log_proba",
-           "score_labels"]
+           "fit_ensemble", "fit_or_load", "geometric_mean_proba", "load", "load_ensemble", "load_saved",
+           "pool_log_proba", "score_labels"]
 ENSEMBLE_FILE = "ensemble.json"  # marks a whole saved Ensemble, as gate.json marks a Gate
 
 
@@ -210,10 +210,13 @@ def score_labels(pred: np.ndarray, truth: np.ndarray, num_classes: int) -> dict[
             "per_class_recall": recall.tolist(), "samples": int(len(truth))}
 
 
+PROBA_FLOOR = 1e-30  # a zero probability, as the ensembles' geometric mean takes it
+
+
 def geometric_mean_proba(probas) -> np.ndarray:
     """Normalised geometric mean (n, K) of several gates' class probabilities, each (n, K): the
-    softmax of their mean log-probability (a zero is taken as 1e-30)."""
-    log_p = np.mean([np.log(np.clip(p, 1e-30, None)) for p in probas], axis=0)
+    softmax of their mean log-probability (a zero is taken as :data:`PROBA_FLOOR`)."""
+    log_p = np.mean([np.log(np.clip(p, PROBA_FLOOR, None)) for p in probas], axis=0)
     return np.exp(log_softmax_np(log_p))
 
 
@@ -326,6 +329,11 @@ def fit_ensemble(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, m
     return Ensemble([fit(X_train, y_train, X_val, y_val, model=model, seed=seed + k,
                          workdir=None if workdir is None else Path(workdir) / f"member_{k}", **overrides)
                      for k in range(members)])
+
+
+def load_saved(directory: str | Path) -> Gate | Ensemble:
+    """The gate (:meth:`Gate.save`) or the ensemble (:meth:`Ensemble.save`) saved in ``directory``."""
+    return load_ensemble(directory) if (Path(directory) / ENSEMBLE_FILE).exists() else load(directory)
 
 
 def load(directory: str | Path) -> Gate:

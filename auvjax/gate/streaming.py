@@ -34,7 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from auvjax.errors import GateError
-from auvjax.gate import Ensemble, Gate
+from auvjax.gate import PROBA_FLOOR, Ensemble, Gate
 from auvjax.gate.models import ARCHITECTURES, TEMPORAL, LSTMStep, build_model
 from auvjax.gate.residual import log_likelihood
 from auvjax.gate.train import TrainConfig, train_network
@@ -141,7 +141,7 @@ class StreamingResidual(StreamingGate):
 class StreamingEnsemble(StreamingGate):
     """An :class:`auvjax.gate.Ensemble` streamed: each member carries its own state, and each
     step's probabilities are the members' normalised geometric mean (the softmax of their mean
-    log-probability, a zero taken as 1e-30), the rule of :meth:`Ensemble.predict_proba`; so
+    log-probability, a zero taken as ``PROBA_FLOOR``), the rule of :meth:`Ensemble.predict_proba`; so
     after l steps from zero states the stream's output is the ensemble's on those l samples.
     ``kwargs`` go to every member (:func:`streaming_gate`)."""
 
@@ -155,7 +155,7 @@ class StreamingEnsemble(StreamingGate):
 
     def _step(self, state, x):
         out = [m._step(s, x) for m, s in zip(self.members, state)]
-        log_p = jnp.mean(jnp.stack([jnp.log(jnp.clip(p, 1e-30, None)) for _, p in out]), axis=0)
+        log_p = jnp.mean(jnp.stack([jnp.log(jnp.clip(p, PROBA_FLOOR, None)) for _, p in out]), axis=0)
         return tuple(s for s, _ in out), jax.nn.softmax(log_p, axis=-1)
 
 
