@@ -483,6 +483,35 @@ def test_training_is_deterministic_and_keeps_best_weights():
     assert set(h.as_dict()) >= {"train_loss", "train_acc", "val_loss", "val_acc", "lr", "epoch_s"}
 
 
+def test_a_repeat_training_run_reuses_the_compiled_step_and_trains_the_same_network():
+    """Another seed (or another data set of the same shapes) with the same architecture and
+    settings traces and compiles nothing; the memoised step trains what a freshly built one
+    does; another setting (here clip_norm) builds its own step."""
+    import jax
+
+    from auvjax.gate import train
+
+    X, y = toy(n_per_class=20)
+    Xv, yv = toy(n_per_class=10, seed=1)
+    kw = dict(model="light_lstm", max_epochs=3, batch_size=16, progress=False, hidden=(8, 8), dense=(16,))
+    fit(X, y, Xv, yv, seed=1, **kw)
+    traces = []
+    listener = lambda name, secs, **_: traces.append(name) if name.startswith("/jax/core/compile") else None
+    jax.monitoring.register_event_duration_secs_listener(listener)
+    try:
+        reused = fit(X + 0.1, y, Xv, yv, seed=2, **kw)
+        assert traces == []
+        fit(X, y, Xv, yv, seed=2, clip_norm=0.5, **kw)
+        assert "/jax/core/compile/jaxpr_trace_duration" in traces
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listener)
+    for cache in (train._gather_step, train._optimizer, train._jitted_opt_init, train._plateau):
+        cache.cache_clear()
+    fresh = fit(X + 0.1, y, Xv, yv, seed=2, **kw)
+    assert fresh.history.val_loss == reused.history.val_loss
+    np.testing.assert_array_equal(fresh.predict_proba(Xv), reused.predict_proba(Xv))
+
+
 def test_fit_with_crop_length_trains_the_lstms_on_random_crops_and_the_rest_on_the_grid_windows():
     X, y = toy(n_per_class=20, length=26)
     Xv, yv = toy(n_per_class=10, seed=1)  # windows of 20

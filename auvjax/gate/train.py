@@ -226,19 +226,42 @@ def make_optimizer(cfg: TrainConfig) -> optax.GradientTransformation:
     epoch (after the optional gradient clipping, inside the same injected link, so the
     state's first element stays the one holding the learning rate), then the optional
     weight average. Without ``clip_norm``, ``weight_decay`` and ``ema_decay`` the state is
-    Adam's alone, so checkpoints of runs made before any of them existed still restore."""
-    if cfg.clip_norm is None and not cfg.weight_decay:  # not folded into the wrapper below: it would
+    Adam's alone, so checkpoints of runs made before any of them existed still restore.
+
+    Equal settings give the same object, so the jitted steps memoised on it
+    (:func:`make_train_step`) are shared by every training run with those settings."""
+    return _optimizer(cfg.learning_rate, cfg.clip_norm, cfg.weight_decay, cfg.ema_decay)
+
+
+@functools.lru_cache(maxsize=32)
+def _optimizer(learning_rate: float, clip_norm: float | None, weight_decay: float,
+               ema_decay: float | None) -> optax.GradientTransformation:
+    if clip_norm is None and not weight_decay:  # not folded into the wrapper below: it would
         # drop b1, b2, eps... from the injected hyperparameters, and with them the state tree that
         # earlier checkpoints hold
-        adam = optax.inject_hyperparams(optax.adam)(learning_rate=cfg.learning_rate)
+        adam = optax.inject_hyperparams(optax.adam)(learning_rate=learning_rate)
     else:
         def adjusted_adam(learning_rate):
-            inner = (optax.adamw(learning_rate, weight_decay=cfg.weight_decay, mask=_kernels)
-                     if cfg.weight_decay else optax.adam(learning_rate))
-            return inner if cfg.clip_norm is None else optax.chain(optax.clip_by_global_norm(cfg.clip_norm), inner)
+            inner = (optax.adamw(learning_rate, weight_decay=weight_decay, mask=_kernels)
+                     if weight_decay else optax.adam(learning_rate))
+            return inner if clip_norm is None else optax.chain(optax.clip_by_global_norm(clip_norm), inner)
 
-        adam = optax.inject_hyperparams(adjusted_adam)(learning_rate=cfg.learning_rate)
-    return adam if cfg.ema_decay is None else optax.chain(adam, params_ema(cfg.ema_decay))
+        adam = optax.inject_hyperparams(adjusted_adam)(learning_rate=learning_rate)
+    return adam if ema_decay is None else optax.chain(adam, params_ema(ema_decay))
+
+
+@functools.lru_cache(maxsize=32)
+def _jitted_opt_init(tx: optax.GradientTransformation):
+    return jax.jit(tx.init)
+
+
+@functools.lru_cache(maxsize=8)
+def _plateau(factor: float, patience: int, min_delta: float):
+    """The reduce-on-plateau transform and its jitted update (eager, each of its ops would
+    compile on its own)."""
+    plateau = optax.contrib.reduce_on_plateau(factor=factor, patience=patience, rtol=0.0, atol=min_delta,
+                                              accumulation_size=1)
+    return plateau, jax.jit(plateau.update)
 
 
 def _cross_entropy(logits, y):
@@ -357,6 +380,18 @@ def data_shardings(mesh):
     return NamedSharding(mesh, PartitionSpec()), NamedSharding(mesh, PartitionSpec("data"))
 
 
+def _hashable(std) -> tuple | None:
+    """``augment_std`` as a memoisation key: (shape, values), or None."""
+    if std is None:
+        return None
+    std = np.asarray(std, np.float32)
+    return std.shape, tuple(std.ravel().tolist())
+
+
+def _unhashed(key: tuple | None) -> np.ndarray | None:
+    return None if key is None else np.asarray(key[1], np.float32).reshape(key[0])
+
+
 def make_train_step(model: nn.Module, tx: optax.GradientTransformation, mesh=None, augment_std=None,
                     crop_length: int | None = None):
     """The jitted step ``(params, opt_state, xb, yb, key, i) -> (params, opt_state, loss, acc)``.
@@ -373,12 +408,24 @@ def make_train_step(model: nn.Module, tx: optax.GradientTransformation, mesh=Non
     GSPMD, the partitioner all-reduced the weight gradients inside the backward
     recurrence, once per time step, and two CPU devices trained slower than one.) The
     model's dropout draws the whole batch's mask (``batch_axis``), so the step equals the
-    one-device step up to the order of float reductions."""
+    one-device step up to the order of float reductions.
+
+    Steps are memoised on their arguments (flax modules hash by their fields; ``tx`` by
+    identity, see :func:`make_optimizer`): a repeat training run of the same architecture
+    and settings (an ensemble's members, a sweep's jobs in one process, another seed)
+    reuses the traced and compiled step instead of building it again (~3 s for a Light
+    LSTM on this CPU)."""
+    return _train_step(model, tx, mesh, _hashable(augment_std), crop_length, multiprocess())
+
+
+@functools.lru_cache(maxsize=32)
+def _train_step(model, tx, mesh, std_key, crop_length, across_processes):
     if mesh is None:
-        return jax.jit(_step_fn(model, tx, None, augment_std, crop_length))
+        return jax.jit(_step_fn(model, tx, None, _unhashed(std_key), crop_length, across_processes))
     from jax.sharding import PartitionSpec as P
 
-    return jax.jit(jax.shard_map(_step_fn(model.clone(batch_axis="data"), tx, "data", augment_std, crop_length),
+    return jax.jit(jax.shard_map(_step_fn(model.clone(batch_axis="data"), tx, "data", _unhashed(std_key),
+                                          crop_length, across_processes),
                                  mesh=mesh,
                                  in_specs=(P(), P(), P("data"), P("data"), P(), P()),
                                  out_specs=(P(), P(), P(), P()), check_vma=False))
@@ -388,8 +435,13 @@ def make_gather_step(model: nn.Module, tx: optax.GradientTransformation, augment
                      crop_length: int | None = None):
     """The one-device step on device-resident data: ``(params, opt_state, X, y, order, key,
     i)`` trains on the batch ``X[order[i]]`` (``order``: (steps, batch) indices), so a
-    step transfers nothing from the host."""
-    step = _step_fn(model, tx, None, augment_std, crop_length)
+    step transfers nothing from the host. Memoised as :func:`make_train_step` is."""
+    return _gather_step(model, tx, _hashable(augment_std), crop_length, multiprocess())
+
+
+@functools.lru_cache(maxsize=32)
+def _gather_step(model, tx, std_key, crop_length, across_processes):
+    step = _step_fn(model, tx, None, _unhashed(std_key), crop_length, across_processes)
 
     def gather_step(params, opt_state, X, y, order, key, i):
         idx = order[i]
@@ -398,10 +450,9 @@ def make_gather_step(model: nn.Module, tx: optax.GradientTransformation, augment
     return jax.jit(gather_step)
 
 
-def _step_fn(model: nn.Module, tx: optax.GradientTransformation, axis: str | None, augment_std=None,
-             crop_length: int | None = None):
+def _step_fn(model: nn.Module, tx: optax.GradientTransformation, axis: str | None, augment_std,
+             crop_length: int | None, across_processes: bool):
     scale = None if augment_std is None else jnp.asarray(augment_std, jnp.float32)
-    across_processes = multiprocess()
 
     def step(params, opt_state, xb, yb, key, i):
         step_key = jax.random.fold_in(key, i)
@@ -507,10 +558,8 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
             raise GateError("init_params do not match the model's parameters (another architecture or class count)")
         params = jax.tree.map(lambda a: jnp.asarray(a, jnp.float32), init_params)
     tx = make_optimizer(cfg)
-    plateau = optax.contrib.reduce_on_plateau(factor=cfg.lr_factor, patience=cfg.lr_patience,
-                                              rtol=0.0, atol=cfg.min_delta, accumulation_size=1)
-    plateau_update = jax.jit(plateau.update)  # eager, each of its ops would compile on its own
-    state = {"params": params, "opt_state": jax.jit(tx.init)(params), "plateau": plateau.init(params),
+    plateau, plateau_update = _plateau(cfg.lr_factor, cfg.lr_patience, cfg.min_delta)
+    state = {"params": params, "opt_state": _jitted_opt_init(tx)(params), "plateau": plateau.init(params),
              "best_params": params, "epoch": jnp.asarray(0), "best_val": jnp.asarray(np.inf),
              "since_best": jnp.asarray(0)}
     settings = {**{k: getattr(cfg, k) for k in RESUME_KEYS},
