@@ -34,6 +34,22 @@ def dataset_columns(thruster_names: tuple[str, ...]) -> list[str]:
             "tau_X", "tau_Y", "tau_N"]
 
 
+def vehicle_columns(vehicle: Vehicle) -> list[str]:
+    """The columns of a dataset generated for ``vehicle`` (:func:`dataset_columns` of its thrusters)."""
+    n = to_planar(vehicle).thrusters.num_thrusters
+    return dataset_columns(vehicle.thruster_names or tuple(f"th{j + 1}" for j in range(n)))
+
+
+def check_features(features, vehicle: Vehicle) -> None:
+    """A ConfigError for a name in ``features`` (``data.features``) that a dataset generated for
+    ``vehicle`` has no column of: checked before the simulation, not after it."""
+    columns = vehicle_columns(vehicle)
+    unknown = [f for f in features if f not in columns]
+    if unknown:
+        raise ConfigError(f"data.features: no column {unknown[0]!r} in a dataset of vehicle {vehicle.name!r}; "
+                          f"its columns: {columns}")
+
+
 def data_excitations(data: DataConfig, num_thrusters: int) -> SineExcitation:
     """The contexts' thruster commands as ``data`` draws them (one entry per context)."""
     return draw_excitations(data.seed, data.num_contexts, num_thrusters, data.duration_s,
@@ -64,11 +80,10 @@ def build_dataset(data: DataConfig, vehicle: Vehicle, *, config_yaml: str = "",
     sim = simulate(params, exc, data.duration_s, data.sample_rate_hz, solver=data.solver,
                    substeps=data.substeps, adaptive=data.adaptive, rtol=data.rtol,
                    atol=data.atol, descriptions=descriptions, progress=progress)
-    names = vehicle.thruster_names or tuple(f"th{j + 1}" for j in range(n))
     states = np.concatenate([sim.nu, sim.nu_dot, sim.eta, sim.cmd, sim.tau], axis=-1)
     return Dataset(
         states=states,
-        columns=dataset_columns(names),
+        columns=vehicle_columns(vehicle),
         labels=np.asarray([s.label for s in specs], dtype=np.int64),
         descriptions=descriptions,
         time=np.asarray(sim.t),

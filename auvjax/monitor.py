@@ -48,7 +48,7 @@ from auvjax.files import write_text_atomic
 from auvjax.gate import Ensemble, Gate, cached_gate, fit, fit_or_load, load, load_saved
 from auvjax.gate.streaming import streaming_gate, train_streaming_gate
 from auvjax.gate.train import LATER_KEYS, TrainConfig
-from auvjax.generate import cache_key, cached_dataset, default_cache_dir
+from auvjax.generate import cache_key, cached_dataset, check_features, default_cache_dir
 from auvjax.missions import (
     SUMMARY_KEYS,
     Missions,
@@ -81,15 +81,12 @@ def gate_cache_dir(data: DataConfig, vehicle, model: str, train: TrainConfig, no
 def prepare_gates(cfg: DictConfig, data: DataConfig, vehicle, noise_std) -> dict[str, Gate]:
     """The gates to stream, keyed by name, the selected one first: a saved gate
     (``gate=PATH``), or ``gate_model`` trained as ``gate_training`` says (cached),
-    and optionally the residual gate."""
-    ds, path, reused = cached_dataset(data, vehicle)
-    log.info("%s dataset %s", "reusing cached" if reused else "generated", path)
+    and optionally the residual gate.
+
+    A saved gate is loaded and checked against ``data`` first, so a wrong path or a gate of
+    other features or fewer contexts stops the job before any simulation; the training
+    data set is built only where a gate is trained."""
     K = int(cfg.num_classes or data.num_contexts)
-    sp = make_splits(ds, K, data.features, data.series_length, data.stride, eval_stride=data.eval_stride,
-                     noise_std=noise_std, noise_seed=data.noise_seed, train_jitter=data.train_jitter)
-    tr, va = sp["train"], sp["val"]
-    # longer training windows (data.train_jitter): fit crops them, at random for the LSTMs
-    crop = {"crop_length": data.series_length} if data.train_jitter else {}
     gates: dict[str, Gate] = {}
     if cfg.gate:
         gate = load_saved(cfg.gate)  # a gate, or an ensemble (e.g. a members=n job's gates/<name>)
@@ -98,7 +95,18 @@ def prepare_gates(cfg: DictConfig, data: DataConfig, vehicle, noise_std) -> dict
         else:
             log.info("streaming the saved %s gate %s", gate.model, cfg.gate)
         gates[gate.model] = gate
-    else:
+        _check_gates(gates, data, K)
+    if cfg.gate and not (cfg.compare_residual and "residual" not in gates):
+        return gates
+    check_features(data.features, vehicle)
+    ds, path, reused = cached_dataset(data, vehicle)
+    log.info("%s dataset %s", "reusing cached" if reused else "generated", path)
+    sp = make_splits(ds, K, data.features, data.series_length, data.stride, eval_stride=data.eval_stride,
+                     noise_std=noise_std, noise_seed=data.noise_seed, train_jitter=data.train_jitter)
+    tr, va = sp["train"], sp["val"]
+    # longer training windows (data.train_jitter): fit crops them, at random for the LSTMs
+    crop = {"crop_length": data.series_length} if data.train_jitter else {}
+    if not cfg.gate:
         train = structured(TrainConfig, cfg.train, "train")
         opts = OmegaConf.to_container(cfg.gate_options, resolve=True) or {}
         kinds = [cfg.gate_training] if isinstance(cfg.gate_training, str) else list(cfg.gate_training)
@@ -132,6 +140,12 @@ def prepare_gates(cfg: DictConfig, data: DataConfig, vehicle, noise_std) -> dict
     if cfg.compare_residual and "residual" not in gates:
         gates["residual"] = fit(tr.X, tr.y, va.X, va.y, model="residual", features=list(data.features),
                                 fit_samples=int(cfg.residual.fit_samples), **crop)
+    _check_gates(gates, data, K)
+    return gates
+
+
+def _check_gates(gates: dict[str, Gate], data: DataConfig, K: int) -> None:
+    """A ConfigError for a gate that reads other features or tells fewer than the ``K`` contexts apart."""
     for name, g in gates.items():
         if g.num_features != len(data.features):
             raise ConfigError(f"{name} gate expects {g.num_features} features, data.features has "
@@ -139,7 +153,6 @@ def prepare_gates(cfg: DictConfig, data: DataConfig, vehicle, noise_std) -> dict
         if g.num_classes < K:
             raise ConfigError(f"{name} gate tells {g.num_classes} contexts apart, the missions switch among {K} "
                               "(data.num_contexts, or num_classes)")
-    return gates
 
 
 def _stream(gate: Gate, cfg: DictConfig, dt: float):

@@ -85,7 +85,7 @@ from auvjax.gate.baselines import warm_up_minirocket
 from auvjax.gate.distill import residual_teacher
 from auvjax.gate.models import TEMPORAL
 from auvjax.gate.train import LATER_KEYS, TrainConfig
-from auvjax.generate import cached_dataset, dataset_path, resolved_yaml
+from auvjax.generate import cached_dataset, check_features, dataset_path, resolved_yaml
 from auvjax.vehicle import load_vehicle
 from auvjax.windows import Split, make_splits, resolve_strides, spread_windows
 
@@ -115,6 +115,8 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
     unknown = [m for m in models if m not in MODELS]
     if unknown:
         raise ConfigError(f"unknown model(s) {unknown}; valid models: {list(MODELS)}")
+    for name in models:  # before any work: a bad option stops the job at once
+        _members(name, (cfg.model[name] or {}).get("members", 1))
     num_classes = int(cfg.get("num_classes") or data.num_contexts)
     if not 2 <= num_classes <= data.num_contexts:
         raise ConfigError(f"num_classes must be in [2, data.num_contexts = {data.num_contexts}] (a gate tells "
@@ -125,6 +127,8 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
     if prev is not None and prev.get("complete"):
         log.info("skipping %s: it already completed with this config (results.json)", workdir)
         return prev
+    vehicle = load_vehicle(OmegaConf.to_container(cfg.vehicle, resolve=True))
+    check_features(data.features, vehicle)
     # gates a killed run of this config finished and saved: reused, not trained again
     reusable = {name for name in models if prev is not None and name in prev["models"]
                 and _saved(workdir / "gates" / name)}
@@ -134,7 +138,6 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
     primary = is_primary()
     if "minirocket" in models and "minirocket" not in reusable and primary:
         warm_up_minirocket(len(data.features))  # its numba kernels compile while the rest runs
-    vehicle = load_vehicle(OmegaConf.to_container(cfg.vehicle, resolve=True))
     check_free_space(workdir, data, vehicle, len(models))
 
     def dataset():

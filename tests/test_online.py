@@ -295,6 +295,15 @@ def test_monitor_streams_a_saved_ensemble(tmp_path, caplog):
     assert res["gate"] == "light_lstm" and res["model"] == "light_lstm" and set(res["gates"]) == {"light_lstm"}
     assert res["gates"]["light_lstm"]["num_params"] == ens.num_params == 2 * ens.gates[0].num_params
     assert res["step_latency_us"] > 0 and (tmp_path / "out" / "monitor.png").exists()
+    assert not (tmp_path / "cache").exists()  # nothing to train: no training data set was built
+    # a wrong path, or a saved gate of fewer contexts than the missions', stops the job before any simulation
+    with pytest.raises(GateError, match="not a saved auvjax gate"):
+        monitor(compose_monitor(f"gate={tmp_path / 'missing'}", f"data.cache_dir={tmp_path / 'cache'}"),
+                tmp_path / "out2")
+    with pytest.raises(ConfigError, match="tells 4 contexts apart, the missions switch among 6"):
+        monitor(compose_monitor(f"gate={saved}", "data.num_contexts=6", f"data.cache_dir={tmp_path / 'cache'}"),
+                tmp_path / "out3")
+    assert not (tmp_path / "cache").exists()
 
 
 def test_monitor_replays_a_log_through_a_saved_gate(tmp_path):

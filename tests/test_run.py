@@ -417,6 +417,19 @@ def test_bad_config_is_rejected_with_a_clear_message(tmp_path, override, message
     assert "Traceback" not in r.stderr
 
 
+@pytest.mark.parametrize("overrides,message", [
+    (("data.features=[u,v,zz]",), "no column 'zz' in a dataset of vehicle 'dagon'"),
+    (("model=light_lstm", "model.light_lstm.members=0"), "an integer >= 1"),
+])
+def test_options_that_would_fail_after_the_simulation_are_refused_before_it(tmp_path, overrides, message):
+    from auvjax.errors import ConfigError
+    from auvjax.run import train_and_evaluate
+
+    with pytest.raises(ConfigError, match=message):
+        train_and_evaluate(compose_run(*overrides, f"data.cache_dir={tmp_path / 'cache'}"), tmp_path / "out")
+    assert not (tmp_path / "cache").exists()  # no dataset was made
+
+
 @pytest.mark.parametrize("override,message", [
     ("data.series_length=5000", "longer than the shortest split"),
     ("data.duration_s=-10", "duration_s must be positive"),
