@@ -46,6 +46,7 @@ from auvjax.config import DataConfig, load_data_config, structured
 from auvjax.errors import ConfigError
 from auvjax.files import write_text_atomic
 from auvjax.gate import Ensemble, Gate, cached_gate, fit, fit_or_load, load, load_saved
+from auvjax.gate.models import TEMPORAL
 from auvjax.gate.streaming import streaming_gate, train_streaming_gate
 from auvjax.gate.train import LATER_KEYS, TrainConfig
 from auvjax.generate import cache_key, cached_dataset, check_features, default_cache_dir
@@ -98,6 +99,13 @@ def prepare_gates(cfg: DictConfig, data: DataConfig, vehicle, noise_std) -> dict
         _check_gates(gates, data, K)
     if cfg.gate and not (cfg.compare_residual and "residual" not in gates):
         return gates
+    kinds = [] if cfg.gate else [cfg.gate_training] if isinstance(cfg.gate_training, str) else list(cfg.gate_training)
+    for kind in kinds:  # before the simulation
+        if kind not in ("stream", "windows"):
+            raise ConfigError(f"gate_training must be 'stream', 'windows' or a list of them, got {kind!r}")
+        if kind == "stream" and cfg.gate_model not in TEMPORAL:
+            raise ConfigError(f"gate_training=stream trains a recurrent gate ({sorted(TEMPORAL)}), got "
+                              f"gate_model={cfg.gate_model!r}")
     check_features(data.features, vehicle)
     ds, path, reused = cached_dataset(data, vehicle)
     log.info("%s dataset %s", "reusing cached" if reused else "generated", path)
@@ -109,10 +117,7 @@ def prepare_gates(cfg: DictConfig, data: DataConfig, vehicle, noise_std) -> dict
     if not cfg.gate:
         train = structured(TrainConfig, cfg.train, "train")
         opts = OmegaConf.to_container(cfg.gate_options, resolve=True) or {}
-        kinds = [cfg.gate_training] if isinstance(cfg.gate_training, str) else list(cfg.gate_training)
         for kind in kinds:
-            if kind not in ("stream", "windows"):
-                raise ConfigError(f"gate_training must be 'stream', 'windows' or a list of them, got {kind!r}")
             t0 = time.perf_counter()
             if kind == "windows":
                 where = gate_cache_dir(data, vehicle, cfg.gate_model, train, noise_std, opts)
@@ -251,12 +256,18 @@ def plot_missions(path: Path, missions: Missions, results: dict, num: int = 4) -
     fig.tight_layout(), fig.savefig(path, dpi=110), plt.close(fig)
 
 
-def replay_log(gates: dict[str, Gate], cfg: DictConfig, data: DataConfig, out: Path) -> dict[str, Any]:
-    """Stream a log through the gates; per run, the declared context changes."""
+def read_log(cfg: DictConfig):
+    """The log of ``log=PATH``, loaded and validated (:func:`auvjax.logs.load_log`)."""
     from auvjax.identify import resolve_path
     from auvjax.logs import load_log
 
-    lg = load_log(resolve_path(cfg.log))
+    return load_log(resolve_path(cfg.log))
+
+
+def replay_log(gates: dict[str, Gate], cfg: DictConfig, data: DataConfig, out: Path, lg=None) -> dict[str, Any]:
+    """Stream a log (``lg``, else the one ``cfg.log`` names) through the gates; per run, the
+    declared context changes."""
+    lg = lg if lg is not None else read_log(cfg)
     names = list(data.features)
     report: dict[str, Any] = {"log": str(cfg.log), "sample_period_s": lg.sample_period_s, "k": int(cfg.k),
                               "min_prob": float(cfg.min_prob), "runs": {}}
@@ -324,9 +335,10 @@ def monitor(cfg: DictConfig, out: Path) -> dict[str, Any]:
             check_rule(min_prob=p, prefix="calibration.")
     vehicle = load_vehicle(OmegaConf.to_container(cfg.vehicle, resolve=True))
     noise_std = list(data.noise_condition_std) if cfg.noise else 0.0
+    lg = read_log(cfg) if cfg.log else None  # a bad log stops the job before any gate is trained
     gates = prepare_gates(cfg, data, vehicle, noise_std)
     if cfg.log:
-        return replay_log(gates, cfg, data, out)
+        return replay_log(gates, cfg, data, out, lg)
     rules = declaration_rules(gates, cfg, data, vehicle, noise_std)
     missions = make_missions(cfg, data, vehicle, noise_std, int(cfg.missions), int(cfg.seed))
     results = evaluate_missions(gates, missions, cfg, rules)

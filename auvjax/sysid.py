@@ -105,9 +105,12 @@ class SysIdConfig:
             raise ConfigError(f"sysid.eq_weight must be >= 0, got {self.eq_weight}")
         if self.command_lead != "auto" and not (isinstance(self.command_lead, int) and self.command_lead >= 0):
             raise ConfigError(f"sysid.command_lead must be 'auto' or an integer >= 0, got {self.command_lead!r}")
-        for key in ("substeps", "eval_every"):
+        for key in ("substeps", "eval_every", "patience"):
             if getattr(self, key) < 1:
-                raise ConfigError(f"sysid.{key} must be >= 1")
+                raise ConfigError(f"sysid.{key} must be >= 1, got {getattr(self, key)}")
+        for key in ("steps", "refine_steps", "eq_steps", "max_command_lead"):
+            if getattr(self, key) < 0:
+                raise ConfigError(f"sysid.{key} must be >= 0, got {getattr(self, key)}")
         return self
 
 

@@ -12,7 +12,7 @@ import pytest
 from auvjax.config import DataConfig
 from auvjax.contexts import context_table, stack_contexts
 from auvjax.dynamics import planar_feature_weights
-from auvjax.errors import ConfigError, GateError
+from auvjax.errors import ConfigError, GateError, LogError
 from auvjax.gate import fit, load
 from auvjax.gate.residual import fit_experts, regressors
 from auvjax.gate.streaming import streaming_gate
@@ -275,6 +275,13 @@ def test_monitor_cli_missions_and_cached_gates(tmp_path, caplog):
                               ("missions=0", "missions must be >= 1")):
         with pytest.raises(ConfigError, match=message):
             monitor(compose_monitor(override, f"data.cache_dir={cache}"), tmp_path / "bad2")
+    # and before the simulation: the log to replay, the kind of gate to train
+    fresh = tmp_path / "fresh_cache"
+    for override, error, message in ((f"log={tmp_path / 'missing.csv'}", LogError, "no such log file"),
+                                      ("gate_model=svm", ConfigError, "gate_training=stream trains a recurrent")):
+        with pytest.raises(error, match=message):
+            monitor(compose_monitor(override, f"data.cache_dir={fresh}"), tmp_path / "bad3")
+    assert not fresh.exists()
 
 
 def test_monitor_streams_a_saved_ensemble(tmp_path, caplog):

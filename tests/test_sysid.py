@@ -282,6 +282,11 @@ def test_config_validation():
         SysIdConfig(damping="magic").validate()
     with pytest.raises(Exception, match="eq_weight"):
         SysIdConfig(eq_weight=-1.0).validate()
+    for key, value, message in (("steps", -3, ">= 0, got -3"), ("refine_steps", -1, ">= 0"), ("eq_steps", -1, ">= 0"),
+                                ("max_command_lead", -1, ">= 0"), ("patience", 0, ">= 1, got 0")):
+        with pytest.raises(ConfigError, match=f"sysid.{key} must be {message}"):
+            SysIdConfig(**{key: value}).validate()
+    SysIdConfig(steps=0, refine_steps=0).validate()  # no simulation-error steps: allowed
     assert dataclasses.asdict(SysIdConfig())["window_s"] == 20.0
 
 
