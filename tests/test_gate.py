@@ -465,6 +465,17 @@ def test_bad_inputs_give_clear_errors():
         fit(X, y, X, y, model="transformer")
     with pytest.raises(GateError, match="unknown options"):
         fit(X, y, X, y, model="light_lstm", max_epoch=3)
+    # architectures and training settings: each caught ahead of flax, JAX, optax or NumPy
+    for model, kw, error, message in (
+            ("light_lstm", {"hidden": (0,)}, GateError, r"hidden = \[0\]: layer sizes must be integers >= 1"),
+            ("light_lstm", {"dense": (-3,)}, GateError, r"dense = \[-3\]"),
+            ("light_lstm", {"hidden": ()}, GateError, "needs at least one LSTM layer"),
+            ("mlp", {"dropout": 1.5}, GateError, r"dropout = 1.5 must be in \[0, 1\)"),
+            ("mlp", {"hidden": (4,)}, GateError, "the mlp gate has no option 'hidden'"),
+            ("light_lstm", {"min_delta": -1.0}, ConfigError, "train.min_delta must be >= 0"),
+            ("light_lstm", {"seed": -1}, ConfigError, "train.seed must be >= 0")):
+        with pytest.raises(error, match=message):
+            fit(X, y, X, y, model=model, max_epochs=1, progress=False, **kw)
     gate = fit(X, y, X, y, model="rf", grid={"n_estimators": [5], "max_depth": [3]})
     with pytest.raises(GateError, match="features"):
         gate.predict(X[:, :, :1])

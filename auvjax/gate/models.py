@@ -14,6 +14,7 @@ networks run in float32.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 
 import flax.linen as nn
@@ -159,7 +160,19 @@ def build_model(name: str, num_classes: int, **overrides) -> nn.Module:
                         f"state, or the mean of its hidden states over the window)")
     spec = dict(ARCHITECTURES[name])
     cls = spec.pop("cls")
+    options = [f.name for f in dataclasses.fields(cls) if f.name not in ("num_classes", "parent", "name")]
+    unknown = sorted(set(overrides) - set(options))
+    if unknown:
+        raise GateError(f"the {name} gate has no option {unknown[0]!r}; its options: {options}")
     spec.update(overrides)
+    for key in ("hidden", "dense"):
+        sizes = spec.get(key, ())
+        if not all(isinstance(n, int | np.integer) and not isinstance(n, bool) and n >= 1 for n in sizes):
+            raise GateError(f"{key} = {list(sizes)!r}: layer sizes must be integers >= 1")
+    if name in TEMPORAL and not spec["hidden"]:
+        raise GateError(f"hidden = []: a {name} gate needs at least one LSTM layer")
+    if not 0 <= spec.get("dropout", 0.0) < 1:
+        raise GateError(f"dropout = {spec['dropout']!r} must be in [0, 1)")
     return cls(num_classes=num_classes, **spec)
 
 

@@ -105,6 +105,10 @@ class TrainConfig:
                 raise ConfigError(f"train.{key} must be >= 1, got {getattr(self, key)}")
         if not self.learning_rate > 0:
             raise ConfigError(f"train.learning_rate must be positive, got {self.learning_rate}")
+        if not 0 <= self.min_delta < float("inf"):
+            raise ConfigError(f"train.min_delta must be >= 0 and finite, got {self.min_delta}")
+        if self.seed < 0:
+            raise ConfigError(f"train.seed must be >= 0, got {self.seed}")
         # (several processes: data_mesh says that the job trains on all their devices)
         if self.devices is not None and not multiprocess() and not 1 <= self.devices <= jax.local_device_count():
             raise ConfigError(f"train.devices must be in 1..{jax.local_device_count()} (the local devices), "
