@@ -72,6 +72,12 @@ class DataConfig:
             raise ConfigError(f"data.num_contexts must be at least 1, got {self.num_contexts}")
         if self.damage_factor < 0:
             raise ConfigError(f"data.damage_factor must be >= 0, got {self.damage_factor}")
+        for key in ("seed", "noise_seed"):
+            if getattr(self, key) < 0:
+                raise ConfigError(f"data.{key} must be >= 0, got {getattr(self, key)}")
+        for key in ("rtol", "atol"):  # the adaptive controller's tolerances
+            if not getattr(self, key) > 0:
+                raise ConfigError(f"data.{key} must be positive, got {getattr(self, key)}")
         for key in ("period_range_s", "random_range"):
             lo_hi = list(getattr(self, key))
             if len(lo_hi) != 2 or not 0 < lo_hi[0] <= lo_hi[1]:

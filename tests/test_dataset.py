@@ -168,6 +168,11 @@ def test_data_config_validation():
         load_data_config({"num_context": 3})
     with pytest.raises(ConfigError, match="solver"):
         load_data_config({"solver": "magic"})
+    # each was a traceback from NumPy's seeding or from inside the adaptive solve
+    for key, value, message in (("seed", -1, "data.seed must be >= 0"), ("noise_seed", -2, "data.noise_seed must be"),
+                                ("rtol", -1.0, "data.rtol must be positive"), ("atol", 0.0, "data.atol must be")):
+        with pytest.raises(ConfigError, match=message):
+            load_data_config({key: value, "adaptive": True})
     assert load_data_config({"num_contexts": 3}).num_contexts == 3
 
 
