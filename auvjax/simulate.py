@@ -376,6 +376,11 @@ def simulate(
     dt = 1.0 / float(sample_rate_hz)
     T = int(round(duration_s * sample_rate_hz))
     C = params.M.shape[0]
+    shape, n = np.shape(excitation.period), params.thrusters.num_thrusters
+    if len(shape) != 3 or shape[0] != C or shape[2] != n:
+        got = f"{shape[0]} context(s) of {shape[2]} thruster(s)" if len(shape) == 3 else f"periods of shape {shape}"
+        raise ConfigError(f"the excitation holds {got}, the parameters {C} context(s) of {n}: one excitation "
+                          "per context, stacked (auvjax.inputs.draw_excitations)")
     y = jnp.zeros((C, 6)) if y0 is None else jnp.asarray(y0, dtype=jnp.float64)
     t = np.arange(T) * dt
     if not adaptive:

@@ -1,5 +1,6 @@
 """Batched simulation: accuracy, convergence, batching and divergence."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -172,6 +173,13 @@ def test_bad_arguments_are_rejected(setup):
         S.simulate(params, exc, 10.0, 0.0)
     with pytest.raises(ConfigError, match="whole number of samples"):
         S.simulate(params, exc, 10.0, 0.3333)
+    # an excitation of other contexts or thrusters: was a broadcasting TypeError from inside the step
+    C = params.M.shape[0]
+    fewer = jax.tree.map(lambda a: a[: C - 1], exc)
+    with pytest.raises(ConfigError, match=f"excitation holds {C - 1} context\\(s\\) of 3 thruster"):
+        S.simulate(params, fewer, 10.0)
+    with pytest.raises(ConfigError, match="of 2 thruster"):
+        S.simulate(params, jax.tree.map(lambda a: a[..., :2], exc), 10.0)
 
 
 def test_sharding_over_two_devices_matches_one(tmp_path):
