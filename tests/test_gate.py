@@ -274,6 +274,18 @@ def test_fit_predict_evaluate_save_load(model, tmp_path):
     np.testing.assert_array_equal(again.predict(Xv), gate.predict(Xv))
 
 
+def test_a_damaged_saved_gate_is_a_gate_error_naming_its_folder(tmp_path):
+    X, y = toy(n_per_class=5)
+    for model, kw in (("light_lstm", {"max_epochs": 1, "hidden": (4,), "dense": (8,), "progress": False}),
+                      ("rf", {"grid": {"n_estimators": [3], "max_depth": [2]}})):
+        d = fit(X, y, X, y, model=model, **kw).save(tmp_path / model)
+        files = [f for f in d.rglob("*") if f.is_file() and f.name != "gate.json"]
+        for f in files:  # cut in half, as a copy interrupted midway leaves them
+            f.write_bytes(f.read_bytes()[: f.stat().st_size // 2])
+        with pytest.raises(GateError, match=f"{d}: .* do(es)? not read back"):
+            load(d)
+
+
 def test_a_mean_readout_gate_trains_saves_loads_and_refuses_to_stream(tmp_path):
     from auvjax.gate.streaming import streaming_gate
 

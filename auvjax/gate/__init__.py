@@ -363,12 +363,20 @@ def load(directory: str | Path) -> Gate:
         here = jax.sharding.SingleDeviceSharding(jax.local_devices()[0])
         abstract = jax.tree.map(lambda a: jax.ShapeDtypeStruct(a.shape, a.dtype, sharding=here),
                                 jax.eval_shape(lambda: model.init(jax.random.key(0), x0)["params"]))
-        with ocp.StandardCheckpointer(**process_local_checkpointing()) as ckpt:
-            params = ckpt.restore(d / "params", abstract)
+        try:
+            with ocp.StandardCheckpointer(**process_local_checkpointing()) as ckpt:
+                params = ckpt.restore(d / "params", abstract)
+        except Exception as exc:  # orbax and tensorstore raise many kinds: one message for all
+            raise GateError(f"{d}: the saved parameters (params/) do not read back; damaged or saved by another "
+                            f"architecture ({type(exc).__name__}: {str(exc)[:200]})") from None
         gate = Gate(meta["model"], meta["num_classes"], scaler, model, params=params, history=hist,
                     info=meta["info"], model_kwargs=meta["model_kwargs"], train_time_s=meta["train_time_s"])
     else:
-        gate = Gate(meta["model"], meta["num_classes"], scaler, pickle.loads((d / "estimator.pkl").read_bytes()),
+        try:
+            estimator = pickle.loads((d / "estimator.pkl").read_bytes())
+        except Exception as exc:  # truncated or damaged: EOFError, UnpicklingError, ...
+            raise GateError(f"{d}: estimator.pkl does not read back, damaged ({type(exc).__name__}: {exc})") from None
+        gate = Gate(meta["model"], meta["num_classes"], scaler, estimator,
                     history=hist, info=meta["info"], train_time_s=meta["train_time_s"])
     gate.saved_to = d
     return gate
