@@ -488,6 +488,12 @@ def test_bad_inputs_give_clear_errors():
             ("light_lstm", {"seed": -1}, ConfigError, "train.seed must be >= 0")):
         with pytest.raises(error, match=message):
             fit(X, y, X, y, model=model, max_epochs=1, progress=False, **kw)
+    # a baseline's grid: every point checked before the first fit (was scikit-learn's traceback at that point)
+    for model, grid, message in (("rf", {"n_estimators": [5, 0], "max_depth": [3]}, "n_estimators' parameter"),
+                                 ("svm_window", {"C": [-1.0], "gamma": ["scale"]}, "'C' parameter of SVC"),
+                                 ("rf", {"n_trees": [5]}, "unexpected keyword argument 'n_trees'")):
+        with pytest.raises(GateError, match=f"grid point .*{message}"):
+            fit(X, y, X, y, model=model, grid=grid)
     gate = fit(X, y, X, y, model="rf", grid={"n_estimators": [5], "max_depth": [3]})
     with pytest.raises(GateError, match="features"):
         gate.predict(X[:, :, :1])

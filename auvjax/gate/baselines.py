@@ -87,17 +87,26 @@ def fit_baseline(kind: str, X: np.ndarray, y: np.ndarray, X_val: np.ndarray, y_v
         idx = _stratified_subsample(y, svm_max_samples, seed)
         X, y = X[idx], y[idx]
         info["train_samples_used"] = int(len(idx))
-    best, best_score = None, -1.0
-    t0 = time.perf_counter()
-    for values in itertools.product(*grid.values()):
-        hp = dict(zip(grid, values))
+    def estimator(hp):
         if kind == "svm":
             if pool_length is None:
-                est = SVC(kernel="rbf", decision_function_shape="ovo", random_state=seed, **hp)
-            else:  # calibration needs one decision column per class: "ovr" (the fit is ovo either way)
-                est = CalibratedClassifierCV(SVC(kernel="rbf", random_state=seed, **hp), ensemble=False)
-        else:
-            est = RandomForestClassifier(random_state=seed, n_jobs=n_jobs, **hp)
+                return SVC(kernel="rbf", decision_function_shape="ovo", random_state=seed, **hp)
+            # calibration needs one decision column per class: "ovr" (the fit is ovo either way)
+            return CalibratedClassifierCV(SVC(kernel="rbf", random_state=seed, **hp), ensemble=False)
+        return RandomForestClassifier(random_state=seed, n_jobs=n_jobs, **hp)
+
+    points = [dict(zip(grid, values)) for values in itertools.product(*grid.values())]
+    for hp in points:  # every point checked before the first fit, not when the search reaches it
+        try:
+            est = estimator(hp)
+            for e in (est, est.estimator) if isinstance(est, CalibratedClassifierCV) else (est,):
+                e._validate_params()
+        except (TypeError, ValueError) as exc:  # sklearn's InvalidParameterError is both
+            raise GateError(f"{kind} grid point {hp}: {exc}") from None
+    best, best_score = None, -1.0
+    t0 = time.perf_counter()
+    for hp in points:
+        est = estimator(hp)
         t_point = time.perf_counter()
         est.fit(X, y)
         val_acc = score(est)
