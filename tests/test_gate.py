@@ -494,6 +494,13 @@ def test_bad_inputs_give_clear_errors():
                                  ("rf", {"n_trees": [5]}, "unexpected keyword argument 'n_trees'")):
         with pytest.raises(GateError, match=f"grid point .*{message}"):
             fit(X, y, X, y, model=model, grid=grid)
+    names = ["udot", "vdot", "rdot", "u", "v", "r", "th1", "th2", "th3"]
+    for model, kw, message in (("residual", {"ridge": -1.0}, "ridge must be >= 0"),
+                               ("residual", {"sigma_floor": -1.0}, "sigma_floor .* must be positive"),
+                               ("residual", {"fit_samples": 0}, "fit_samples must be an integer >= 1"),
+                               ("minirocket", {"n_kernels": 0}, "n_kernels must be an integer >= 1")):
+        with pytest.raises(GateError, match=message):  # each was accepted
+            fit(X, y, X, y, model=model, **({"features": names} if model == "residual" else {}), **kw)
     gate = fit(X, y, X, y, model="rf", grid={"n_estimators": [5], "max_depth": [3]})
     with pytest.raises(GateError, match="features"):
         gate.predict(X[:, :, :1])

@@ -162,6 +162,8 @@ def fit_minirocket(X: np.ndarray, y: np.ndarray, X_val: np.ndarray, y_val: np.nd
         raise GateError("model 'minirocket' needs aeon: pip install 'auvjax[tsc]'") from None
     if X.shape[1] < 9:
         raise GateError(f"minirocket needs windows of at least 9 samples, got {X.shape[1]}")
+    if not (isinstance(n_kernels, int | np.integer) and n_kernels >= 1):  # (aeon raises 1-83 to 84)
+        raise GateError(f"n_kernels must be an integer >= 1, got {n_kernels!r}")
     warm_up = _warm_ups.get(X.shape[2] > 1)
     if warm_up is not None:  # it is ahead of this fit: wait, then load its kernels from numba's cache
         warm_up.wait()
