@@ -68,6 +68,10 @@ def test_streaming_lstm_carries_its_state_and_matches_the_window_gate():
         state, p = sg.step(state, X[:, t])
         np.testing.assert_allclose(np.asarray(p), probs[:, t], atol=1e-5)
     assert sg.step_latency_us(repeats=20)["median"] > 0
+    gap = X[:2].copy()
+    gap[1, 7, 0] = np.nan  # (a NaN in a recurrent state stays there for the rest of the stream)
+    with pytest.raises(GateError, match=r"NaN or inf \(stream 1, step 7, feature 0\)"):
+        sg.run(gap)
     with pytest.raises(GateError, match="only recurrent gates"):
         streaming_gate(fit(X, y, X, y, model="rf", grid={"n_estimators": [5], "max_depth": [3]}))
 

@@ -63,6 +63,9 @@ class StreamingGate:
         X = np.asarray(X, float)
         if X.ndim != 3 or X.shape[-1] != self.num_features:
             raise GateError(f"streams must have shape (batch, time, {self.num_features}), got {X.shape}")
+        if not np.isfinite(X).all():  # one NaN would stay in a recurrent state for the rest of the stream
+            b, t, f = np.argwhere(~np.isfinite(X))[0]
+            raise GateError(f"streams contain NaN or inf (stream {b}, step {t}, feature {f})")
         _, probs = self._run(self.init(X.shape[0]), jnp.asarray(X))
         return np.asarray(jnp.swapaxes(probs, 0, 1))
 
