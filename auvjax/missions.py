@@ -86,6 +86,8 @@ def simulate_missions(vehicle: Vehicle, data: DataConfig, *, num_missions: int =
     lo, hi = switch_range_s
     if K < 2:
         raise ConfigError("switch missions need at least 2 contexts")
+    if int(num_missions) < 1:
+        raise ConfigError(f"num_missions must be >= 1, got {num_missions}")
     if not 0 < lo <= hi < duration_s:
         raise ConfigError(f"switch_range_s must satisfy 0 < low <= high < duration_s ({duration_s}), "
                           f"got {switch_range_s}")
@@ -169,6 +171,10 @@ def detection_metrics(probs: np.ndarray, missions: Missions, k: int = 10, min_pr
     """Delays and false switches of a gate's probabilities (M, T, K) over the missions,
     declaring after ``k`` consecutive votes of probability ≥ ``min_prob``."""
     check_rule(k, min_prob)
+    M, T = missions.X.shape[:2]
+    if np.ndim(probs) != 3 or np.shape(probs)[:2] != (M, T):
+        raise ConfigError(f"probs must be (missions, time, classes) = ({M}, {T}, K) for these missions, "
+                          f"got shape {np.shape(probs)}")
     dt = missions.dt
     labels = votes(probs, min_prob)
     per, delays, false_count, wrong, observed = [], [], 0, 0, 0.0

@@ -125,6 +125,8 @@ def test_missions_switch_parameters_but_not_the_state(vehicle, missions):
         # the velocity is continuous across the switch: one step changes it like any other step
         jumps = np.abs(np.diff(nu[m], axis=0)).max(axis=0)
         assert np.all(np.abs(nu[m, s] - nu[m, s - 1]) <= jumps + 1e-12)
+    with pytest.raises(ConfigError, match="num_missions must be >= 1"):  # was min() of an empty sequence
+        simulate_missions(vehicle, DATA, num_missions=0, duration_s=400.0, switch_range_s=(150.0, 250.0))
         assert np.abs(nu[m, s] - nu[m, s - 1]).max() < 0.2
 
 
@@ -140,6 +142,8 @@ def test_detection_metrics_on_known_label_streams():
     probs = np.eye(4)[labels]
     r = detection_metrics(probs, ms, k=5)
     assert [m["delay_s"] for m in r["missions"]] == [4.0, 9.0]  # (k - 1) after the first sample
+    with pytest.raises(ConfigError, match=r"probs must be \(missions, time, classes\) = \(2, 100, K\)"):
+        detection_metrics(probs[:, :60], ms, k=5)  # was scored as if the streams were all there
     assert r["median_delay_s"] == 6.5 and r["missed"] == 0
     assert [m["false_switches"] for m in r["missions"]] == [0, 2]
     observed = (40 + (T - 1 - 44)) + (50 + (T - 1 - 59))
