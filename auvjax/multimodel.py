@@ -53,6 +53,8 @@ def evaluate_forward_model(experts: Experts, probs: np.ndarray, X: np.ndarray, y
     j = next_window_pairs(y)
     if len(j) == 0:
         raise GateError("no consecutive windows of one context to predict")
+    if not (horizon_s > 0 and dt > 0):
+        raise GateError(f"horizon_s and dt must be positive, got {horizon_s} and {dt}")
     H = int(round(horizon_s / dt)) + 1
     if H > X.shape[1]:
         raise GateError(f"horizon {horizon_s} s is longer than a window ({X.shape[1]} samples)")

@@ -221,6 +221,11 @@ def test_forward_model_mixture_matches_the_oracle_and_beats_one_model(splits, re
     assert u["mixture"]["nrmse_sim_mean"] > 2 * r["oracle"]["nrmse_sim_mean"]
     with pytest.raises(GateError, match="horizon"):
         evaluate_forward_model(experts, flat, te.X, te.y, horizon_s=100.0)
+    # each was an IndexError from NumPy or JAX indexing
+    with pytest.raises(GateError, match="horizon_s and dt must be positive"):
+        evaluate_forward_model(experts, flat, te.X, te.y, horizon_s=-1.0)
+    with pytest.raises(GateError, match="windows of 5 features; the experts read"):
+        evaluate_forward_model(experts, flat, te.X[..., :5], te.y, horizon_s=10.0)
 
 
 def run(args, timeout=600):

@@ -57,6 +57,10 @@ class Experts:
 
     def split(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(ν, ν̇, n) of windows X (..., f) in physical units."""
+        need = max(self.nu_idx + self.acc_idx + self.cmd_idx) + 1
+        if np.shape(X)[-1] < need:
+            raise GateError(f"windows of {np.shape(X)[-1]} features; the experts read the features they were "
+                            f"fitted on, {need} or more")
         return X[..., list(self.nu_idx)], X[..., list(self.acc_idx)], X[..., list(self.cmd_idx)]
 
 
