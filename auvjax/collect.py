@@ -65,10 +65,32 @@ def _train_stride(res: dict[str, Any], hydra: dict[str, Any]) -> int:
     return resolve_strides(res["series_length"], (hydra.get("data") or {}).get("stride"))[0]
 
 
+RESULT_KEYS = ("experiment", "num_classes", "series_length", "models")  # what every row reads
+
+
+def _read_results(path: Path) -> dict[str, Any] | None:
+    """A job's ``results.json``; None, with a warning naming it, for a file that is not one
+    (damaged, or another tool's), so that one such file does not stop the whole collection."""
+    try:
+        res = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        print(f"auvjax.collect: warning: skipping {path}: not readable JSON ({exc})", file=sys.stderr)
+        return None
+    if isinstance(res, dict) and "conditions" in res:
+        return res
+    if not (isinstance(res, dict) and all(k in res for k in RESULT_KEYS) and isinstance(res["models"], dict)):
+        print(f"auvjax.collect: warning: skipping {path}: not an auvjax.run results file (needs "
+              f"{', '.join(RESULT_KEYS)})", file=sys.stderr)
+        return None
+    return res
+
+
 def load_rows(sweep: Path) -> list[dict[str, Any]]:
     rows = []
     for path in sorted(sweep.rglob("results.json")):
-        res = json.loads(path.read_text())
+        res = _read_results(path)
+        if res is None:
+            continue
         if "conditions" in res:  # noise=both: the per-condition files are read on their own
             continue
         noise = res.get("noise_std")
@@ -188,7 +210,7 @@ def val_ties(rows, keys, best: dict[tuple, dict]) -> dict[tuple, list[dict]]:
 def collect(sweep: Path, out: Path) -> dict[str, Path]:
     rows = load_rows(sweep)
     if not rows:
-        raise SystemExit(f"auvjax.collect: no results.json below {sweep}")
+        raise SystemExit(f"auvjax.collect: no auvjax.run results.json below {sweep}")
     out.mkdir(parents=True, exist_ok=True)
     written = {}
 

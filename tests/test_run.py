@@ -136,7 +136,7 @@ def test_collect_reports_the_training_stride(tmp_path):
         "light_lstm D10 noise (0-9 samples)." in comparison
 
 
-def test_collect_names_validation_ties(tmp_path):
+def test_collect_names_validation_ties(tmp_path, capsys):
     """Two runs of one cell with the same validation accuracy: the table shows the first by
     job path, and the note names both with their test accuracies."""
     from auvjax.collect import collect
@@ -147,7 +147,14 @@ def test_collect_names_validation_ties(tmp_path):
                "stride": length, "models": {"light_lstm": {"train_acc": 1.0, "val_acc": val, "test_acc": test}}}
         (tmp_path / job).mkdir()
         (tmp_path / job / "results.json").write_text(json.dumps(res))
+    # a damaged file and another tool's results.json are skipped with a warning, not a traceback
+    for job, text in (("d_damaged", "{bad"), ("e_other_tool", '{"accuracy": 0.5}')):
+        (tmp_path / job).mkdir()
+        (tmp_path / job / "results.json").write_text(text)
     collect(tmp_path, tmp_path / "out")
+    err = capsys.readouterr().err
+    assert f"skipping {tmp_path / 'd_damaged' / 'results.json'}: not readable JSON" in err
+    assert f"skipping {tmp_path / 'e_other_tool' / 'results.json'}: not an auvjax.run results file" in err
     comparison = (tmp_path / "out" / "comparison.md").read_text()
     row = next(line for line in comparison.splitlines() if line.startswith("| light_lstm"))
     assert row.split(" | ")[6] == "0.991"  # D10 clean: the first of the tied jobs
