@@ -136,10 +136,13 @@ def cached_dataset(data: DataConfig, vehicle: Vehicle, *, config_yaml: str = "",
     The cache file is named by :func:`cache_key`, a hash of the generating config and the
     vehicle, so a changed config never reuses a stale file; files are written atomically,
     so a half-written one is never found. A cached file that does not read back is
-    regenerated. Returns (dataset, path, reused).
+    regenerated; a ``data.path`` file that is not an auvjax dataset is left alone (a
+    ``ConfigError``: it may be the user's own). Returns (dataset, path, reused).
     """
     key = cache_key(data, vehicle)
     path = dataset_path(data, vehicle)
+    if path.is_dir():
+        raise ConfigError(f"data.path {path} is a folder; name the dataset file (e.g. {path / 'dataset.h5'})")
     if path.exists():
         try:
             ds = read_dataset(path)
@@ -148,6 +151,9 @@ def cached_dataset(data: DataConfig, vehicle: Vehicle, *, config_yaml: str = "",
             log.warning("%s was generated from another config or vehicle (key %r, want %r): "
                         "regenerating", path, ds.cache_key, key)
         except DatasetError as exc:
+            if data.path:  # a file the user named that auvjax did not write: never overwritten
+                raise ConfigError(f"data.path {path} exists and is not an auvjax dataset ({exc}); it is left "
+                                  "as it is: delete it or name another file") from None
             log.warning("cached dataset unusable, regenerating: %s", exc)
     where = "the folder of data.path" if data.path else "the dataset cache (data.cache_dir)"
     check_writable(path.parent, where)  # before the simulation, not after it
@@ -167,6 +173,8 @@ def main(cfg: DictConfig) -> None:
     data = load_data_config(cfg.data)
     vehicle = load_vehicle(OmegaConf.to_container(cfg.vehicle, resolve=True))
     out = Path(data.path) if data.path else output_dir() / "dataset.h5"
+    if out.is_dir():  # before the simulation, not when writing its result
+        raise ConfigError(f"data.path {out} is a folder; name the dataset file (e.g. {out / 'dataset.h5'})")
     check_writable(out.parent)
     t0 = time.perf_counter()
     log.info("simulating %d contexts x %.0f s at %g Hz (vehicle %s, solver %s)",

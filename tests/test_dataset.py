@@ -157,6 +157,14 @@ def test_cache_reuses_only_a_matching_file(vehicle, tmp_path):
     fixed, _, reused = cached_dataset(cfg, vehicle, progress=False)
     assert not reused
     np.testing.assert_array_equal(fixed.states, first.states)
+    # a file the user named (data.path) that auvjax did not write is never overwritten; a folder is refused
+    theirs = tmp_path / "their_logs.h5"
+    theirs.write_bytes(b"their own bytes")
+    with pytest.raises(ConfigError, match="exists and is not an auvjax dataset .* it is left as it is"):
+        cached_dataset(DataConfig(**SMALL, path=str(theirs)), vehicle, progress=False)
+    assert theirs.read_bytes() == b"their own bytes"
+    with pytest.raises(ConfigError, match="is a folder; name the dataset file"):
+        cached_dataset(DataConfig(**SMALL, path=str(tmp_path)), vehicle, progress=False)
 
 
 def test_data_config_validation():
@@ -197,3 +205,6 @@ def test_generate_cli_reports_bad_values_without_traceback(tmp_path):
     assert "data.duration_s must be positive" in r.stderr and "Traceback" not in r.stderr
     r = run_cli("auvjax.generate", "experiment=twelve_classes", f"hydra.run.dir={tmp_path}")
     assert r.returncode != 0 and "ten_classes" in r.stderr  # Hydra lists the valid experiments
+    # a folder as data.path: refused before the simulation (was "could not write" after it)
+    r = run_cli("auvjax.generate", "experiment=smoke", f"data.path={tmp_path}", f"hydra.run.dir={tmp_path / 'r'}")
+    assert r.returncode == 2 and "is a folder; name the dataset file" in r.stderr and "simulating" not in r.stderr
