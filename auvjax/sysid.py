@@ -37,6 +37,7 @@ the same functions the simulator uses): nothing is re-implemented here.
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -55,6 +56,8 @@ from auvjax.dynamics import is_asymmetric, planar_feature_weights, planar_featur
 from auvjax.errors import ConfigError, LogError
 from auvjax.logs import Log, Run
 from auvjax.vehicle import PLANAR_DOF, PlanarVehicle, Thrusters, Vehicle, to_planar
+
+logger = logging.getLogger("auvjax")  # (log: the Log argument of the functions below)
 
 DOF = ("u", "v", "r")
 
@@ -673,6 +676,9 @@ def split_logs(log: Log, eval_log: Log | None, cfg: SysIdConfig) -> tuple[Log, L
             raise ConfigError(f"runs {overlap} are both fitted and evaluated"
                               + (" (sysid.eval_data is the fitted log)" if same_file else ""))
     if eval_log is None:
+        if not eval_ids:  # reported as "eval", but the fit early-stopped on these runs
+            logger.warning("no unseen run to evaluate on (sysid.eval_runs is empty, no sysid.eval_data): the "
+                           "report's eval split is the early-stopping run(s) %s, which the fit saw", val.run_ids)
         eval_log = log.select(eval_ids) if eval_ids else val
     else:
         eval_log = eval_log.select(cfg.eval_runs) if cfg.eval_runs is not None else eval_log

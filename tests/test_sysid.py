@@ -290,9 +290,13 @@ def test_config_validation():
     assert dataclasses.asdict(SysIdConfig())["window_s"] == 20.0
 
 
-def test_the_runs_split_never_lets_the_eval_runs_steer_the_fit():
+def test_the_runs_split_never_lets_the_eval_runs_steer_the_fit(caplog):
     runs = tuple(Run(k, np.arange(8) * 0.25, np.zeros((8, 3)), np.zeros((8, 3)), None) for k in range(1, 7))
     log = Log(runs, "six runs", 0.25, ("th1", "th2", "th3"))
+    with caplog.at_level("WARNING", logger="auvjax"):  # no unseen run: the eval split is the val run, said so
+        _, val, ev = split_logs(log, None, SysIdConfig(fit_runs=[1, 2, 3, 4, 5], eval_runs=[]))
+    assert ev.run_ids == val.run_ids == [5] and "no unseen run to evaluate on" in caplog.text
+    caplog.clear()
     train, val, ev = split_logs(log, None, SysIdConfig(fit_runs=[1, 2, 3, 4, 5], eval_runs=[6]))
     assert (train.run_ids, val.run_ids, ev.run_ids) == ([1, 2, 3, 4], [5], [6])
     train, val, _ = split_logs(log, None, SysIdConfig(fit_runs=[1, 2, 3, 4, 5], val_runs=[2], eval_runs=[6]))
