@@ -36,8 +36,14 @@ def dataset_columns(thruster_names: tuple[str, ...]) -> list[str]:
 
 def vehicle_columns(vehicle: Vehicle) -> list[str]:
     """The columns of a dataset generated for ``vehicle`` (:func:`dataset_columns` of its thrusters)."""
-    n = to_planar(vehicle).thrusters.num_thrusters
+    n = vehicle.thrusters.num_thrusters
     return dataset_columns(vehicle.thruster_names or tuple(f"th{j + 1}" for j in range(n)))
+
+
+def refuse_folder(path: Path) -> None:
+    """A ConfigError for a ``data.path`` that names a folder: checked before the simulation."""
+    if path.is_dir():
+        raise ConfigError(f"data.path {path} is a folder; name the dataset file (e.g. {path / 'dataset.h5'})")
 
 
 def check_features(features, vehicle: Vehicle) -> None:
@@ -141,8 +147,7 @@ def cached_dataset(data: DataConfig, vehicle: Vehicle, *, config_yaml: str = "",
     """
     key = cache_key(data, vehicle)
     path = dataset_path(data, vehicle)
-    if path.is_dir():
-        raise ConfigError(f"data.path {path} is a folder; name the dataset file (e.g. {path / 'dataset.h5'})")
+    refuse_folder(path)
     if path.exists():
         try:
             ds = read_dataset(path)
@@ -173,8 +178,7 @@ def main(cfg: DictConfig) -> None:
     data = load_data_config(cfg.data)
     vehicle = load_vehicle(OmegaConf.to_container(cfg.vehicle, resolve=True))
     out = Path(data.path) if data.path else output_dir() / "dataset.h5"
-    if out.is_dir():  # before the simulation, not when writing its result
-        raise ConfigError(f"data.path {out} is a folder; name the dataset file (e.g. {out / 'dataset.h5'})")
+    refuse_folder(out)
     check_writable(out.parent)
     t0 = time.perf_counter()
     log.info("simulating %d contexts x %.0f s at %g Hz (vehicle %s, solver %s)",

@@ -264,10 +264,9 @@ def read_log(cfg: DictConfig):
     return load_log(resolve_path(cfg.log))
 
 
-def replay_log(gates: dict[str, Gate], cfg: DictConfig, data: DataConfig, out: Path, lg=None) -> dict[str, Any]:
-    """Stream a log (``lg``, else the one ``cfg.log`` names) through the gates; per run, the
-    declared context changes."""
-    lg = lg if lg is not None else read_log(cfg)
+def replay_log(gates: dict[str, Gate], cfg: DictConfig, data: DataConfig, out: Path, lg) -> dict[str, Any]:
+    """Stream the log ``lg`` (:func:`read_log`) through the gates; per run, the declared
+    context changes."""
     names = list(data.features)
     report: dict[str, Any] = {"log": str(cfg.log), "sample_period_s": lg.sample_period_s, "k": int(cfg.k),
                               "min_prob": float(cfg.min_prob), "runs": {}}

@@ -95,18 +95,19 @@ def fit_baseline(kind: str, X: np.ndarray, y: np.ndarray, X_val: np.ndarray, y_v
             return CalibratedClassifierCV(SVC(kernel="rbf", random_state=seed, **hp), ensemble=False)
         return RandomForestClassifier(random_state=seed, n_jobs=n_jobs, **hp)
 
-    points = [dict(zip(grid, values)) for values in itertools.product(*grid.values())]
-    for hp in points:  # every point checked before the first fit, not when the search reaches it
+    points = []  # every point checked before the first fit, not when the search reaches it
+    for values in itertools.product(*grid.values()):
+        hp = dict(zip(grid, values))
         try:
             est = estimator(hp)
             for e in (est, est.estimator) if isinstance(est, CalibratedClassifierCV) else (est,):
                 e._validate_params()
         except (TypeError, ValueError) as exc:  # sklearn's InvalidParameterError is both
             raise GateError(f"{kind} grid point {hp}: {exc}") from None
+        points.append((hp, est))
     best, best_score = None, -1.0
     t0 = time.perf_counter()
-    for hp in points:
-        est = estimator(hp)
+    for hp, est in points:
         t_point = time.perf_counter()
         est.fit(X, y)
         val_acc = score(est)

@@ -384,16 +384,9 @@ def data_shardings(mesh):
     return NamedSharding(mesh, PartitionSpec()), NamedSharding(mesh, PartitionSpec("data"))
 
 
-def _hashable(std) -> tuple | None:
-    """``augment_std`` as a memoisation key: (shape, values), or None."""
-    if std is None:
-        return None
-    std = np.asarray(std, np.float32)
-    return std.shape, tuple(std.ravel().tolist())
-
-
-def _unhashed(key: tuple | None) -> np.ndarray | None:
-    return None if key is None else np.asarray(key[1], np.float32).reshape(key[0])
+def _std_key(std) -> tuple[float, ...] | None:
+    """``augment_std`` (one std per feature) as a memoisation key; the step takes it as it is."""
+    return None if std is None else tuple(np.asarray(std, np.float32).ravel().tolist())
 
 
 def make_train_step(model: nn.Module, tx: optax.GradientTransformation, mesh=None, augment_std=None,
@@ -419,16 +412,16 @@ def make_train_step(model: nn.Module, tx: optax.GradientTransformation, mesh=Non
     and settings (an ensemble's members, a sweep's jobs in one process, another seed)
     reuses the traced and compiled step instead of building it again (~3 s for a Light
     LSTM on this CPU)."""
-    return _train_step(model, tx, mesh, _hashable(augment_std), crop_length, multiprocess())
+    return _train_step(model, tx, mesh, _std_key(augment_std), crop_length, multiprocess())
 
 
 @functools.lru_cache(maxsize=32)
 def _train_step(model, tx, mesh, std_key, crop_length, across_processes):
     if mesh is None:
-        return jax.jit(_step_fn(model, tx, None, _unhashed(std_key), crop_length, across_processes))
+        return jax.jit(_step_fn(model, tx, None, std_key, crop_length, across_processes))
     from jax.sharding import PartitionSpec as P
 
-    return jax.jit(jax.shard_map(_step_fn(model.clone(batch_axis="data"), tx, "data", _unhashed(std_key),
+    return jax.jit(jax.shard_map(_step_fn(model.clone(batch_axis="data"), tx, "data", std_key,
                                           crop_length, across_processes),
                                  mesh=mesh,
                                  in_specs=(P(), P(), P("data"), P("data"), P(), P()),
@@ -440,12 +433,12 @@ def make_gather_step(model: nn.Module, tx: optax.GradientTransformation, augment
     """The one-device step on device-resident data: ``(params, opt_state, X, y, order, key,
     i)`` trains on the batch ``X[order[i]]`` (``order``: (steps, batch) indices), so a
     step transfers nothing from the host. Memoised as :func:`make_train_step` is."""
-    return _gather_step(model, tx, _hashable(augment_std), crop_length, multiprocess())
+    return _gather_step(model, tx, _std_key(augment_std), crop_length, multiprocess())
 
 
 @functools.lru_cache(maxsize=32)
 def _gather_step(model, tx, std_key, crop_length, across_processes):
-    step = _step_fn(model, tx, None, _unhashed(std_key), crop_length, across_processes)
+    step = _step_fn(model, tx, None, std_key, crop_length, across_processes)
 
     def gather_step(params, opt_state, X, y, order, key, i):
         idx = order[i]
