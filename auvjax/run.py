@@ -86,6 +86,7 @@ from auvjax.gate.distill import residual_teacher
 from auvjax.gate.models import TEMPORAL
 from auvjax.gate.train import LATER_KEYS, TrainConfig
 from auvjax.generate import cached_dataset, check_features, dataset_path, resolved_yaml
+from auvjax.provenance import machine_differences, machine_info
 from auvjax.vehicle import load_vehicle
 from auvjax.windows import Split, make_splits, resolve_strides, spread_windows
 
@@ -161,7 +162,14 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
                                "series_length": data.series_length, "noise_std": data.noise_std,
                                "stride": stride, "eval_stride": eval_stride, "train_noise": data.train_noise,
                                "train_jitter": data.train_jitter,
-                               "dataset": str(path), "config_hash": config_hash, "complete": False, "models": {}}
+                               "dataset": str(path), "config_hash": config_hash, "complete": False,
+                               "machine": machine_info(), "models": {}}
+    if prev is not None:  # what the killed run trained and what this one trains may come from two machines
+        moved = machine_differences(prev.get("machine"))
+        if moved:
+            log.warning("resuming a job begun on another kind of machine (%s): the gates trained here will not be "
+                        "bit-identical to an uninterrupted run there", "; ".join(moved))
+            results["resumed_from_machine"] = prev["machine"]
     if primary and prev is None:  # from now on a killed job is resumed, not run again
         _write_results(workdir, results)
     gates = {}

@@ -23,7 +23,6 @@ from __future__ import annotations
 import _host_devices  # noqa: F401  (before jax: --devices N host devices)
 import argparse
 import json
-import platform
 import time
 from pathlib import Path
 
@@ -33,6 +32,7 @@ import numpy as np
 import auvjax
 from auvjax.contexts import context_table, stack_contexts
 from auvjax.inputs import draw_excitations
+from auvjax.provenance import machine_info
 from auvjax.simulate import simulate
 from auvjax.vehicle import load_vehicle, to_planar
 
@@ -198,9 +198,7 @@ def main() -> None:
     }
     print("ratios (samples/s, same process):", json.dumps(ratios, indent=1))
     result = {"cases": cases, "ratios": ratios,
-              "machine": {"platform": platform.platform(), "processor": platform.processor(),
-                          "cpu_count": __import__("os").cpu_count(), "jax": jax.__version__,
-                          "devices": [str(d) for d in jax.devices()], "auvjax": auvjax.__version__},
+              "machine": {**machine_info(), "auvjax": auvjax.__version__},
               "date": time.strftime("%Y-%m-%d")}
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)

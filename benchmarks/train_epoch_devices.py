@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import resource
 import subprocess
 import sys
@@ -92,7 +91,9 @@ def main() -> None:
             print(f"l = {length:4d}  {n} processes  epoch {rows[-1]['epoch_s']:6.2f} s  "
                   f"{rows[-1]['minor_faults_per_step']:8.0f} page faults a step (process 0)", flush=True)
     if args.json:
-        Path(args.json).write_text(json.dumps({"machine": platform.processor() or platform.machine(),
+        from auvjax.provenance import machine_info  # here: the workers import jax after their setup
+
+        Path(args.json).write_text(json.dumps({"machine": machine_info(),  # devices: this parent's; rows: each run's
                                                "cpus": os.cpu_count(), "rows": rows,
                                                "allocator": {k: os.environ.get(k) for k in ("LD_PRELOAD",
                                                                                           "GLIBC_TUNABLES")}},

@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import time
 from pathlib import Path
 
@@ -28,6 +27,7 @@ import optax
 import auvjax  # noqa: F401
 from auvjax.gate.models import build_model, count_params
 from auvjax.gate.train import data_mesh, data_shardings, make_train_step
+from auvjax.provenance import machine_info
 
 SIZES = {"lstm": ((128, 256), (512, 128)), "light_lstm": ((16, 32), (256,))}
 
@@ -144,8 +144,7 @@ def main() -> None:
             print(f"{name:11s} auvjax ({ndev} device{'s' if ndev > 1 else ''}) {j:9.1f} windows/s   "
                   f"torch {t:9.1f} windows/s   ratio {j / t:5.2f}", flush=True)
     result = {"cases": cases, "date": time.strftime("%Y-%m-%d"),
-              "machine": {"platform": platform.platform(), "jax": jax.__version__, "torch": torch.__version__,
-                          "torch_threads": torch.get_num_threads(), "devices": [str(d) for d in jax.devices()],
+              "machine": {**machine_info(), "torch": torch.__version__, "torch_threads": torch.get_num_threads(),
                           # the memory allocator moves both frameworks' rates (README, "Memory allocator")
                           "allocator": {k: os.environ.get(k) for k in ("LD_PRELOAD", "GLIBC_TUNABLES")}}}
     if args.json:

@@ -28,6 +28,7 @@ from auvjax.missions import (
     votes,
 )
 from auvjax.multimodel import evaluate_forward_model
+from auvjax.provenance import machine_info
 from auvjax.windows import make_splits
 
 from .conftest import ROOT
@@ -253,6 +254,7 @@ def test_monitor_cli_missions_and_cached_gates(tmp_path, caplog):
     res = json.loads((out / "monitor.json").read_text())
     assert {"median_delay_s", "p90_delay_s", "false_switches_per_10000s", "step_latency_us"} <= set(res)
     assert res["gate"] == "light_lstm_stream" and res["model"] == "light_lstm"
+    assert res["machine"] == machine_info()
     assert set(res["gates"]) == {"light_lstm_stream", "light_lstm_windows", "residual"}
     assert res["gates"]["residual"]["missed"] == 0 and res["step_latency_us"] > 0
     # each gate's declaration rule was picked on the calibration missions (seed 1), from the grid
@@ -349,6 +351,7 @@ def test_monitor_replays_a_log_through_a_saved_gate(tmp_path):
              f"hydra.run.dir={out2}", f"data.cache_dir={tmp_path / 'cache'}"])
     assert r.returncode == 0, r.stderr[-3000:]
     rep = json.loads((out2 / "log_replay.json").read_text())
+    assert rep["machine"] == machine_info()
     changes = rep["runs"]["1"]["residual"]["declared_changes"]
     assert changes and changes[-1]["context"] == int(ms.after[0])
     assert 0 <= changes[-1]["t_s"] - ms.switch[0] <= 30

@@ -13,6 +13,7 @@ import pytest
 
 from auvjax.config import DataConfig
 from auvjax.errors import ConfigError, DatasetError
+from auvjax.provenance import machine_info
 from auvjax.vehicle import load_vehicle
 
 from .conftest import ROOT
@@ -34,6 +35,7 @@ def test_rerun_skips_a_completed_job_and_resumes_an_interrupted_one(tmp_path, ca
     assert run(args).returncode == 0
     first = json.loads((out / "results.json").read_text())
     assert first["complete"] and set(first["models"]) == {"rf", "light_lstm"}
+    assert first["machine"] == machine_info()  # the CLI's process ran on this machine, with these libraries
 
     def rerun(*overrides):
         """The same job again, in process: the config composed from the same overrides
@@ -47,13 +49,17 @@ def test_rerun_skips_a_completed_job_and_resumes_an_interrupted_one(tmp_path, ca
     assert "skipping" in again and "already completed" in again
     assert json.loads((out / "results.json").read_text()) == first
 
-    # as if the job had been killed after the forest: results.json has rf only and no completion
-    partial = dict(first, complete=False, models={"rf": first["models"]["rf"]})
+    # as if the job had been killed after the forest, on a CPU without AVX2: results.json has rf
+    # only and no completion
+    elsewhere = dict(first["machine"], isa=["sse4_2", "avx"])
+    partial = dict(first, complete=False, models={"rf": first["models"]["rf"]}, machine=elsewhere)
     (out / "results.json").write_text(json.dumps(partial))
     resumed = rerun()
     assert "reusing rf from the interrupted run" in resumed and "training light_lstm" in resumed
+    assert f"begun on another kind of machine (isa: ['sse4_2', 'avx'] -> {machine_info()['isa']})" in resumed
     final = json.loads((out / "results.json").read_text())
     assert final["complete"] and final["models"]["rf"] == first["models"]["rf"]
+    assert final["machine"] == machine_info() and final["resumed_from_machine"] == elsewhere
     # the same seed gives the same gate again (in this process as in the CLI's)
     assert final["models"]["light_lstm"]["test_acc"] == first["models"]["light_lstm"]["test_acc"]
 

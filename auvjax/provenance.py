@@ -1,0 +1,78 @@
+"""What produced a result: the machine and the library versions, recorded beside it.
+
+A job is deterministic for a fixed seed on one kind of machine, not across kinds. XLA:CPU
+compiles for the host's instruction set (vector width, fused multiply-add), so the same code,
+seed and data can train another network on a CPU with other extensions: one epoch of the D10
+Light LSTM (stride-10 windows, seed 0) ends at a training loss of 1.75183 with AVX2 + FMA and
+1.77654 with ``XLA_FLAGS=--xla_cpu_max_isa=AVX`` on the same CPU (session 45, README
+"Reliability"). ``results.json`` (``auvjax.run``), ``report.json`` (``auvjax.identify``),
+``monitor.json`` and the benchmarks' JSON therefore carry :func:`machine_info`, and a job
+resumed on another kind of machine says so (:func:`machine_differences`).
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.metadata
+import os
+import platform
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+# Extensions that change the code XLA:CPU and its kernels run: x86, then Arm (/proc/cpuinfo names).
+ISA_EXTENSIONS = ("sse4_2", "avx", "avx2", "fma", "f16c", "avx512f", "avx512bw", "avx512vl", "avx512_vnni",
+                  "avx512_bf16", "avx512_fp16", "avx_vnni", "amx_tile", "amx_bf16", "amx_int8",
+                  "asimd", "asimdhp", "asimddp", "sve", "sve2", "bf16", "i8mm")
+PACKAGES = ("jax", "jaxlib", "flax", "optax", "diffrax", "numpy", "scikit-learn", "h5py")
+# What must agree for a rerun to repeat a result bit for bit (platform and core count need not).
+SAME_KIND_KEYS = ("cpu", "isa", "backend", "devices", "versions")
+
+
+def parse_cpuinfo(text: str) -> tuple[str, list[str]]:
+    """The CPU model and its :data:`ISA_EXTENSIONS` (in that order) from ``/proc/cpuinfo`` text;
+    ``""`` and ``[]`` where the text does not say."""
+    model, flags = "", None
+    for line in text.splitlines():
+        key, _, value = line.partition(":")
+        key = key.strip().lower()
+        if not model and key in ("model name", "cpu model"):
+            model = value.strip()
+        elif flags is None and key in ("flags", "features"):
+            flags = set(value.split())
+    return model, [f for f in ISA_EXTENSIONS if f in (flags or ())]
+
+
+def _version(package: str) -> str | None:
+    try:
+        return importlib.metadata.version(package)
+    except importlib.metadata.PackageNotFoundError:
+        return None
+
+
+@functools.cache
+def machine_info() -> dict[str, Any]:
+    """The CPU (model and ISA extensions), core count, OS, JAX backend and local devices, and the
+    versions of :data:`PACKAGES`, as a JSON-ready dict. Initialises JAX's backend."""
+    import jax
+
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:  # not Linux
+        text = ""
+    model, isa = parse_cpuinfo(text)
+    kinds = Counter(d.device_kind for d in jax.local_devices())
+    return {"cpu": model or platform.processor() or platform.machine(), "isa": isa, "cpu_count": os.cpu_count(),
+            "platform": platform.platform(), "python": platform.python_version(),
+            "backend": jax.default_backend(), "devices": [f"{n} x {k}" for k, n in sorted(kinds.items())],
+            "versions": {p: _version(p) for p in PACKAGES}}
+
+
+def machine_differences(before: dict[str, Any] | None, now: dict[str, Any] | None = None) -> list[str]:
+    """What differs between two :func:`machine_info` records in :data:`SAME_KIND_KEYS`, as
+    ``"key: before -> now"`` lines (``now``: this machine); empty when they agree or when
+    ``before`` was not recorded (a result older than the record)."""
+    if not isinstance(before, dict):
+        return []
+    now = machine_info() if now is None else now
+    return [f"{k}: {before.get(k)} -> {now.get(k)}" for k in SAME_KIND_KEYS if before.get(k) != now.get(k)]

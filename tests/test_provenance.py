@@ -1,0 +1,44 @@
+"""The machine record beside every result (auvjax.provenance)."""
+
+import jax
+
+from auvjax.provenance import ISA_EXTENSIONS, machine_differences, machine_info, parse_cpuinfo
+
+X86 = """processor\t: 0
+vendor_id\t: AuthenticAMD
+model name\t: AMD EPYC 9B14
+flags\t\t: fpu vme sse sse2 ssse3 fma sse4_1 sse4_2 avx f16c avx2 avx512f avx512bw avx512vl
+processor\t: 1
+model name\t: AMD EPYC 9B14
+flags\t\t: fpu sse2
+"""
+ARM = """processor\t: 0
+BogoMIPS\t: 243.75
+Features\t: fp asimd evtstrm aes pmull sha1 sha2 crc32 atomics fphp asimdhp cpuid asimddp sve
+CPU implementer\t: 0x41
+"""
+
+
+def test_cpu_model_and_isa_extensions_are_read_from_cpuinfo():
+    assert parse_cpuinfo(X86) == ("AMD EPYC 9B14", ["sse4_2", "avx", "avx2", "fma", "f16c", "avx512f", "avx512bw",
+                                                    "avx512vl"])  # the first processor's, in ISA_EXTENSIONS order
+    assert parse_cpuinfo(ARM) == ("", ["asimd", "asimdhp", "asimddp", "sve"])
+    assert parse_cpuinfo("") == ("", [])
+
+
+def test_this_machine_is_recorded_with_its_backend_and_library_versions():
+    info = machine_info()
+    assert isinstance(info["cpu"], str) and info["cpu"]
+    assert set(info["isa"]) <= set(ISA_EXTENSIONS)
+    assert info["backend"] == jax.default_backend()
+    assert sum(int(d.split(" x ")[0]) for d in info["devices"]) == jax.local_device_count()
+    assert info["versions"]["jax"] == jax.__version__ and info["versions"]["flax"]
+
+
+def test_what_a_rerun_needs_to_repeat_a_result_is_compared():
+    here = machine_info()
+    assert machine_differences(here) == [] and machine_differences(None) == []  # no record: an older result
+    other = dict(here, isa=["sse4_2"], cpu_count=64, platform="elsewhere")  # core count and OS may differ
+    assert machine_differences(other) == [f"isa: ['sse4_2'] -> {here['isa']}"]
+    newer = dict(here, versions=dict(here["versions"], jax="0.0.1"))
+    assert machine_differences(newer) == [f"versions: {newer['versions']} -> {here['versions']}"]
