@@ -42,6 +42,7 @@ import yaml
 
 from auvjax.config import load_data_config
 from auvjax.files import write_csv_atomic, write_text_atomic
+from auvjax.provenance import machine_label
 from auvjax.windows import resolve_strides
 
 # the paper's D10 numbers quoted in issue 4 (test accuracy without / with noise)
@@ -131,6 +132,7 @@ def load_rows(sweep: Path) -> list[dict[str, Any]]:
                          # the LSTM gates alone train on jittered windows
                          "train_jitter": res.get("train_jitter", 0) if model in ("lstm", "light_lstm") else 0,
                          "vehicle": (hydra.get("vehicle") or {}).get("name"),
+                         "machine": machine_label(res.get("machine")),  # a seed repeats only on its kind
                          "generation": _generation(hydra)})
     return _name_other_datasets(rows)
 

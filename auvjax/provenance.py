@@ -76,3 +76,10 @@ def machine_differences(before: dict[str, Any] | None, now: dict[str, Any] | Non
         return []
     now = machine_info() if now is None else now
     return [f"{k}: {before.get(k)} -> {now.get(k)}" for k in SAME_KIND_KEYS if before.get(k) != now.get(k)]
+
+
+def machine_label(info: dict[str, Any] | None) -> str | None:
+    """One line for tables: ``"AMD EPYC [sse4_2 avx avx2 fma f16c]"`` (None: not recorded)."""
+    if not isinstance(info, dict):
+        return None
+    return f"{info.get('cpu', '?')} [{' '.join(info.get('isa') or [])}]"

@@ -6,7 +6,9 @@ writes to the Hydra output directory:
 
 * ``results.json`` — ``{"experiment", "num_classes", "series_length", "noise_std",
   "models": {NAME: {"train_acc", "val_acc", "test_acc", "epochs", "train_time_s",
-  "predict_time_per_window_s", "num_params", "per_sample", ...}}}``, and ``results.md``, the same as a table;
+  "predict_time_per_window_s", "num_params", "per_sample", ...}}}`` plus ``"machine"``, where it ran
+  (:func:`auvjax.provenance.machine_info`: a seed repeats a result only on the same kind of machine),
+  and ``results.md``, the same as a table;
 * ``history_<model>.json`` per neural model, ``gates/<model>/`` (saved gates);
 * figures: ``val_accuracy.png`` (the paper's Fig. 3), ``confusion_<model>.png``,
   ``train_time.png`` (Fig. 5).

@@ -2,7 +2,7 @@
 
 import jax
 
-from auvjax.provenance import ISA_EXTENSIONS, machine_differences, machine_info, parse_cpuinfo
+from auvjax.provenance import ISA_EXTENSIONS, machine_differences, machine_info, machine_label, parse_cpuinfo
 
 X86 = """processor\t: 0
 vendor_id\t: AuthenticAMD
@@ -42,3 +42,8 @@ def test_what_a_rerun_needs_to_repeat_a_result_is_compared():
     assert machine_differences(other) == [f"isa: ['sse4_2'] -> {here['isa']}"]
     newer = dict(here, versions=dict(here["versions"], jax="0.0.1"))
     assert machine_differences(newer) == [f"versions: {newer['versions']} -> {here['versions']}"]
+
+
+def test_a_machine_reads_as_one_table_cell():
+    assert machine_label({"cpu": "AMD EPYC", "isa": ["avx2", "fma"]}) == "AMD EPYC [avx2 fma]"
+    assert machine_label(None) is None  # an older results.json

@@ -79,6 +79,10 @@ def test_multirun_sweep_and_collect(tmp_path, cache):
     assert "light_lstm" in (out / "table2.md").read_text()
     rows = (out / "all_runs.csv").read_text().splitlines()
     assert len(rows) == 3  # header + two jobs
+    from auvjax.provenance import machine_info, machine_label
+
+    with (out / "all_runs.csv").open() as fh:  # which kind of machine ran each job
+        assert {r["machine"] for r in csv.DictReader(fh)} == {machine_label(machine_info())}
 
 
 def test_collect_reports_the_training_stride(tmp_path):
