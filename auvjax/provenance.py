@@ -1,17 +1,20 @@
 """What produced a result: the machine and the library versions, recorded beside it.
 
 A job is deterministic for a fixed seed on one kind of machine, not across kinds. XLA:CPU
-compiles for the host's instruction set (vector width, fused multiply-add), so the same code,
-seed and data can train another network on a CPU with other extensions: one epoch of the D10
-Light LSTM (stride-10 windows, seed 0) ends at a training loss of 1.75183 with AVX2 + FMA and
-1.77654 with ``XLA_FLAGS=--xla_cpu_max_isa=AVX`` on the same CPU (session 45, README
-"Reliability"). ``results.json`` (``auvjax.run``), ``report.json`` (``auvjax.identify``),
-``monitor.json`` and the benchmarks' JSON therefore carry :func:`machine_info`, and a job
-resumed on another kind of machine says so (:func:`machine_differences`).
+compiles for the host's instruction set (vector width, fused multiply-add) and splits large
+products over the cores it may use, so the same code, seed and data can train another network
+on a CPU with other extensions or another number of usable cores: one epoch of the D10 Light LSTM
+(stride-10 windows, seed 0) ends at a training loss of 1.75183 with AVX2 + FMA and 1.77654 with
+``XLA_FLAGS=--xla_cpu_max_isa=AVX`` on the same CPU; the big LSTM's first epoch at 2.276639 on
+one core and 2.276522 on two (session 45, README "Reliability"). ``results.json``
+(``auvjax.run``), ``report.json`` (``auvjax.identify``), ``monitor.json``, ``log_replay.json`` and
+the benchmarks' JSON therefore carry :func:`machine_info`, and a job resumed on another kind of
+machine says so (:func:`machine_differences`).
 """
 
 from __future__ import annotations
 
+import copy
 import functools
 import importlib.metadata
 import os
@@ -25,8 +28,8 @@ ISA_EXTENSIONS = ("sse4_2", "avx", "avx2", "fma", "f16c", "avx512f", "avx512bw",
                   "avx512_bf16", "avx512_fp16", "avx_vnni", "amx_tile", "amx_bf16", "amx_int8",
                   "asimd", "asimdhp", "asimddp", "sve", "sve2", "bf16", "i8mm")
 PACKAGES = ("jax", "jaxlib", "flax", "optax", "diffrax", "numpy", "scikit-learn", "h5py")
-# What must agree for a rerun to repeat a result bit for bit (platform and core count need not).
-SAME_KIND_KEYS = ("cpu", "isa", "backend", "devices", "versions")
+# What must agree for a rerun to repeat a result bit for bit (the OS and Python need not).
+SAME_KIND_KEYS = ("cpu", "isa", "cores", "backend", "devices", "versions")
 
 
 def parse_cpuinfo(text: str) -> tuple[str, list[str]]:
@@ -43,6 +46,15 @@ def parse_cpuinfo(text: str) -> tuple[str, list[str]]:
     return model, [f for f in ISA_EXTENSIONS if f in (flags or ())]
 
 
+def usable_cores() -> int:
+    """The cores this process may run on (its affinity mask, e.g. under ``taskset`` or a batch
+    scheduler), which XLA:CPU's thread pool follows; ``os.cpu_count()`` where there is no mask."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # not Linux
+        return os.cpu_count() or 1
+
+
 def _version(package: str) -> str | None:
     try:
         return importlib.metadata.version(package)
@@ -50,10 +62,15 @@ def _version(package: str) -> str | None:
         return None
 
 
-@functools.cache
 def machine_info() -> dict[str, Any]:
-    """The CPU (model and ISA extensions), core count, OS, JAX backend and local devices, and the
-    versions of :data:`PACKAGES`, as a JSON-ready dict. Initialises JAX's backend."""
+    """The CPU (model and ISA extensions), its core count and the cores this process may use, OS,
+    JAX backend and local devices, and the versions of :data:`PACKAGES`, as a JSON-ready dict (a
+    fresh copy: callers may change it). Initialises JAX's backend."""
+    return copy.deepcopy(_machine_info())
+
+
+@functools.cache
+def _machine_info() -> dict[str, Any]:
     import jax
 
     try:
@@ -63,6 +80,7 @@ def machine_info() -> dict[str, Any]:
     model, isa = parse_cpuinfo(text)
     kinds = Counter(d.device_kind for d in jax.local_devices())
     return {"cpu": model or platform.processor() or platform.machine(), "isa": isa, "cpu_count": os.cpu_count(),
+            "cores": usable_cores(),
             "platform": platform.platform(), "python": platform.python_version(),
             "backend": jax.default_backend(), "devices": [f"{n} x {k}" for k, n in sorted(kinds.items())],
             "versions": {p: _version(p) for p in PACKAGES}}

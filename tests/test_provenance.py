@@ -33,13 +33,18 @@ def test_this_machine_is_recorded_with_its_backend_and_library_versions():
     assert info["backend"] == jax.default_backend()
     assert sum(int(d.split(" x ")[0]) for d in info["devices"]) == jax.local_device_count()
     assert info["versions"]["jax"] == jax.__version__ and info["versions"]["flax"]
+    assert 1 <= info["cores"] <= info["cpu_count"]
+    info["cpu"] = "changed by a caller"  # each call returns its own copy
+    assert machine_info()["cpu"] != "changed by a caller"
 
 
 def test_what_a_rerun_needs_to_repeat_a_result_is_compared():
     here = machine_info()
     assert machine_differences(here) == [] and machine_differences(None) == []  # no record: an older result
-    other = dict(here, isa=["sse4_2"], cpu_count=64, platform="elsewhere")  # core count and OS may differ
+    other = dict(here, isa=["sse4_2"], cpu_count=64, platform="elsewhere")  # the machine's core count and OS may differ
     assert machine_differences(other) == [f"isa: ['sse4_2'] -> {here['isa']}"]
+    more = here["cores"] + 1  # XLA splits large products over the usable cores
+    assert machine_differences(dict(here, cores=more)) == [f"cores: {more} -> {here['cores']}"]
     newer = dict(here, versions=dict(here["versions"], jax="0.0.1"))
     assert machine_differences(newer) == [f"versions: {newer['versions']} -> {here['versions']}"]
 
