@@ -59,6 +59,8 @@ class Dataset:
         params: nested mapping of per-context parameter arrays (leading axis C).
         contexts: per-context table entries (kind, damping_scale, thruster_gain).
         excitation: per-context excitation arrays.
+        made_by: JSON text, what generated it (:func:`auvjax.provenance.made_by`: the machine and
+            the code); ``""`` in files made before it was recorded.
     """
 
     states: np.ndarray
@@ -73,6 +75,7 @@ class Dataset:
     contexts: dict[str, Any] = field(default_factory=dict)
     excitation: dict[str, Any] = field(default_factory=dict)
     cache_key: str = ""
+    made_by: str = ""
 
     @property
     def num_contexts(self) -> int:
@@ -143,6 +146,7 @@ def write_dataset(path: str | Path, ds: Dataset) -> Path:
             f.attrs["seed"] = int(ds.seed)
             f.attrs["config"] = ds.config
             f.attrs["cache_key"] = ds.cache_key
+            f.attrs["made_by"] = ds.made_by
             states = f.create_dataset("states", data=np.asarray(ds.states, dtype=np.float64),
                                       chunks=True)
             states.attrs["columns"] = json.dumps(list(ds.columns))
@@ -241,6 +245,7 @@ def read_dataset(path: str | Path) -> Dataset:
                 contexts=_read_tree(f["contexts"]) if "contexts" in f else {},
                 excitation=_read_tree(f["excitation"]) if "excitation" in f else {},
                 cache_key=str(f.attrs.get("cache_key", "")),
+                made_by=str(f.attrs.get("made_by", "")),
             )
     except DatasetError:
         raise

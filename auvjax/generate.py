@@ -24,6 +24,7 @@ from auvjax.contexts import context_table, stack_contexts
 from auvjax.dataset import Dataset, read_dataset, write_dataset
 from auvjax.errors import ConfigError, DatasetError
 from auvjax.inputs import SineExcitation, draw_excitations
+from auvjax.provenance import made_by
 from auvjax.simulate import simulate
 from auvjax.vehicle import Vehicle, load_vehicle, to_planar, vehicle_to_dict
 
@@ -96,6 +97,7 @@ def build_dataset(data: DataConfig, vehicle: Vehicle, *, config_yaml: str = "",
         sample_rate_hz=data.sample_rate_hz,
         seed=data.seed,
         config=config_yaml,
+        made_by=json.dumps(made_by()),  # the last bits of the data depend on the machine and the code
         params=_without_none(serialization.to_state_dict(params)),
         contexts={
             "kind": np.asarray([s.kind for s in specs], dtype=object),

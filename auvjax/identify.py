@@ -18,7 +18,7 @@ from auvjax._cli import check_writable, clean_errors, entry, log, output_dir
 from auvjax.config import structured
 from auvjax.files import write_csv_atomic, write_text_atomic
 from auvjax.logs import load_log
-from auvjax.provenance import machine_info
+from auvjax.provenance import made_by
 from auvjax.sysid import DOF, Identification, SysIdConfig, identify
 from auvjax.vehicle import CONF_DIR, load_vehicle, save_vehicle
 
@@ -39,7 +39,7 @@ def write_outputs(result: Identification, out: Path) -> None:
              "from the prior. Eval NRMSE (30 s free simulation): "
              + ", ".join(f"{d} {result.report['eval']['nrmse_sim_30s'][d]:.3f}" for d in DOF))
     save_vehicle(result.vehicle, out / "vehicle.yaml", notes=notes)
-    write_text_atomic(out / "report.json", json.dumps({**result.report, "machine": machine_info()}, indent=1))
+    write_text_atomic(out / "report.json", json.dumps({**result.report, **made_by()}, indent=1))
     h = result.history
     write_text_atomic(out / "history.json", json.dumps(
         {"step": h.step, "train_loss": h.train_loss, "val_loss": h.val_loss, "seconds": h.seconds}, indent=1))

@@ -60,7 +60,7 @@ from auvjax.missions import (
     simulate_missions,
     votes,
 )
-from auvjax.provenance import machine_info
+from auvjax.provenance import made_by
 from auvjax.vehicle import load_vehicle
 from auvjax.windows import add_noise, make_splits
 
@@ -270,7 +270,7 @@ def replay_log(gates: dict[str, Gate], cfg: DictConfig, data: DataConfig, out: P
     context changes."""
     names = list(data.features)
     report: dict[str, Any] = {"log": str(cfg.log), "sample_period_s": lg.sample_period_s, "k": int(cfg.k),
-                              "min_prob": float(cfg.min_prob), "machine": machine_info(), "runs": {}}
+                              "min_prob": float(cfg.min_prob), **made_by(), "runs": {}}
     if abs(lg.sample_period_s * data.sample_rate_hz - 1.0) > 1e-6:
         log.warning("the log is sampled every %.3g s, the gates were trained at %.3g Hz", lg.sample_period_s,
                     data.sample_rate_hz)
@@ -351,7 +351,7 @@ def monitor(cfg: DictConfig, out: Path) -> dict[str, Any]:
                    missions=int(cfg.missions),
                    noise=bool(cfg.noise), mission_s=float(cfg.mission_s),
                    num_classes=int(cfg.num_classes or data.num_contexts),
-                   gates={name: m for name, (m, _) in results.items()}, machine=machine_info())
+                   gates={name: m for name, (m, _) in results.items()}, **made_by())
     write_text_atomic(out / "monitor.json", json.dumps(summary, indent=1))
     lines = ["| gate | model | rule (k, min p) | median delay (s) | p90 delay (s) | missed | "
              "false switches / 10,000 s | step latency (µs) |", "|---|---|---|---|---|---|---|---|"]

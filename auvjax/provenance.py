@@ -19,6 +19,7 @@ import functools
 import importlib.metadata
 import os
 import platform
+import subprocess
 from collections import Counter
 from pathlib import Path
 from typing import Any
@@ -84,6 +85,31 @@ def _machine_info() -> dict[str, Any]:
             "platform": platform.platform(), "python": platform.python_version(),
             "backend": jax.default_backend(), "devices": [f"{n} x {k}" for k, n in sorted(kinds.items())],
             "versions": {p: _version(p) for p in PACKAGES}}
+
+
+@functools.cache
+def code_version() -> dict[str, Any]:
+    """auvjax's version and, when it runs from a git checkout, the commit and whether the checkout
+    has uncommitted changes (``commit`` None otherwise, e.g. an installed wheel)."""
+    import auvjax
+
+    here = Path(auvjax.__file__).resolve().parent
+    info: dict[str, Any] = {"version": auvjax.__version__, "commit": None, "dirty": None}
+    try:
+        git = functools.partial(subprocess.run, cwd=here, capture_output=True, text=True, timeout=10)
+        head = git(["git", "rev-parse", "HEAD"])
+        if head.returncode == 0:
+            status = git(["git", "status", "--porcelain", "--untracked-files=no", "--", "."])
+            dirty = bool(status.stdout.strip()) if status.returncode == 0 else None
+            info.update(commit=head.stdout.strip(), dirty=dirty)
+    except (OSError, subprocess.SubprocessError):  # no git here
+        pass
+    return info
+
+
+def made_by() -> dict[str, Any]:
+    """What makes a result now: ``{"machine": machine_info(), "code": code_version()}``."""
+    return {"machine": machine_info(), "code": dict(code_version())}
 
 
 def machine_differences(before: dict[str, Any] | None, now: dict[str, Any] | None = None) -> list[str]:

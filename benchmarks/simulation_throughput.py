@@ -32,7 +32,7 @@ import numpy as np
 import auvjax
 from auvjax.contexts import context_table, stack_contexts
 from auvjax.inputs import draw_excitations
-from auvjax.provenance import machine_info
+from auvjax.provenance import code_version, machine_info
 from auvjax.simulate import simulate
 from auvjax.vehicle import load_vehicle, to_planar
 
@@ -198,7 +198,7 @@ def main() -> None:
     }
     print("ratios (samples/s, same process):", json.dumps(ratios, indent=1))
     result = {"cases": cases, "ratios": ratios,
-              "machine": {**machine_info(), "auvjax": auvjax.__version__},
+              "machine": {**machine_info(), "auvjax": auvjax.__version__}, "code": code_version(),
               "date": time.strftime("%Y-%m-%d")}
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -30,7 +30,7 @@ import auvjax  # noqa: F401
 from auvjax.dynamics import is_asymmetric, planar_feature_weights, planar_features
 from auvjax.identify import resolve_path
 from auvjax.logs import load_log
-from auvjax.provenance import machine_info
+from auvjax.provenance import made_by
 from auvjax.simulate import tableau
 from auvjax.sysid import (SysIdConfig, _levenberg_marquardt, _weights_fn, make_parametrisation,
                           make_windows, shift_commands, sim_loss, simulate_windows, split_logs)
@@ -138,7 +138,7 @@ def main() -> None:
         print(f"{c['impl']:22s} {c['step_s'] * 1e3:10.1f} ms per step")
     print(json.dumps(results["ratios"], indent=1))
     results["date"] = time.strftime("%Y-%m-%d")
-    results["machine"] = machine_info()
+    results.update(made_by())
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(results, indent=1))

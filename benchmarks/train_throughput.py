@@ -27,7 +27,7 @@ import optax
 import auvjax  # noqa: F401
 from auvjax.gate.models import build_model, count_params
 from auvjax.gate.train import data_mesh, data_shardings, make_train_step
-from auvjax.provenance import machine_info
+from auvjax.provenance import code_version, machine_info
 
 SIZES = {"lstm": ((128, 256), (512, 128)), "light_lstm": ((16, 32), (256,))}
 
@@ -146,7 +146,8 @@ def main() -> None:
     result = {"cases": cases, "date": time.strftime("%Y-%m-%d"),
               "machine": {**machine_info(), "torch": torch.__version__, "torch_threads": torch.get_num_threads(),
                           # the memory allocator moves both frameworks' rates (README, "Memory allocator")
-                          "allocator": {k: os.environ.get(k) for k in ("LD_PRELOAD", "GLIBC_TUNABLES")}}}
+                          "allocator": {k: os.environ.get(k) for k in ("LD_PRELOAD", "GLIBC_TUNABLES")}},
+              "code": code_version()}
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result, indent=1))

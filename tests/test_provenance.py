@@ -1,8 +1,27 @@
 """The machine record beside every result (auvjax.provenance)."""
 
+import json
+import subprocess
+from pathlib import Path
+
 import jax
 
-from auvjax.provenance import ISA_EXTENSIONS, machine_differences, machine_info, machine_label, parse_cpuinfo
+import auvjax
+from auvjax.config import DataConfig
+from auvjax.dataset import read_dataset, write_dataset
+from auvjax.generate import build_dataset
+from auvjax.provenance import (
+    ISA_EXTENSIONS,
+    code_version,
+    machine_differences,
+    machine_info,
+    machine_label,
+    made_by,
+    parse_cpuinfo,
+)
+from auvjax.vehicle import load_vehicle
+
+from .conftest import ROOT
 
 X86 = """processor\t: 0
 vendor_id\t: AuthenticAMD
@@ -52,3 +71,19 @@ def test_what_a_rerun_needs_to_repeat_a_result_is_compared():
 def test_a_machine_reads_as_one_table_cell():
     assert machine_label({"cpu": "AMD EPYC", "isa": ["avx2", "fma"]}) == "AMD EPYC [avx2 fma]"
     assert machine_label(None) is None  # an older results.json
+
+
+def test_the_code_is_named_by_its_commit_in_a_checkout():
+    info = code_version()
+    assert info["version"] == auvjax.__version__
+    if (Path(ROOT) / ".git").exists():  # this test's own checkout (a fresh clone in CI)
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+        assert info["commit"] == head and isinstance(info["dirty"], bool)
+    assert made_by() == {"machine": machine_info(), "code": info}
+
+
+def test_a_dataset_records_what_simulated_it(tmp_path):
+    data = DataConfig(num_contexts=2, duration_s=50.0, series_length=10)
+    ds = build_dataset(data, load_vehicle("dagon"), progress=False)
+    write_dataset(tmp_path / "d.h5", ds)
+    assert json.loads(read_dataset(tmp_path / "d.h5").made_by) == made_by()

@@ -13,7 +13,7 @@ import pytest
 
 from auvjax.config import DataConfig
 from auvjax.errors import ConfigError, DatasetError
-from auvjax.provenance import machine_info
+from auvjax.provenance import code_version, machine_info, made_by
 from auvjax.vehicle import load_vehicle
 
 from .conftest import ROOT
@@ -36,6 +36,7 @@ def test_rerun_skips_a_completed_job_and_resumes_an_interrupted_one(tmp_path, ca
     first = json.loads((out / "results.json").read_text())
     assert first["complete"] and set(first["models"]) == {"rf", "light_lstm"}
     assert first["machine"] == machine_info()  # the CLI's process ran on this machine, with these libraries
+    assert first["code"] == code_version() and first["dataset_made_by"] == made_by()  # and simulated the data
 
     def rerun(*overrides):
         """The same job again, in process: the config composed from the same overrides
