@@ -143,9 +143,10 @@ def cached_dataset(data: DataConfig, vehicle: Vehicle, *, config_yaml: str = "",
 
     The cache file is named by :func:`cache_key`, a hash of the generating config and the
     vehicle, so a changed config never reuses a stale file; files are written atomically,
-    so a half-written one is never found. A cached file that does not read back is
-    regenerated; a ``data.path`` file that is not an auvjax dataset is left alone (a
-    ``ConfigError``: it may be the user's own). Returns (dataset, path, reused).
+    so a half-written one is never found. A cached file that does not read back, or that
+    another config made, is regenerated. A file the user named (``data.path``) is only ever
+    read: one that is not an auvjax dataset, or the dataset of another config or vehicle, is
+    left as it is (a ``ConfigError``: it may be the user's own). Returns (dataset, path, reused).
     """
     key = cache_key(data, vehicle)
     path = dataset_path(data, vehicle)
@@ -155,6 +156,10 @@ def cached_dataset(data: DataConfig, vehicle: Vehicle, *, config_yaml: str = "",
             ds = read_dataset(path)
             if ds.cache_key == key:
                 return ds, path, True
+            if data.path:  # the user's file: perhaps their own data, or another config's they still use
+                raise ConfigError(f"data.path {path} holds the dataset of another config or vehicle (key "
+                                  f"{ds.cache_key!r}; this config's is {key!r}); it is left as it is: delete it, "
+                                  "name another file, or leave data.path unset (the cache keeps a file per config)")
             log.warning("%s was generated from another config or vehicle (key %r, want %r): "
                         "regenerating", path, ds.cache_key, key)
         except DatasetError as exc:
@@ -186,6 +191,7 @@ def main(cfg: DictConfig) -> None:
     log.info("simulating %d contexts x %.0f s at %g Hz (vehicle %s, solver %s)",
              data.num_contexts, data.duration_s, data.sample_rate_hz, vehicle.name, data.solver)
     ds = build_dataset(data, vehicle, config_yaml=resolved_yaml(cfg))
+    ds.cache_key = cache_key(data, vehicle)  # so a job with data.path=OUT and this config reads it as its own
     write_dataset(out, ds)
     log.info("wrote %s: states %s in %.1f s", out, ds.states.shape, time.perf_counter() - t0)
 

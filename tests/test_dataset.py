@@ -1,5 +1,6 @@
 """The HDF5 dataset contract and the generation pipeline."""
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -163,6 +164,18 @@ def test_cache_reuses_only_a_matching_file(vehicle, tmp_path):
     with pytest.raises(ConfigError, match="exists and is not an auvjax dataset .* it is left as it is"):
         cached_dataset(DataConfig(**SMALL, path=str(theirs)), vehicle, progress=False)
     assert theirs.read_bytes() == b"their own bytes"
+    # ... nor is an auvjax dataset there that another config (or the user's own code) wrote
+    mine = tmp_path / "mine.h5"
+    # no cache key (written by user code, e.g. from their own vehicle's data), or another config's
+    for other in (dataclasses.replace(first, cache_key=""), changed):
+        dsm.write_dataset(mine, other)
+        before = mine.read_bytes()
+        with pytest.raises(ConfigError, match="holds the dataset of another config or vehicle .* left as it is"):
+            cached_dataset(DataConfig(**SMALL, path=str(mine)), vehicle, progress=False)
+        assert mine.read_bytes() == before
+    dsm.write_dataset(mine, first)  # this config's own dataset there is read, not simulated again
+    ours, _, reused = cached_dataset(DataConfig(**SMALL, path=str(mine)), vehicle, progress=False)
+    assert reused and ours.cache_key == first.cache_key
     with pytest.raises(ConfigError, match="is a folder; name the dataset file"):
         cached_dataset(DataConfig(**SMALL, path=str(tmp_path)), vehicle, progress=False)
 
@@ -197,6 +210,17 @@ def test_generate_cli(tmp_path):
     ds = dsm.read_dataset(out)
     assert ds.states.shape == (3, 1000, 15)
     assert "num_contexts: 3" in ds.config  # the resolved config travels with the data
+    # keyed as the main job keys it, so `auvjax.run data.path=OUT` with this config reads it
+    from omegaconf import OmegaConf
+
+    from auvjax.generate import cache_key
+    from auvjax.vehicle import load_vehicle
+
+    cfg = OmegaConf.create(ds.config)
+    assert ds.cache_key == cache_key(load_data_config(cfg.data), load_vehicle(OmegaConf.to_container(cfg.vehicle)))
+    again, _, reused = cached_dataset(load_data_config(cfg.data), load_vehicle(OmegaConf.to_container(cfg.vehicle)),
+                                      progress=False)
+    assert reused and np.array_equal(again.states, ds.states)
 
 
 def test_generate_cli_reports_bad_values_without_traceback(tmp_path):
