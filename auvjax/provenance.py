@@ -30,7 +30,7 @@ ISA_EXTENSIONS = ("sse4_2", "avx", "avx2", "fma", "f16c", "avx512f", "avx512bw",
                   "asimd", "asimdhp", "asimddp", "sve", "sve2", "bf16", "i8mm")
 PACKAGES = ("jax", "jaxlib", "flax", "optax", "diffrax", "numpy", "scikit-learn", "h5py")
 # What must agree for a rerun to repeat a result bit for bit (the OS and Python need not).
-SAME_KIND_KEYS = ("cpu", "isa", "cores", "backend", "devices", "versions")
+SAME_KIND_KEYS = ("cpu", "isa", "cores", "backend", "devices", "xla_flags", "versions")
 
 
 def parse_cpuinfo(text: str) -> tuple[str, list[str]]:
@@ -65,8 +65,8 @@ def _version(package: str) -> str | None:
 
 def machine_info() -> dict[str, Any]:
     """The CPU (model and ISA extensions), its core count and the cores this process may use, OS,
-    JAX backend and local devices, and the versions of :data:`PACKAGES`, as a JSON-ready dict (a
-    fresh copy: callers may change it). Initialises JAX's backend."""
+    JAX backend, local devices and ``XLA_FLAGS``, and the versions of :data:`PACKAGES`, as a
+    JSON-ready dict (a fresh copy: callers may change it). Initialises JAX's backend."""
     return copy.deepcopy(_machine_info())
 
 
@@ -84,6 +84,8 @@ def _machine_info() -> dict[str, Any]:
             "cores": usable_cores(),
             "platform": platform.platform(), "python": platform.python_version(),
             "backend": jax.default_backend(), "devices": [f"{n} x {k}" for k, n in sorted(kinds.items())],
+            # flags that change the compiled programs: host device count, optimisation level, ISA cap
+            "xla_flags": os.environ.get("XLA_FLAGS", ""),
             "versions": {p: _version(p) for p in PACKAGES}}
 
 

@@ -1,6 +1,7 @@
 """The machine record beside every result (auvjax.provenance)."""
 
 import json
+import os
 import subprocess
 from pathlib import Path
 
@@ -53,6 +54,7 @@ def test_this_machine_is_recorded_with_its_backend_and_library_versions():
     assert sum(int(d.split(" x ")[0]) for d in info["devices"]) == jax.local_device_count()
     assert info["versions"]["jax"] == jax.__version__ and info["versions"]["flax"]
     assert 1 <= info["cores"] <= info["cpu_count"]
+    assert info["xla_flags"] == os.environ.get("XLA_FLAGS", "")  # the suite's: level 0 (tests/conftest.py)
     info["cpu"] = "changed by a caller"  # each call returns its own copy
     assert machine_info()["cpu"] != "changed by a caller"
 
