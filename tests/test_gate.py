@@ -934,6 +934,29 @@ def test_resume_after_kill_matches_uninterrupted_run(tmp_path):
         json.loads((clean_dir / "history.json").read_text())["val_loss"]
 
 
+def test_a_resume_on_another_kind_of_machine_is_allowed_said_and_recorded(tmp_path, monkeypatch, caplog):
+    import auvjax.gate.train as train_mod
+    from auvjax.provenance import machine_info
+
+    here = machine_info()
+    elsewhere = dict(here, isa=["sse4_2"])  # as if the first epochs ran on a CPU without AVX
+    X, y = toy(n_per_class=20)
+    Xv, yv = toy(n_per_class=5, seed=1)
+    kw = dict(model="light_lstm", batch_size=8, progress=False, workdir=tmp_path, seed=3)
+    with monkeypatch.context() as m:
+        m.setattr(train_mod, "machine_info", lambda: dict(elsewhere))
+        assert fit(X, y, Xv, yv, max_epochs=2, **kw).history.machines == [elsewhere]
+    with caplog.at_level("WARNING", logger="auvjax"):
+        gate = fit(X, y, Xv, yv, max_epochs=3, **kw)
+    assert gate.history.resumed_from == 2 and gate.history.machines == [elsewhere, here]
+    assert f"trained on another kind of machine (isa: ['sse4_2'] -> {here['isa']})" in caplog.text
+    assert json.loads((tmp_path / "history.json").read_text())["machines"] == [elsewhere, here]
+    caplog.clear()  # resumed here again: nothing to say, nothing added
+    with caplog.at_level("WARNING", logger="auvjax"):
+        assert fit(X, y, Xv, yv, max_epochs=4, **kw).history.machines == [elsewhere, here]
+    assert "another kind of machine" not in caplog.text
+
+
 def test_distillation_targets_mix_the_labels_with_the_teacher_and_a_fitted_temperature_calibrates():
     from auvjax.gate.distill import distillation_targets, fit_temperature
 

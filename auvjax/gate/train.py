@@ -57,6 +57,7 @@ from auvjax.distributed import global_put, is_primary, local_replica, multiproce
 from auvjax.errors import ConfigError, GateError
 from auvjax.files import write_text_atomic
 from auvjax.gate.models import batch_draw, init_input, random_crop
+from auvjax.provenance import machine_differences, machine_info
 
 
 log = logging.getLogger("auvjax")
@@ -159,6 +160,9 @@ class History:
     # the settings the epochs trained with (RESUME_KEYS, the noise augmentation, the crop length and
     # MODEL_RESUME_KEYS, these since session 35); empty in histories written before session 34
     settings: dict[str, Any] = field(default_factory=dict)
+    # where its runs trained (auvjax.provenance.machine_info), one record per kind of machine in
+    # the order they resumed it; since session 45 (older histories: empty, then this run's)
+    machines: list[dict[str, Any]] = field(default_factory=list)
 
     @property
     def restored_s(self) -> float:
@@ -504,6 +508,12 @@ def _resume(mgr, last: int, state: dict[str, Any], hist: History, workdir: Path,
             raise CheckpointMismatchError(workdir / "checkpoints", f"early-stops on {hist.monitor}, "
                                           f"this run on train.monitor={cfg.monitor}")
         _check_resumed_settings(hist.settings, settings, workdir / "checkpoints")
+        moved = machine_differences(hist.machines[-1]) if hist.machines else []
+        if moved:  # allowed, but the epochs from here on follow another path
+            log.warning("resuming %s, trained on another kind of machine (%s): the epochs from here on will not be "
+                        "bit-identical to an uninterrupted run there", workdir / "checkpoints", "; ".join(moved))
+        if moved or not hist.machines:  # (a history from before the record: this run's alone)
+            hist.machines.append(machine_info())
         n = int(state["epoch"])
         for k in ("epoch", "train_loss", "train_acc", "val_loss", "val_acc", "lr", "epoch_s"):
             setattr(hist, k, getattr(hist, k)[:n])  # history matches the checkpoint
@@ -562,7 +572,7 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
     settings = {**{k: getattr(cfg, k) for k in RESUME_KEYS},
                 "augment_std": None if augment_std is None else np.asarray(augment_std, float).tolist(),
                 "crop_length": crop_length, **{k: getattr(model, k) for k in MODEL_RESUME_KEYS if hasattr(model, k)}}
-    hist = History(monitor=cfg.monitor, settings=settings)
+    hist = History(monitor=cfg.monitor, settings=settings, machines=[machine_info()])
 
     mgr = None
 
