@@ -79,8 +79,12 @@ def test_the_code_is_named_by_its_commit_in_a_checkout():
     info = code_version()
     assert info["version"] == auvjax.__version__
     if (Path(ROOT) / ".git").exists():  # this test's own checkout (a fresh clone in CI)
-        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
-        assert info["commit"] == head and isinstance(info["dirty"], bool)
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(auvjax.__file__).parent, capture_output=True,
+                              text=True)
+        if head.returncode == 0:  # (git may refuse a checkout another user owns: then no commit is named)
+            assert info["commit"] == head.stdout.strip() and isinstance(info["dirty"], bool)
+        else:
+            assert info["commit"] is None
     assert made_by() == {"machine": machine_info(), "code": info}
 
 
