@@ -1,4 +1,4 @@
-"""What produced a result: the machine and the library versions, recorded beside it.
+"""What produced a result: the machine, the library versions and the code, recorded beside it.
 
 A job is deterministic for a fixed seed on one kind of machine, not across kinds. XLA:CPU
 compiles for the host's instruction set (vector width, fused multiply-add) and splits large
@@ -8,7 +8,8 @@ on a CPU with other extensions or another number of usable cores: one epoch of t
 ``XLA_FLAGS=--xla_cpu_max_isa=AVX`` on the same CPU; the big LSTM's first epoch at 2.276639 on
 one core and 2.276522 on two (session 45, README "Reliability"). ``results.json``
 (``auvjax.run``), ``report.json`` (``auvjax.identify``), ``monitor.json``, ``log_replay.json`` and
-the benchmarks' JSON therefore carry :func:`machine_info`, and a job resumed on another kind of
+the benchmarks' JSON therefore carry :func:`machine_info` and :func:`code_version`, each dataset
+file and training history its own record, and a job or checkpoint resumed on another kind of
 machine says so (:func:`machine_differences`).
 """
 
@@ -29,7 +30,7 @@ ISA_EXTENSIONS = ("sse4_2", "avx", "avx2", "fma", "f16c", "avx512f", "avx512bw",
                   "avx512_bf16", "avx512_fp16", "avx_vnni", "amx_tile", "amx_bf16", "amx_int8",
                   "asimd", "asimdhp", "asimddp", "sve", "sve2", "bf16", "i8mm")
 PACKAGES = ("jax", "jaxlib", "flax", "optax", "diffrax", "numpy", "scikit-learn", "h5py")
-# What must agree for a rerun to repeat a result bit for bit (the OS and Python need not).
+# What must agree for a rerun to repeat a result bit for bit (the OS and Python are recorded, not compared).
 SAME_KIND_KEYS = ("cpu", "isa", "cores", "backend", "devices", "xla_flags", "versions")
 
 
