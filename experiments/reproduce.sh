@@ -4,6 +4,10 @@
 #   bash experiments/reproduce.sh quick   # the committed results (a day or more on a 2-core CPU, one step after
 #                                         # another: the committed runs' recorded training times add up to 25 h)
 #   bash experiments/reproduce.sh full    # the paper's full protocol (hours here; see README)
+#
+# A rerun repeats a committed run bit for bit only on the same kind of machine (CPU instruction set,
+# usable cores, devices, XLA_FLAGS, library versions; README "One seed, one kind of machine"); each
+# results.json made since session 45 records its own ("machine", "code", "dataset_made_by").
 set -euo pipefail
 mode=${1:-quick}
 out=experiments/results
