@@ -18,7 +18,7 @@ from auvjax._cli import check_writable, clean_errors, entry, log, output_dir
 from auvjax.config import structured
 from auvjax.files import write_csv_atomic, write_text_atomic
 from auvjax.logs import load_log
-from auvjax.provenance import made_by
+from auvjax.provenance import describe, made_by
 from auvjax.sysid import DOF, Identification, SysIdConfig, identify
 from auvjax.vehicle import CONF_DIR, load_vehicle, save_vehicle
 
@@ -90,8 +90,8 @@ def main(cfg: DictConfig) -> None:
     eval_log = (load_log(resolve_path(scfg.eval_data), sample_period_s=scfg.sample_period_s)
                 if scfg.eval_data else None)
     prior = load_vehicle(scfg.prior)
-    log.info("identifying %s from %s: runs %s (%d samples)", scfg.name, data.source, data.run_ids,
-             sum(len(r) for r in data.runs))
+    log.info("identifying %s from %s: runs %s (%d samples), on %s", scfg.name, data.source, data.run_ids,
+             sum(len(r) for r in data.runs), describe())
     result = identify(data, prior, scfg, eval_log)
     write_outputs(result, out)
     r = result.report

@@ -60,7 +60,7 @@ from auvjax.missions import (
     simulate_missions,
     votes,
 )
-from auvjax.provenance import made_by
+from auvjax.provenance import describe, made_by
 from auvjax.vehicle import load_vehicle
 from auvjax.windows import add_noise, make_splits
 
@@ -395,6 +395,7 @@ def monitor(cfg: DictConfig, out: Path) -> dict[str, Any]:
 def main(cfg: DictConfig) -> None:
     out = output_dir()
     t0 = time.perf_counter()
+    log.info("on %s", describe())
     monitor(cfg, out)
     log.info("done in %.0f s; monitor.json and the figure in %s", time.perf_counter() - t0, out)
 

@@ -115,6 +115,16 @@ def made_by() -> dict[str, Any]:
     return {"machine": machine_info(), "code": dict(code_version())}
 
 
+def describe(record: dict[str, Any] | None = None) -> str:
+    """A :func:`made_by` record (default: this process's) as one log line: ``AMD EPYC [sse4_2 avx
+    avx2 fma f16c], 2 usable cores, 1 x cpu; auvjax 0.1.0 at 0123456789ab``."""
+    record = made_by() if record is None else record
+    m, code = record["machine"], record["code"]
+    at = (f" at {code['commit'][:12]}{' with uncommitted changes' if code['dirty'] else ''}"
+          if code.get("commit") else "")
+    return f"{machine_label(m)}, {m['cores']} usable cores, {', '.join(m['devices'])}; auvjax {code['version']}{at}"
+
+
 def machine_differences(before: dict[str, Any] | None, now: dict[str, Any] | None = None) -> list[str]:
     """What differs between two :func:`machine_info` records in :data:`SAME_KIND_KEYS`, as
     ``"key: before -> now"`` lines (``now``: this machine); empty when they agree or when

@@ -88,7 +88,7 @@ from auvjax.gate.distill import residual_teacher
 from auvjax.gate.models import TEMPORAL
 from auvjax.gate.train import LATER_KEYS, TrainConfig
 from auvjax.generate import cached_dataset, check_features, dataset_path, resolved_yaml
-from auvjax.provenance import code_version, machine_differences, machine_info, machine_label
+from auvjax.provenance import code_version, describe, machine_differences, machine_info
 from auvjax.vehicle import load_vehicle
 from auvjax.windows import Split, make_splits, resolve_strides, spread_windows
 
@@ -175,11 +175,7 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
                         "bit-identical to an uninterrupted run there", "; ".join(moved))
             results["resumed_from_machine"] = prev["machine"]
     if primary:
-        code = results["code"]
-        log.info("on %s, %d usable cores, %s; auvjax %s%s", machine_label(results["machine"]),
-                 results["machine"]["cores"], ", ".join(results["machine"]["devices"]), code["version"],
-                 f" at {code['commit'][:12]}{' with uncommitted changes' if code['dirty'] else ''}"
-                 if code["commit"] else "")
+        log.info("on %s", describe({"machine": results["machine"], "code": results["code"]}))
     if primary and prev is None:  # from now on a killed job is resumed, not run again
         _write_results(workdir, results)
     gates = {}

@@ -14,6 +14,7 @@ from auvjax.generate import build_dataset
 from auvjax.provenance import (
     ISA_EXTENSIONS,
     code_version,
+    describe,
     machine_differences,
     machine_info,
     machine_label,
@@ -68,6 +69,15 @@ def test_what_a_rerun_needs_to_repeat_a_result_is_compared():
     assert machine_differences(dict(here, cores=more)) == [f"cores: {more} -> {here['cores']}"]
     newer = dict(here, versions=dict(here["versions"], jax="0.0.1"))
     assert machine_differences(newer) == [f"versions: {newer['versions']} -> {here['versions']}"]
+
+
+def test_what_made_a_result_reads_as_one_log_line():
+    machine = dict(machine_info(), cpu="AMD EPYC", isa=["avx2", "fma"], cores=2, devices=["1 x cpu"])
+    code = {"version": "0.1.0", "commit": "0123456789abcdef", "dirty": True}
+    assert describe({"machine": machine, "code": code}) == \
+        "AMD EPYC [avx2 fma], 2 usable cores, 1 x cpu; auvjax 0.1.0 at 0123456789ab with uncommitted changes"
+    assert describe({"machine": machine, "code": dict(code, commit=None)}).endswith("; auvjax 0.1.0")  # a wheel
+    assert describe().startswith(machine_label(machine_info()))
 
 
 def test_a_machine_reads_as_one_table_cell():
