@@ -112,10 +112,12 @@ def test_collect_reports_the_training_stride(tmp_path):
                                                      "train_noise": "resample", "ema_decay": 0.999,
                                                      "monitor": "val_acc", "clip_norm": 1.0,
                                                      "weight_decay": 0.05}}, "train_jitter": 9}
+    fresh["machine"] = {"cpu": "AMD EPYC", "isa": ["avx2", "fma"]}  # two kinds of machine, and older runs
     (tmp_path / "fresh").mkdir()
     (tmp_path / "fresh" / "results.json").write_text(json.dumps(fresh))
     older_ema = {"experiment": "three_classes", "num_classes": 3, "series_length": 100, "noise_std": 0.0,
-                 "stride": 100, "models": {"lstm": {"train_acc": 1.0, "val_acc": 0.9, "test_acc": 0.9}}}
+                 "stride": 100, "models": {"lstm": {"train_acc": 1.0, "val_acc": 0.9, "test_acc": 0.9}},
+                 "machine": {"cpu": "Intel Xeon", "isa": ["avx2", "fma", "avx512f"]}}
     (tmp_path / "older_ema" / ".hydra").mkdir(parents=True)  # ema_decay only in the Hydra config
     (tmp_path / "older_ema" / "results.json").write_text(json.dumps(older_ema))
     (tmp_path / "older_ema" / ".hydra" / "config.yaml").write_text("train:\n  ema_decay: 0.99\n  monitor: val_acc\n")
@@ -126,6 +128,8 @@ def test_collect_reports_the_training_stride(tmp_path):
     assert "100 s10/100 s10 rn" in (tmp_path / "out" / "table3.md").read_text()
     comparison = (tmp_path / "out" / "comparison.md").read_text()
     assert "light_lstm D10 (l = 100, stride 10)" in comparison
+    assert ("Made on more than one kind of machine: AMD EPYC [avx2 fma]: light_lstm D10 noise; Intel Xeon "
+            "[avx2 fma avx512f]: lstm D3; not recorded: light_lstm D10, svm D100.") in comparison
     assert "scored on evenly spaced windows of each class only (eval_windows_per_class): svm D100 (5 a class)" \
         in comparison
     assert "fresh noise draw every batch (data.train_noise=resample; val/test keep the fixed draw): " \
