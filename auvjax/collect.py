@@ -396,10 +396,12 @@ def comparison_table(rows: list[dict[str, Any]], out: Path) -> Path:
         note.append("Validation ties (the first job is shown): " + "; ".join(ties) + ".")
     machines = sorted({r["machine"] for r in best.values() if r.get("machine")})
     if len(machines) > 1:  # a seed repeats a run only on its own kind of machine
-        note.append("Made on more than one kind of machine: " + "; ".join(
-            f"{label}: {', '.join(cells(lambda r, label=label: r.get('machine') == label))}" for label in machines)
-            + (f"; not recorded: {', '.join(unrecorded)}" if (unrecorded := cells(lambda r: not r.get("machine")))
-               else "") + ".")
+        kinds = [f"{label}: {', '.join(cells(lambda r, label=label: r.get('machine') == label))}"
+                 for label in machines]
+        unrecorded = cells(lambda r: not r.get("machine"))
+        if unrecorded:
+            kinds.append(f"not recorded: {', '.join(unrecorded)}")
+        note.append("Made on more than one kind of machine: " + "; ".join(kinds) + ".")
     _write(out, "comparison", header, table,
            "Per-sample and window-level methods: test accuracy (best validation series length)",
            note="\n\n".join(note))

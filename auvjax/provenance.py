@@ -90,10 +90,14 @@ def _machine_info() -> dict[str, Any]:
             "versions": {p: _version(p) for p in PACKAGES}}
 
 
-@functools.cache
 def code_version() -> dict[str, Any]:
     """auvjax's version and, when it runs from a git checkout, the commit and whether the checkout
-    has uncommitted changes (``commit`` None otherwise, e.g. an installed wheel)."""
+    has uncommitted changes (``commit`` None otherwise, e.g. an installed wheel); a fresh copy."""
+    return dict(_code_version())
+
+
+@functools.cache
+def _code_version() -> dict[str, Any]:
     import auvjax
 
     here = Path(auvjax.__file__).resolve().parent
@@ -112,7 +116,7 @@ def code_version() -> dict[str, Any]:
 
 def made_by() -> dict[str, Any]:
     """What makes a result now: ``{"machine": machine_info(), "code": code_version()}``."""
-    return {"machine": machine_info(), "code": dict(code_version())}
+    return {"machine": machine_info(), "code": code_version()}
 
 
 def describe(record: dict[str, Any] | None = None) -> str:

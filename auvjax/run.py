@@ -88,7 +88,7 @@ from auvjax.gate.distill import residual_teacher
 from auvjax.gate.models import TEMPORAL
 from auvjax.gate.train import LATER_KEYS, TrainConfig
 from auvjax.generate import cached_dataset, check_features, dataset_path, resolved_yaml
-from auvjax.provenance import code_version, describe, machine_differences, machine_info
+from auvjax.provenance import describe, machine_differences, made_by
 from auvjax.vehicle import load_vehicle
 from auvjax.windows import Split, make_splits, resolve_strides, spread_windows
 
@@ -165,7 +165,7 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
                                "stride": stride, "eval_stride": eval_stride, "train_noise": data.train_noise,
                                "train_jitter": data.train_jitter,
                                "dataset": str(path), "config_hash": config_hash, "complete": False,
-                               "machine": machine_info(), "code": code_version(),
+                               **made_by(),
                                # its last bits depend on the machine and code that simulated it
                                "dataset_made_by": json.loads(ds.made_by) if ds.made_by else None, "models": {}}
     if prev is not None:  # what the killed run trained and what this one trains may come from two machines
@@ -175,7 +175,7 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
                         "bit-identical to an uninterrupted run there", "; ".join(moved))
             results["resumed_from_machine"] = prev["machine"]
     if primary:
-        log.info("on %s", describe({"machine": results["machine"], "code": results["code"]}))
+        log.info("on %s", describe())
     if primary and prev is None:  # from now on a killed job is resumed, not run again
         _write_results(workdir, results)
     gates = {}

@@ -29,10 +29,9 @@ from pathlib import Path
 import jax
 import numpy as np
 
-import auvjax
 from auvjax.contexts import context_table, stack_contexts
 from auvjax.inputs import draw_excitations
-from auvjax.provenance import code_version, machine_info
+from auvjax.provenance import made_by
 from auvjax.simulate import simulate
 from auvjax.vehicle import load_vehicle, to_planar
 
@@ -198,7 +197,7 @@ def main() -> None:
     }
     print("ratios (samples/s, same process):", json.dumps(ratios, indent=1))
     result = {"cases": cases, "ratios": ratios,
-              "machine": {**machine_info(), "auvjax": auvjax.__version__}, "code": code_version(),
+              **made_by(),
               "date": time.strftime("%Y-%m-%d")}
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)

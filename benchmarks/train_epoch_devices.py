@@ -91,11 +91,11 @@ def main() -> None:
             print(f"l = {length:4d}  {n} processes  epoch {rows[-1]['epoch_s']:6.2f} s  "
                   f"{rows[-1]['minor_faults_per_step']:8.0f} page faults a step (process 0)", flush=True)
     if args.json:
-        from auvjax.provenance import code_version, machine_info  # here: the workers import jax after their setup
+        from auvjax.provenance import made_by  # here: the workers import jax after their setup
 
         allocator = {k: os.environ.get(k) for k in ("LD_PRELOAD", "GLIBC_TUNABLES")}
         # the machine's devices are this parent process's; each row says how many its run had
-        Path(args.json).write_text(json.dumps({"machine": machine_info(), "code": code_version(),
+        Path(args.json).write_text(json.dumps({**made_by(),
                                                "cpus": os.cpu_count(), "rows": rows, "allocator": allocator},
                                               indent=1))
 

@@ -27,7 +27,7 @@ import optax
 import auvjax  # noqa: F401
 from auvjax.gate.models import build_model, count_params
 from auvjax.gate.train import data_mesh, data_shardings, make_train_step
-from auvjax.provenance import code_version, machine_info
+from auvjax.provenance import made_by
 
 SIZES = {"lstm": ((128, 256), (512, 128)), "light_lstm": ((16, 32), (256,))}
 
@@ -143,11 +143,10 @@ def main() -> None:
                           "auvjax_params": runners[ndev][1], "torch_params": runners["torch"][1]})
             print(f"{name:11s} auvjax ({ndev} device{'s' if ndev > 1 else ''}) {j:9.1f} windows/s   "
                   f"torch {t:9.1f} windows/s   ratio {j / t:5.2f}", flush=True)
-    result = {"cases": cases, "date": time.strftime("%Y-%m-%d"),
-              "machine": {**machine_info(), "torch": torch.__version__, "torch_threads": torch.get_num_threads(),
-                          # the memory allocator moves both frameworks' rates (README, "Memory allocator")
-                          "allocator": {k: os.environ.get(k) for k in ("LD_PRELOAD", "GLIBC_TUNABLES")}},
-              "code": code_version()}
+    result = {"cases": cases, "date": time.strftime("%Y-%m-%d"), **made_by()}
+    result["machine"].update(torch=torch.__version__, torch_threads=torch.get_num_threads(),
+                             # the memory allocator moves both frameworks' rates (README, "Memory allocator")
+                             allocator={k: os.environ.get(k) for k in ("LD_PRELOAD", "GLIBC_TUNABLES")})
     if args.json:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result, indent=1))
