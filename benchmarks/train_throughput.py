@@ -7,7 +7,10 @@ paper's LSTM and Light LSTM at batch 256 and series length 100 (9 features, 10 c
 on the CPU, both frameworks in this one process. The PyTorch models use ``nn.LSTM`` and
 ``nn.Linear`` with the same layer sizes and dropout. ``--devices N [M ...]`` also times auvjax's
 data-parallel step over N (and M ...) forced host devices (``--xla_force_host_platform_device_count``),
-which split the same cores that PyTorch's intra-op threads use.
+which split the same cores that PyTorch's intra-op threads use. ``--flip-remat`` also times
+auvjax's one-device step with the other ``remat`` setting of the model (by default the Light
+LSTM recomputes its cells' gates in the backward pass and the LSTM stores them), in the same
+interleaved runs.
 """
 
 from __future__ import annotations
@@ -32,10 +35,11 @@ from auvjax.provenance import made_by
 SIZES = {"lstm": ((128, 256), (512, 128)), "light_lstm": ((16, 32), (256,))}
 
 
-def jax_runner(name, X, y, devices=1):
+def jax_runner(name, X, y, devices=1, remat=None):
     """A timer ``steps -> windows/s`` of auvjax's own training step (``make_train_step``),
-    data-parallel over ``devices`` local devices when more than one, and the parameter count."""
-    model = build_model(name, 10)
+    data-parallel over ``devices`` local devices when more than one, and the parameter count.
+    ``remat`` overrides the model's default (recomputed or stored gates in the backward pass)."""
+    model = build_model(name, 10, **({} if remat is None else {"remat": remat}))
     params = model.init(jax.random.key(0), X[:1])["params"]
     tx = optax.adam(1e-3)
     opt_state = tx.init(params)
@@ -114,6 +118,9 @@ def main() -> None:
     ap.add_argument("--devices", type=int, nargs="+", default=[1],
                     help="also time data-parallel training over this many (forced host) devices (one or more counts)")
     ap.add_argument("--models", nargs="+", choices=tuple(SIZES), default=["light_lstm", "lstm"])
+    ap.add_argument("--flip-remat", action="store_true",
+                    help="also time auvjax's one-device step with the other remat setting (recomputed / stored "
+                         "LSTM gates in the backward pass), in the same interleaved runs")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
     counts = sorted({1, *args.devices})
@@ -129,19 +136,25 @@ def main() -> None:
         runners = {"torch": torch_runner(name, X, y)}
         for ndev in counts:
             runners[ndev] = jax_runner(name, jnp.asarray(X), jnp.asarray(y), ndev)
+        remat = bool(build_model(name, 10).remat)
+        if args.flip_remat:
+            runners["flipped"] = jax_runner(name, jnp.asarray(X), jnp.asarray(y), 1, remat=not remat)
         # interleaved repeats, median of each: the machine is shared and its speed drifts
         rates = {k: [] for k in runners}
         for _ in range(args.repeats):
             for k, (run, _) in runners.items():
                 rates[k].append(run(args.steps))
         t = float(np.median(rates["torch"]))
-        for ndev in counts:
+        for ndev in [*counts, "flipped"] if args.flip_remat else counts:
             j = float(np.median(rates[ndev]))
-            cases.append({"model": name, "batch": args.batch, "length": args.length, "auvjax_devices": ndev,
+            flipped = ndev == "flipped"
+            cases.append({"model": name, "batch": args.batch, "length": args.length,
+                          "auvjax_devices": 1 if flipped else ndev, "remat": remat != flipped,
                           "auvjax_windows_per_s": j, "torch_windows_per_s": t, "ratio": j / t,
                           "auvjax_runs": rates[ndev], "torch_runs": rates["torch"],
                           "auvjax_params": runners[ndev][1], "torch_params": runners["torch"][1]})
-            print(f"{name:11s} auvjax ({ndev} device{'s' if ndev > 1 else ''}) {j:9.1f} windows/s   "
+            what = f"remat={remat != flipped}" if flipped else f"{ndev} device{'s' if ndev > 1 else ''}"
+            print(f"{name:11s} auvjax ({what}) {j:9.1f} windows/s   "
                   f"torch {t:9.1f} windows/s   ratio {j / t:5.2f}", flush=True)
     result = {"cases": cases, "date": time.strftime("%Y-%m-%d"), **made_by()}
     result["machine"].update(torch=torch.__version__, torch_threads=torch.get_num_threads(),

@@ -62,6 +62,48 @@ def test_lstm_parameters_do_not_depend_on_the_window_length():
         np.testing.assert_array_equal(a, b)
 
 
+_RECOMPUTE_CHECK = textwrap.dedent("""
+    import json, jax, numpy as np, optax
+    from auvjax.gate.models import build_model
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(16, 20, 9)).astype(np.float32)
+    y = rng.integers(0, 5, 16)
+    stored, recomputed = (build_model("light_lstm", 5, remat=r) for r in (False, True))
+    params = jax.jit(stored.init)(jax.random.key(0), x[:1, :1])["params"]
+    shapes = jax.eval_shape(recomputed.init, jax.random.key(0), x[:1, :1])["params"]
+    def value_and_grad(model):
+        def loss(p):
+            logits = model.apply({"params": p}, x, train=True, rngs={"dropout": jax.random.key(1)})
+            return optax.softmax_cross_entropy_with_integer_labels(logits, y).mean()
+        return jax.jit(jax.value_and_grad(loss))(params)
+    (l0, g0), (l1, g1) = value_and_grad(stored), value_and_grad(recomputed)
+    pairs = zip(jax.tree.leaves(g0), jax.tree.leaves(g1))
+    print(json.dumps({"same_tree": jax.tree.structure(shapes) == jax.tree.structure(params),
+                      "same_loss": float(l0) == float(l1),
+                      "grad_diff": max(float(np.abs(a - b).max()) for a, b in pairs),
+                      "grad_max": max(float(np.abs(a).max()) for a in jax.tree.leaves(g0))}))
+""")
+
+
+def test_recomputed_lstm_cells_train_with_the_same_gradients_bit_for_bit():
+    """``remat`` (the Light LSTM's default since session 46) recomputes the cells' gates in the
+    backward pass: the parameter tree, the loss and every gradient are those of the
+    stored-gates network, exactly, so gates trained before it reproduce, load and resume
+    unchanged. Checked in a process at the XLA level the jobs compile at (the suite's level 0
+    rounds the two programs apart, by <= 3e-8 in a gradient)."""
+    import os
+
+    from auvjax.gate.models import ARCHITECTURES
+
+    assert ARCHITECTURES["light_lstm"]["remat"] and not ARCHITECTURES["lstm"].get("remat", False)
+    flags = " ".join(f for f in os.environ.get("XLA_FLAGS", "").split() if "backend_optimization_level" not in f)
+    res = subprocess.run([sys.executable, "-c", _RECOMPUTE_CHECK], capture_output=True, text=True, check=True,
+                         env={**os.environ, "XLA_FLAGS": flags})
+    r = json.loads(res.stdout.splitlines()[-1])
+    assert r["same_tree"] and r["same_loss"] and r["grad_max"] > 0, r
+    assert r["grad_diff"] == 0.0, r
+
+
 @pytest.fixture(scope="module")
 def small_ds(vehicle):
     return build_dataset(DataConfig(num_contexts=3, duration_s=1500.0), vehicle, progress=False)

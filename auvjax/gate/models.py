@@ -69,19 +69,31 @@ class Dropout(nn.Module):
         return jax.lax.select(mask, x / keep, jnp.zeros_like(x))
 
 
+# An LSTM cell whose backward pass recomputes its gates from the carried (c, h) and the
+# input instead of reading them back from the forward pass (jax.checkpoint, nothing saved).
+_RECOMPUTED_LSTM_CELL = nn.remat(nn.OptimizedLSTMCell, policy=jax.checkpoint_policies.nothing_saveable)
+
+
 class LSTMClassifier(nn.Module):
     """Stacked LSTMs, then a dense head with dropout. Input (batch, time, features).
 
     The head reads the top LSTM's last hidden state (``readout="last"``, the paper's), or
     the mean of its hidden states over the window (``readout="mean"``: every step's features
     weigh alike, as every step's likelihood does in the physics-residual gate), or, with
-    ``per_step``, every hidden state (the parameters are the same in all three)."""
+    ``per_step``, every hidden state (the parameters are the same in all three).
+
+    ``remat`` recomputes each step's gates in the backward pass instead of storing them:
+    the same gradients, bit for bit at XLA's default level on CPU (tested), with one store of
+    (c, h) a step in place of the gates' dozen. Faster where a step costs what its kernels'
+    overheads cost (the Light LSTM on CPU: 1.3x a training step), slower where it costs its
+    matrix products (the LSTM); README, "Gate training throughput"."""
 
     num_classes: int
     hidden: Sequence[int] = (128, 256)
     dense: Sequence[int] = (512, 128)
     dropout: float = 0.5
     unroll: int = 1  # time steps per iteration of the recurrent scan
+    remat: bool = False  # recompute the cells' gates in the backward pass (see above)
     per_step: bool = False  # head on every step: logits (batch, time, K), for streaming training
     readout: str = "last"  # "last" or "mean" hidden state of the top LSTM (see READOUTS)
     batch_axis: str | None = None  # set by data-parallel training (see :class:`Dropout`)
@@ -89,8 +101,9 @@ class LSTMClassifier(nn.Module):
     @nn.compact
     def __call__(self, x: jax.Array, *, train: bool = False) -> jax.Array:
         h = x.astype(jnp.float32)
-        for i, size in enumerate(self.hidden):
-            rnn = nn.RNN(nn.OptimizedLSTMCell(size, param_dtype=jnp.float32), unroll=self.unroll,
+        cell = _RECOMPUTED_LSTM_CELL if self.remat else nn.OptimizedLSTMCell
+        for i, size in enumerate(self.hidden):  # (the cells' names are those flax gives a plain cell)
+            rnn = nn.RNN(cell(size, param_dtype=jnp.float32, name=f"OptimizedLSTMCell_{i}"), unroll=self.unroll,
                          name=f"lstm_{i}")
             h = rnn(h)
         if not self.per_step:  # one label per window, from the top LSTM's hidden states
@@ -145,7 +158,7 @@ class MLPClassifier(nn.Module):
 
 ARCHITECTURES = {
     "lstm": dict(cls=LSTMClassifier, hidden=(128, 256), dense=(512, 128)),
-    "light_lstm": dict(cls=LSTMClassifier, hidden=(16, 32), dense=(256,)),
+    "light_lstm": dict(cls=LSTMClassifier, hidden=(16, 32), dense=(256,), remat=True),
     "mlp": dict(cls=MLPClassifier, dense=(256, 512, 128)),
 }
 TEMPORAL = {"lstm", "light_lstm"}

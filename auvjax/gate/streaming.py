@@ -97,6 +97,7 @@ class StreamingLSTM(StreamingGate):
                             f"only readout='last' streams with a carried state")
         spec.pop("cls")
         spec.pop("unroll", None)
+        spec.pop("remat", None)  # (training only)
         self.hidden = tuple(spec["hidden"])
         self.net = LSTMStep(num_classes=gate.num_classes, **spec)
         self.params = gate.params
