@@ -14,6 +14,7 @@ from pathlib import Path
 from omegaconf import OmegaConf
 
 from auvjax.errors import AuvjaxError
+from auvjax.provenance import allocator
 
 log = logging.getLogger("auvjax")
 # JAX logs its backend probing (TPU, CUDA) at INFO; under Hydra that reads as an error
@@ -108,11 +109,7 @@ def allocator_hint() -> str | None:
     on a faster allocator than glibc's malloc (or is not on Linux). With glibc the gates'
     per-step buffers are mapped afresh and fault in at every step; tcmalloc trains them
     1.2-2.9x faster on CPU (README, "Memory allocator")."""
-    try:
-        maps = Path("/proc/self/maps").read_text()
-    except OSError:
-        return None
-    if "tcmalloc" in maps or "jemalloc" in maps:
+    if allocator() != "glibc":
         return None
     found = sorted(Path("/usr/lib").glob("*/libtcmalloc_minimal.so.4"))
     how = (f"LD_PRELOAD={found[0]} python -m ..." if found

@@ -57,6 +57,18 @@ def usable_cores() -> int:
         return os.cpu_count() or 1
 
 
+@functools.cache
+def allocator() -> str | None:
+    """The malloc this process runs on: ``"tcmalloc"`` or ``"jemalloc"`` when one is loaded
+    (``LD_PRELOAD``), else ``"glibc"``; None where the process maps cannot be read (not Linux).
+    It moves CPU training speed (README, "Memory allocator")."""
+    try:
+        maps = Path("/proc/self/maps").read_text()
+    except OSError:
+        return None
+    return next((name for name in ("tcmalloc", "jemalloc") if name in maps), "glibc")
+
+
 def _version(package: str) -> str | None:
     try:
         return importlib.metadata.version(package)

@@ -86,16 +86,13 @@ _RECOMPUTE_CHECK = textwrap.dedent("""
 
 
 def test_recomputed_lstm_cells_train_with_the_same_gradients_bit_for_bit():
-    """``remat`` (the Light LSTM's default since session 46) recomputes the cells' gates in the
-    backward pass: the parameter tree, the loss and every gradient are those of the
-    stored-gates network, exactly, so gates trained before it reproduce, load and resume
-    unchanged. Checked in a process at the XLA level the jobs compile at (the suite's level 0
-    rounds the two programs apart, by <= 3e-8 in a gradient)."""
+    """``remat`` (the Light LSTM's default on CPU with glibc's malloc since session 46; which
+    processes take it: ``test_run.py``) recomputes the cells' gates in the backward pass: the
+    parameter tree, the loss and every gradient are those of the stored-gates network,
+    exactly, so gates trained before it reproduce, load and resume unchanged, and the choice
+    changes no result. Checked in a process at the XLA level the jobs compile at (the suite's
+    level 0 rounds the two programs apart, by <= 3e-8 in a gradient)."""
     import os
-
-    from auvjax.gate.models import ARCHITECTURES
-
-    assert ARCHITECTURES["light_lstm"]["remat"] and not ARCHITECTURES["lstm"].get("remat", False)
     flags = " ".join(f for f in os.environ.get("XLA_FLAGS", "").split() if "backend_optimization_level" not in f)
     res = subprocess.run([sys.executable, "-c", _RECOMPUTE_CHECK], capture_output=True, text=True, check=True,
                          env={**os.environ, "XLA_FLAGS": flags})

@@ -492,23 +492,30 @@ def test_help_into_a_pipe_closed_early_ends_without_a_traceback():
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc/self/maps")
-def test_cpu_training_suggests_tcmalloc_only_where_it_is_not_loaded():
+def test_the_allocator_decides_the_tcmalloc_hint_and_the_light_lstms_recomputed_gates():
+    """With glibc's malloc a CPU training job suggests tcmalloc, and the Light LSTM recomputes
+    its gates in the backward pass (``remat``, faster there); with tcmalloc loaded, neither.
+    The LSTM stores its gates either way."""
     from glob import glob
 
-    def hint(preload):
+    script = ("from auvjax._cli import allocator_hint; from auvjax.gate.models import build_model\n"
+              "print(build_model('light_lstm', 3).remat, build_model('lstm', 3).remat)\nprint(allocator_hint())")
+
+    def run(preload):
         env = {k: v for k, v in os.environ.items() if k != "LD_PRELOAD"}
         if preload:
             env["LD_PRELOAD"] = preload
-        r = subprocess.run([sys.executable, "-c", "from auvjax._cli import allocator_hint; print(allocator_hint())"],
-                           cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
+        r = subprocess.run([sys.executable, "-c", script], cwd=ROOT, env=env, capture_output=True, text=True,
+                           timeout=120)
         assert r.returncode == 0, r.stderr[-2000:]
-        return r.stdout.strip()
+        return r.stdout.strip().splitlines()
 
-    plain = hint(None)  # one subprocess: each imports auvjax
-    assert "glibc's malloc" in plain and "LD_PRELOAD=" in plain
+    remat, hint = run(None)  # one subprocess: each imports auvjax
+    assert "glibc's malloc" in hint and "LD_PRELOAD=" in hint
+    assert remat == "True False"
     found = glob("/usr/lib/*/libtcmalloc_minimal.so.4")
     if found:  # CI's machine may not have it: the half above still runs there
-        assert hint(found[0]) == "None"
+        assert run(found[0]) == ["False False", "None"]
 
 
 def test_compilation_cache_keeps_compiled_programs(tmp_path):

@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from auvjax.errors import GateError
+from auvjax.provenance import allocator
 
 
 def batch_draw(sample, shape: tuple[int, ...], batch_axis: str | None) -> jax.Array:
@@ -84,9 +85,10 @@ class LSTMClassifier(nn.Module):
 
     ``remat`` recomputes each step's gates in the backward pass instead of storing them:
     the same gradients, bit for bit at XLA's default level on CPU (tested), with one store of
-    (c, h) a step in place of the gates' dozen. Faster where a step costs what its kernels'
-    overheads cost (the Light LSTM on CPU: 1.3x a training step), slower where it costs its
-    matrix products (the LSTM); README, "Gate training throughput"."""
+    (c, h) a step in place of the gates' dozen, so fewer fresh buffers a step. On CPU with
+    glibc's malloc, which maps large buffers afresh at every step, that trains the Light
+    LSTM faster; with tcmalloc, or for the LSTM (its matrix products dominate), recomputing
+    costs more than it saves. :func:`build_model` picks it (README, "Gate training throughput")."""
 
     num_classes: int
     hidden: Sequence[int] = (128, 256)
@@ -158,16 +160,23 @@ class MLPClassifier(nn.Module):
 
 ARCHITECTURES = {
     "lstm": dict(cls=LSTMClassifier, hidden=(128, 256), dense=(512, 128)),
-    "light_lstm": dict(cls=LSTMClassifier, hidden=(16, 32), dense=(256,), remat=True),
+    "light_lstm": dict(cls=LSTMClassifier, hidden=(16, 32), dense=(256,), remat="auto"),
     "mlp": dict(cls=MLPClassifier, dense=(256, 512, 128)),
 }
 TEMPORAL = {"lstm", "light_lstm"}
 READOUTS = ("last", "mean")  # what the recurrent gates' head reads (LSTMClassifier.readout)
 
 
+def recompute_pays() -> bool:
+    """Whether the Light LSTM trains faster with ``remat`` here: on CPU, unless a caching
+    malloc (tcmalloc, jemalloc) is loaded. Either way it trains the same network."""
+    return jax.default_backend() == "cpu" and allocator() in ("glibc", None)
+
+
 def build_model(name: str, num_classes: int, **overrides) -> nn.Module:
     """A fresh model by name (see ``ARCHITECTURES``); overrides change layer sizes, dropout or
-    the recurrent gates' ``readout`` (checked here, so a gate loaded from disk is checked too)."""
+    the recurrent gates' ``readout`` (checked here, so a gate loaded from disk is checked too).
+    ``remat="auto"`` (the Light LSTM's default) is :func:`recompute_pays`."""
     if overrides.get("readout", READOUTS[0]) not in READOUTS:
         raise GateError(f"readout = {overrides['readout']!r}; valid: {list(READOUTS)} (the top LSTM's last hidden "
                         f"state, or the mean of its hidden states over the window)")
@@ -178,6 +187,8 @@ def build_model(name: str, num_classes: int, **overrides) -> nn.Module:
     if unknown:
         raise GateError(f"the {name} gate has no option {unknown[0]!r}; its options: {options}")
     spec.update(overrides)
+    if spec.get("remat") == "auto":
+        spec["remat"] = recompute_pays()
     for key in ("hidden", "dense"):
         sizes = spec.get(key, ())
         if not all(isinstance(n, int | np.integer) and not isinstance(n, bool) and n >= 1 for n in sizes):
