@@ -78,8 +78,9 @@ def _version(package: str) -> str | None:
 
 def machine_info() -> dict[str, Any]:
     """The CPU (model and ISA extensions), its core count and the cores this process may use, OS,
-    JAX backend, local devices and ``XLA_FLAGS``, and the versions of :data:`PACKAGES`, as a
-    JSON-ready dict (a fresh copy: callers may change it). Initialises JAX's backend."""
+    JAX backend, local devices, ``XLA_FLAGS``, the malloc (:func:`allocator`) and the versions
+    of :data:`PACKAGES`, as a JSON-ready dict (a fresh copy: callers may change it).
+    Initialises JAX's backend."""
     return copy.deepcopy(_machine_info())
 
 
@@ -99,6 +100,7 @@ def _machine_info() -> dict[str, Any]:
             "backend": jax.default_backend(), "devices": [f"{n} x {k}" for k, n in sorted(kinds.items())],
             # flags that change the compiled programs: host device count, optimisation level, ISA cap
             "xla_flags": os.environ.get("XLA_FLAGS", ""),
+            "malloc": allocator(),  # moves CPU training speed (and the Light LSTM's remat), not results
             "versions": {p: _version(p) for p in PACKAGES}}
 
 

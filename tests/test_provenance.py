@@ -13,6 +13,7 @@ from auvjax.dataset import read_dataset, write_dataset
 from auvjax.generate import build_dataset
 from auvjax.provenance import (
     ISA_EXTENSIONS,
+    allocator,
     code_version,
     describe,
     machine_differences,
@@ -56,6 +57,7 @@ def test_this_machine_is_recorded_with_its_backend_and_library_versions():
     assert info["versions"]["jax"] == jax.__version__ and info["versions"]["flax"]
     assert 1 <= info["cores"] <= info["cpu_count"]
     assert info["xla_flags"] == os.environ.get("XLA_FLAGS", "")  # the suite's: level 0 (tests/conftest.py)
+    assert info["malloc"] == allocator() and info["malloc"] in ("glibc", "tcmalloc", "jemalloc", None)
     info["cpu"] = "changed by a caller"  # each call returns its own copy
     assert machine_info()["cpu"] != "changed by a caller"
 
