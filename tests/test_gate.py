@@ -66,8 +66,8 @@ _RECOMPUTE_CHECK = textwrap.dedent("""
     import json, jax, numpy as np, optax
     from auvjax.gate.models import build_model
     rng = np.random.default_rng(0)
-    x = rng.normal(size=(16, 20, 9)).astype(np.float32)
-    y = rng.integers(0, 5, 16)
+    x = rng.normal(size=(64, 20, 9)).astype(np.float32)
+    y = rng.integers(0, 5, 64)
     stored, recomputed = (build_model("light_lstm", 5, remat=r) for r in (False, True))
     params = jax.jit(stored.init)(jax.random.key(0), x[:1, :1])["params"]
     shapes = jax.eval_shape(recomputed.init, jax.random.key(0), x[:1, :1])["params"]
@@ -86,12 +86,13 @@ _RECOMPUTE_CHECK = textwrap.dedent("""
 
 
 def test_recomputed_lstm_cells_train_with_the_same_gradients_bit_for_bit():
-    """``remat`` (the Light LSTM's default on CPU with glibc's malloc since session 46; which
-    processes take it: ``test_run.py``) recomputes the cells' gates in the backward pass: the
-    parameter tree, the loss and every gradient are those of the stored-gates network,
-    exactly, so gates trained before it reproduce, load and resume unchanged, and the choice
-    changes no result. Checked in a process at the XLA level the jobs compile at (the suite's
-    level 0 rounds the two programs apart, by <= 3e-8 in a gradient)."""
+    """``remat`` (the Light LSTM's default since session 46) recomputes the cells' gates in the
+    backward pass: the parameter tree, the loss and every gradient are those of the
+    stored-gates network, exactly, at the batch sizes of the committed runs' devices (64, 128),
+    so those runs reproduce and their gates load and resume unchanged. Checked in a process at
+    the XLA level the jobs compile at (the suite's level 0 rounds the two programs apart, by
+    <= 3e-8 in a gradient; at the default level batches of 24 and 32 windows sum the first
+    layer's bias gradients in another order, <= 2e-9 apart: README, "Gate training throughput")."""
     import os
     flags = " ".join(f for f in os.environ.get("XLA_FLAGS", "").split() if "backend_optimization_level" not in f)
     res = subprocess.run([sys.executable, "-c", _RECOMPUTE_CHECK], capture_output=True, text=True, check=True,
@@ -344,6 +345,22 @@ def test_a_mean_readout_gate_trains_saves_loads_and_refuses_to_stream(tmp_path):
         fit(X, y, Xv, yv, readout="max", **kw)
     with pytest.raises(GateError, match="readout is an option of the recurrent gates"):
         fit(X, y, Xv, yv, model="mlp", readout="mean", max_epochs=1, progress=False)
+
+
+def test_remat_is_a_recurrent_gate_option_that_saves_and_loads(tmp_path):
+    """``remat=False`` (stored gates, faster with tcmalloc) is recorded with the gate and read
+    back; it is checked as readout is."""
+    X, y = toy()
+    Xv, yv = toy(seed=1)
+    stored = fit(X, y, Xv, yv, model="light_lstm", remat=False, max_epochs=1, batch_size=16, progress=False)
+    assert stored.model_kwargs == {"remat": False} and stored.estimator.remat is False
+    again = load(stored.save(tmp_path / "gate"))
+    assert again.estimator.remat is False and build_model("light_lstm", 3).remat is True
+    np.testing.assert_array_equal(again.predict_proba(Xv), stored.predict_proba(Xv))
+    with pytest.raises(GateError, match="remat is an option of the recurrent gates"):
+        fit(X, y, Xv, yv, model="mlp", remat=True, max_epochs=1, progress=False)
+    with pytest.raises(GateError, match="remat = 'yes' must be true or false"):
+        fit(X, y, Xv, yv, model="light_lstm", remat="yes", max_epochs=1, progress=False)
 
 
 def test_a_gate_saved_over_another_kind_of_gate_loads_as_itself(tmp_path, monkeypatch):

@@ -492,10 +492,10 @@ def test_help_into_a_pipe_closed_early_ends_without_a_traceback():
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc/self/maps")
-def test_the_allocator_decides_the_tcmalloc_hint_and_the_light_lstms_recomputed_gates():
-    """With glibc's malloc a CPU training job suggests tcmalloc, and the Light LSTM recomputes
-    its gates in the backward pass (``remat``, faster there); with tcmalloc loaded, neither.
-    The LSTM stores its gates either way."""
+def test_cpu_training_suggests_tcmalloc_only_where_it_is_not_loaded():
+    """With glibc's malloc a CPU training job suggests tcmalloc; with tcmalloc loaded it does
+    not. The allocator moves speed only: the Light LSTM recomputes its gates in the backward
+    pass (``remat``) and the LSTM stores them under either."""
     from glob import glob
 
     script = ("from auvjax._cli import allocator_hint; from auvjax.gate.models import build_model\n"
@@ -515,7 +515,7 @@ def test_the_allocator_decides_the_tcmalloc_hint_and_the_light_lstms_recomputed_
     assert remat == "True False"
     found = glob("/usr/lib/*/libtcmalloc_minimal.so.4")
     if found:  # CI's machine may not have it: the half above still runs there
-        assert run(found[0]) == ["False False", "None"]
+        assert run(found[0]) == ["True False", "None"]
 
 
 def test_compilation_cache_keeps_compiled_programs(tmp_path):

@@ -426,7 +426,9 @@ def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: s
 
     Overrides: ``TrainConfig`` fields (neural models), layer sizes (``hidden``, ``dense``,
     ``dropout``), ``readout`` (LSTM gates: the head reads the ``"last"`` hidden state, the
-    default, or the ``"mean"`` over the window), ``augment_noise_std`` (neural models: fresh
+    default, or the ``"mean"`` over the window), ``remat`` (LSTM gates: recompute the cells'
+    gates in the backward pass, the Light LSTM's default, faster with glibc's malloc; or store
+    them, the LSTM's, faster with tcmalloc), ``augment_noise_std`` (neural models: fresh
     Gaussian noise of this std, one value or one per feature in the physical units of X,
     added to every training batch), ``grid``, ``svm_max_samples``, ``seed``, ``n_jobs``
     (SVM, RF), ``n_kernels``, ``seed``, ``n_jobs`` (MiniRocket) or ``features``,
@@ -463,9 +465,10 @@ def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: s
         return Gate(model, K, scaler, est, info=info, train_time_s=time.perf_counter() - t0)
     train_keys = {f.name for f in fields(TrainConfig)}
     tcfg = TrainConfig(**{k: overrides.pop(k) for k in list(overrides) if k in train_keys}).validate()
-    arch = {k: overrides.pop(k) for k in ("hidden", "dense", "dropout", "readout") if k in overrides}
-    if "readout" in arch and base not in TEMPORAL:
-        raise GateError(f"readout is an option of the recurrent gates {sorted(TEMPORAL)}, not of {model}")
+    arch = {k: overrides.pop(k) for k in ("hidden", "dense", "dropout", "readout", "remat") if k in overrides}
+    for option in ("readout", "remat"):
+        if option in arch and base not in TEMPORAL:
+            raise GateError(f"{option} is an option of the recurrent gates {sorted(TEMPORAL)}, not of {model}")
     augment = _augment_std(overrides.pop("augment_noise_std", None), X_train.shape[2])
     if overrides:
         raise GateError(f"unknown options {sorted(overrides)}; training options: "

@@ -23,7 +23,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from auvjax.errors import GateError
-from auvjax.provenance import allocator
 
 
 def batch_draw(sample, shape: tuple[int, ...], batch_axis: str | None) -> jax.Array:
@@ -83,12 +82,14 @@ class LSTMClassifier(nn.Module):
     weigh alike, as every step's likelihood does in the physics-residual gate), or, with
     ``per_step``, every hidden state (the parameters are the same in all three).
 
-    ``remat`` recomputes each step's gates in the backward pass instead of storing them:
-    the same gradients, bit for bit at XLA's default level on CPU (tested), with one store of
-    (c, h) a step in place of the gates' dozen, so fewer fresh buffers a step. On CPU with
-    glibc's malloc, which maps large buffers afresh at every step, that trains the Light
-    LSTM faster; with tcmalloc, or for the LSTM (its matrix products dominate), recomputing
-    costs more than it saves. :func:`build_model` picks it (README, "Gate training throughput")."""
+    ``remat`` recomputes each step's gates in the backward pass instead of storing them, with
+    one store of (c, h) a step in place of the gates' dozen: fewer fresh buffers a step. The
+    same gradients: bit for bit at XLA's default level on CPU for most batch sizes (tested);
+    at batches of 24 and 32 windows a device, the first layer's bias gradients are summed in
+    another order (<= 2e-9 apart). On CPU with glibc's malloc, which maps large buffers afresh
+    at every step, that trains the Light LSTM faster (its default); with tcmalloc, or for the
+    LSTM (its matrix products dominate), recomputing costs more than it saves (README, "Gate
+    training throughput")."""
 
     num_classes: int
     hidden: Sequence[int] = (128, 256)
@@ -160,23 +161,17 @@ class MLPClassifier(nn.Module):
 
 ARCHITECTURES = {
     "lstm": dict(cls=LSTMClassifier, hidden=(128, 256), dense=(512, 128)),
-    "light_lstm": dict(cls=LSTMClassifier, hidden=(16, 32), dense=(256,), remat="auto"),
+    "light_lstm": dict(cls=LSTMClassifier, hidden=(16, 32), dense=(256,), remat=True),
     "mlp": dict(cls=MLPClassifier, dense=(256, 512, 128)),
 }
 TEMPORAL = {"lstm", "light_lstm"}
 READOUTS = ("last", "mean")  # what the recurrent gates' head reads (LSTMClassifier.readout)
 
 
-def recompute_pays() -> bool:
-    """Whether the Light LSTM trains faster with ``remat`` here: on CPU, unless a caching
-    malloc (tcmalloc, jemalloc) is loaded. Either way it trains the same network."""
-    return jax.default_backend() == "cpu" and allocator() in ("glibc", None)
-
-
 def build_model(name: str, num_classes: int, **overrides) -> nn.Module:
     """A fresh model by name (see ``ARCHITECTURES``); overrides change layer sizes, dropout or
-    the recurrent gates' ``readout`` (checked here, so a gate loaded from disk is checked too).
-    ``remat="auto"`` (the Light LSTM's default) is :func:`recompute_pays`."""
+    the recurrent gates' ``readout`` or ``remat`` (checked here, so a gate loaded from disk is
+    checked too)."""
     if overrides.get("readout", READOUTS[0]) not in READOUTS:
         raise GateError(f"readout = {overrides['readout']!r}; valid: {list(READOUTS)} (the top LSTM's last hidden "
                         f"state, or the mean of its hidden states over the window)")
@@ -187,8 +182,9 @@ def build_model(name: str, num_classes: int, **overrides) -> nn.Module:
     if unknown:
         raise GateError(f"the {name} gate has no option {unknown[0]!r}; its options: {options}")
     spec.update(overrides)
-    if spec.get("remat") == "auto":
-        spec["remat"] = recompute_pays()
+    if not isinstance(spec.get("remat", False), bool):
+        raise GateError(f"remat = {spec['remat']!r} must be true or false (recompute the LSTM cells' gates in the "
+                        f"backward pass, or store them)")
     for key in ("hidden", "dense"):
         sizes = spec.get(key, ())
         if not all(isinstance(n, int | np.integer) and not isinstance(n, bool) and n >= 1 for n in sizes):
