@@ -100,7 +100,7 @@ def _machine_info() -> dict[str, Any]:
             "backend": jax.default_backend(), "devices": [f"{n} x {k}" for k, n in sorted(kinds.items())],
             # flags that change the compiled programs: host device count, optimisation level, ISA cap
             "xla_flags": os.environ.get("XLA_FLAGS", ""),
-            "malloc": allocator(),  # moves CPU training speed (and the Light LSTM's remat), not results
+            "malloc": allocator(),  # moves CPU training speed, not results
             "versions": {p: _version(p) for p in PACKAGES}}
 
 
