@@ -104,12 +104,18 @@ def _first_line(exc: BaseException) -> str:
     return (str(exc).strip().splitlines() or [""])[0]
 
 
-def allocator_hint() -> str | None:
-    """One line suggesting tcmalloc for CPU training, or None where the process already runs
-    on a faster allocator than glibc's malloc (or is not on Linux). With glibc the gates'
-    per-step buffers are mapped afresh and fault in at every step; tcmalloc trains them
-    1.2-2.9x faster on CPU (README, "Memory allocator")."""
-    if allocator() != "glibc":
+def allocator_hint(recomputed_gates: bool = False) -> str | None:
+    """One line on how to train faster on CPU, or None. With glibc's malloc: tcmalloc (the gates'
+    per-step buffers are mapped afresh and fault in at every step under glibc; tcmalloc trains
+    them 1.2-2.9x faster, README, "Memory allocator"). With tcmalloc or jemalloc loaded and
+    ``recomputed_gates`` (a Light LSTM that recomputes its gates in the backward pass, its
+    default): storing them, faster there. None where neither applies (or not on Linux)."""
+    malloc = allocator()
+    if malloc in ("tcmalloc", "jemalloc"):
+        return (f"training on CPU with {malloc}: the Light LSTM trains faster storing its LSTM gates for the "
+                f"backward pass than recomputing them (its default; 1.15x on the D100 runs' step): "
+                f"+model.light_lstm.remat=false (README, 'Recomputed gates')") if recomputed_gates else None
+    if malloc != "glibc":
         return None
     found = sorted(Path("/usr/lib").glob("*/libtcmalloc_minimal.so.4"))
     how = (f"LD_PRELOAD={found[0]} python -m ..." if found

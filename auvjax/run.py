@@ -184,8 +184,9 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
         log.info("reusing %s from the interrupted run in %s", name, workdir)
         gates[name], results["models"][name] = load_saved(workdir / "gates" / name), prev["models"][name]
 
-    if primary and any(m in NEURAL and m not in reusable for m in models):
-        _hint_allocator()  # once a job: process 0 alone, as for its other notices
+    if primary and any(m in NEURAL and m not in reusable for m in models):  # once a job: process 0 alone
+        _hint_allocator("light_lstm" in models and "light_lstm" not in reusable
+                        and (cfg.model.light_lstm or {}).get("remat", True))
     teacher = None  # (probabilities of the training windows, info) of the distillation teacher, made once a job
     if train_cfg.distill_weight > 0:
         _check_distillation(models, data, resample)
@@ -321,11 +322,11 @@ def _check_distillation(models: list[str], data: DataConfig, resample: bool) -> 
 
 
 @functools.cache
-def _hint_allocator() -> None:
+def _hint_allocator(recomputed_gates: bool) -> None:
     """Once a process, before CPU training: say how to train faster (:func:`allocator_hint`)."""
     import jax
 
-    hint = allocator_hint() if jax.default_backend() == "cpu" else None
+    hint = allocator_hint(recomputed_gates) if jax.default_backend() == "cpu" else None
     if hint:
         log.info(hint)
 

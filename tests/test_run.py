@@ -494,12 +494,14 @@ def test_help_into_a_pipe_closed_early_ends_without_a_traceback():
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc/self/maps")
 def test_cpu_training_suggests_tcmalloc_only_where_it_is_not_loaded():
     """With glibc's malloc a CPU training job suggests tcmalloc; with tcmalloc loaded it does
-    not. The allocator moves speed only: the Light LSTM recomputes its gates in the backward
-    pass (``remat``) and the LSTM stores them under either."""
+    not, and suggests stored gates for a Light LSTM that recomputes them. The allocator moves
+    speed only: the Light LSTM recomputes its gates in the backward pass (``remat``) and the
+    LSTM stores them under either."""
     from glob import glob
 
     script = ("from auvjax._cli import allocator_hint; from auvjax.gate.models import build_model\n"
-              "print(build_model('light_lstm', 3).remat, build_model('lstm', 3).remat)\nprint(allocator_hint())")
+              "print(build_model('light_lstm', 3).remat, build_model('lstm', 3).remat)\n"
+              "print(allocator_hint()); print(allocator_hint(recomputed_gates=True))")
 
     def run(preload):
         env = {k: v for k, v in os.environ.items() if k != "LD_PRELOAD"}
@@ -510,12 +512,15 @@ def test_cpu_training_suggests_tcmalloc_only_where_it_is_not_loaded():
         assert r.returncode == 0, r.stderr[-2000:]
         return r.stdout.strip().splitlines()
 
-    remat, hint = run(None)  # one subprocess: each imports auvjax
-    assert "glibc's malloc" in hint and "LD_PRELOAD=" in hint
+    remat, hint, hint_recomputing = run(None)  # one subprocess: each imports auvjax
+    assert "glibc's malloc" in hint and "LD_PRELOAD=" in hint and hint_recomputing == hint
     assert remat == "True False"
     found = glob("/usr/lib/*/libtcmalloc_minimal.so.4")
     if found:  # CI's machine may not have it: the half above still runs there
-        assert run(found[0]) == ["True False", "None"]
+        remat, hint, hint_recomputing = run(found[0])
+        assert remat == "True False" and hint == "None"
+        assert hint_recomputing.startswith("training on CPU with tcmalloc")
+        assert "+model.light_lstm.remat=false" in hint_recomputing
 
 
 def test_compilation_cache_keeps_compiled_programs(tmp_path):
