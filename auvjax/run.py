@@ -6,9 +6,9 @@ writes to the Hydra output directory:
 
 * ``results.json`` — ``{"experiment", "num_classes", "series_length", "noise_std",
   "models": {NAME: {"train_acc", "val_acc", "test_acc", "epochs", "train_time_s",
-  "predict_time_per_window_s", "num_params", "per_sample", ...}}}`` plus ``"machine"``, where it ran
-  (:func:`auvjax.provenance.machine_info`: a seed repeats a result only on the same kind of machine),
-  and ``results.md``, the same as a table;
+  "predict_time_per_window_s", "num_params", "per_sample", ...}}}`` plus ``"machine"`` and ``"code"``,
+  what ran it (:func:`auvjax.provenance.made_by`: a seed repeats a result only on the same kind of
+  machine), and ``"dataset_made_by"``, the dataset file's own record; and ``results.md``, the same as a table;
 * ``history_<model>.json`` per neural model, ``gates/<model>/`` (saved gates);
 * figures: ``val_accuracy.png`` (the paper's Fig. 3), ``confusion_<model>.png``,
   ``train_time.png`` (Fig. 5).
@@ -85,7 +85,7 @@ from auvjax.files import write_text_atomic
 from auvjax.gate import ENSEMBLE_FILE, MODELS, NEURAL, Ensemble, fit, load, load_saved
 from auvjax.gate.baselines import warm_up_minirocket
 from auvjax.gate.distill import residual_teacher
-from auvjax.gate.models import TEMPORAL
+from auvjax.gate.models import ARCHITECTURES, TEMPORAL
 from auvjax.gate.train import LATER_KEYS, TrainConfig
 from auvjax.generate import cached_dataset, check_features, dataset_path, resolved_yaml
 from auvjax.provenance import describe, machine_differences, made_by
@@ -186,7 +186,7 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
 
     if primary and any(m in NEURAL and m not in reusable for m in models):  # once a job: process 0 alone
         _hint_allocator("light_lstm" in models and "light_lstm" not in reusable
-                        and (cfg.model.light_lstm or {}).get("remat", True))
+                        and (cfg.model.light_lstm or {}).get("remat", ARCHITECTURES["light_lstm"]["remat"]))
     teacher = None  # (probabilities of the training windows, info) of the distillation teacher, made once a job
     if train_cfg.distill_weight > 0:
         _check_distillation(models, data, resample)
