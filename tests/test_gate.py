@@ -363,6 +363,36 @@ def test_remat_is_a_recurrent_gate_option_that_saves_and_loads(tmp_path):
         fit(X, y, Xv, yv, model="light_lstm", remat="yes", max_epochs=1, progress=False)
 
 
+def test_a_resume_that_flips_remat_is_allowed_said_and_recorded(tmp_path, caplog):
+    """Stored and recomputed gates compute the same gradients, but not bit for bit at every batch
+    size: a resume may flip ``remat`` (say, after switching to tcmalloc), and says so; the history
+    records the latest run's setting. A history from before the record stored its gates."""
+    import orbax.checkpoint as ocp
+
+    X, y = toy(n_per_class=10)
+    Xv, yv = toy(n_per_class=5, seed=1)
+    kw = dict(model="light_lstm", batch_size=16, progress=False, patience=100, seed=2, workdir=tmp_path)
+    assert fit(X, y, Xv, yv, max_epochs=1, **kw).history.settings["remat"] is True
+    with caplog.at_level("WARNING", logger="auvjax"):
+        stored = fit(X, y, Xv, yv, max_epochs=2, remat=False, **kw)
+    assert stored.history.resumed_from == 1 and stored.history.settings["remat"] is False
+    assert "with remat = True there, False here: the epochs from here on may differ in the last bits" in caplog.text
+    caplog.clear()  # resumed with the setting it recorded last: nothing to say
+    with caplog.at_level("WARNING", logger="auvjax"):
+        assert fit(X, y, Xv, yv, max_epochs=3, remat=False, **kw).history.resumed_from == 2
+    assert "remat" not in caplog.text
+    # a checkpoint of sessions 35-46: no "remat" in its settings, and every run stored its gates
+    mgr = ocp.CheckpointManager(tmp_path / "checkpoints", item_names=("default", "history"))
+    step = mgr.latest_step()
+    item = mgr.restore(step, args=ocp.args.Composite(history=ocp.args.JsonRestore()))["history"]
+    mgr.close()
+    del item["settings"]["remat"]
+    (tmp_path / "checkpoints" / str(step) / "history" / "metadata").write_text(json.dumps(item))
+    with caplog.at_level("WARNING", logger="auvjax"):
+        assert fit(X, y, Xv, yv, max_epochs=4, **kw).history.settings["remat"] is True
+    assert "with remat = False there, True here" in caplog.text
+
+
 def test_a_gate_saved_over_another_kind_of_gate_loads_as_itself(tmp_path, monkeypatch):
     X, y = toy()
     neural = fit(X, y, X, y, model="mlp_window", max_epochs=1, progress=False)

@@ -75,7 +75,11 @@ RESUME_KEYS = ("batch_size", "learning_rate", "lr_patience", "lr_factor", "min_d
 # the model's fields that do not change its parameter tree (orbax cannot tell them apart), recorded
 # with those since session 35; of a history written before, what every run did then, where known
 MODEL_RESUME_KEYS = ("dropout", "readout")
-BEFORE_RECORDED = {"readout": "last", "distill_weight": 0.0}
+# the model's fields a resumed run may change, with a warning: ``remat`` computes the same gradients
+# as stored gates, bit for bit at most batch sizes but not all (README, "Recomputed gates"); recorded
+# since session 47, the latest run's value (every run stored its gates before session 46)
+MODEL_WARNED_KEYS = ("remat",)
+BEFORE_RECORDED = {"readout": "last", "distill_weight": 0.0, "remat": False}
 
 
 @dataclass
@@ -158,7 +162,8 @@ class History:
     resumed_from: int = 0  # epochs this run restored from a checkpoint (0: a fresh run)
     monitor: str = "val_loss"  # what best_epoch is best in (histories before the key: the loss)
     # the settings the epochs trained with (RESUME_KEYS, the noise augmentation, the crop length and
-    # MODEL_RESUME_KEYS, these since session 35); empty in histories written before session 34
+    # MODEL_RESUME_KEYS, these since session 35, and MODEL_WARNED_KEYS, since session 47); empty in
+    # histories written before session 34
     settings: dict[str, Any] = field(default_factory=dict)
     # where its runs trained (auvjax.provenance.machine_info), one record per kind of machine in
     # the order they resumed it; since session 45 (older histories: empty, then this run's)
@@ -209,17 +214,20 @@ class CheckpointMismatchError(GateError):
         super().__init__(f"{self.reason}; {fix}, use another output directory or set train.resume=false")
 
 
-def _check_resumed_settings(saved: dict[str, Any], current: dict[str, Any], where: Path) -> None:
+def _check_resumed_settings(saved: dict[str, Any], current: dict[str, Any], where: Path) -> list[str]:
     """Refuse to resume a checkpoint whose epochs trained with other settings (``saved``, the
-    history's; empty for histories that predate the record, which are not checked)."""
+    history's; empty for histories that predate the record, which are not checked). Returns the
+    changes that are allowed (:data:`MODEL_WARNED_KEYS`), as ``"key = old there, new here"``."""
     def was(k):  # a key the history predates: its value then where known, else unchecked
         return saved.get(k, BEFORE_RECORDED.get(k, current[k]))
 
     changed = [k for k in current if saved and was(k) != current[k]]
-    if changed:
-        diff = ", ".join(f"{k} = {was(k)!r} there, {current[k]!r} here" for k in changed)
+    refused = [k for k in changed if k not in MODEL_WARNED_KEYS]
+    if refused:
+        diff = ", ".join(f"{k} = {was(k)!r} there, {current[k]!r} here" for k in refused)
         raise CheckpointMismatchError(where, f"trained with other settings ({diff})",
                                       fix="resume with its settings, delete it")
+    return [f"{k} = {was(k)!r} there, {current[k]!r} here" for k in changed]
 
 
 def _checkpoint_manager(workdir: Path) -> ocp.CheckpointManager:
@@ -507,7 +515,11 @@ def _resume(mgr, last: int, state: dict[str, Any], hist: History, workdir: Path,
         if hist.monitor != cfg.monitor:  # best_val and since_best measure another quantity
             raise CheckpointMismatchError(workdir / "checkpoints", f"early-stops on {hist.monitor}, "
                                           f"this run on train.monitor={cfg.monitor}")
-        _check_resumed_settings(hist.settings, settings, workdir / "checkpoints")
+        warned = _check_resumed_settings(hist.settings, settings, workdir / "checkpoints")
+        if warned:  # allowed: the same gradients, but not bit for bit at every batch size
+            log.warning("resuming %s with %s: the epochs from here on may differ in the last bits from an "
+                        "uninterrupted run", workdir / "checkpoints", "; ".join(warned))
+            hist.settings.update({k: settings[k] for k in MODEL_WARNED_KEYS if k in settings})
         moved = machine_differences(hist.machines[-1]) if hist.machines else []
         if moved:  # allowed, but the epochs from here on follow another path
             log.warning("resuming %s, trained on another kind of machine (%s): the epochs from here on will not be "
@@ -571,7 +583,8 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
              "since_best": jnp.asarray(0)}
     settings = {**{k: getattr(cfg, k) for k in RESUME_KEYS},
                 "augment_std": None if augment_std is None else np.asarray(augment_std, float).tolist(),
-                "crop_length": crop_length, **{k: getattr(model, k) for k in MODEL_RESUME_KEYS if hasattr(model, k)}}
+                "crop_length": crop_length,
+                **{k: getattr(model, k) for k in MODEL_RESUME_KEYS + MODEL_WARNED_KEYS if hasattr(model, k)}}
     hist = History(monitor=cfg.monitor, settings=settings, machines=[machine_info()])
 
     mgr = None
