@@ -48,6 +48,41 @@ def parse_cpuinfo(text: str) -> tuple[str, list[str]]:
     return model, [f for f in ISA_EXTENSIONS if f in (flags or ())]
 
 
+def parse_cpu_id(text: str) -> str:
+    """The first processor's identity below its model name, from ``/proc/cpuinfo`` text: on x86
+    ``"AuthenticAMD family 23 model 1 stepping 2"``, on Arm ``"implementer 0x41 part 0xd0c"``;
+    ``""`` where the text does not say. A virtual machine may give one model name ("AMD EPYC") to
+    CPUs of several generations, which train at different speeds."""
+    fields: dict[str, str] = {}
+    for line in text.splitlines():
+        key, _, value = line.partition(":")
+        key = key.strip().lower()
+        if key == "processor" and fields:
+            break  # the first processor's block only
+        fields[key] = value.strip()
+    if "cpu family" in fields:
+        return " ".join(f"{name} {fields[key]}" if name else fields[key]
+                        for name, key in (("", "vendor_id"), ("family", "cpu family"), ("model", "model"),
+                                          ("stepping", "stepping")) if fields.get(key))
+    return " ".join(f"{name} {fields[key]}" for name, key in (("implementer", "cpu implementer"),
+                                                                ("part", "cpu part")) if fields.get(key))
+
+
+def last_level_cache(root: Path = Path("/sys/devices/system/cpu/cpu0/cache")) -> str | None:
+    """The size of the first core's last-level cache as sysfs writes it (``"L3 8192K"``), None
+    where sysfs does not say (not Linux)."""
+    levels = []
+    for index in root.glob("index*"):
+        try:
+            levels.append((int((index / "level").read_text()), (index / "size").read_text().strip()))
+        except (OSError, ValueError):
+            continue
+    if not levels:
+        return None
+    level, size = max(levels)
+    return f"L{level} {size}"
+
+
 def usable_cores() -> int:
     """The cores this process may run on (its affinity mask, e.g. under ``taskset`` or a batch
     scheduler), which XLA:CPU's thread pool follows; ``os.cpu_count()`` where there is no mask."""
@@ -77,7 +112,8 @@ def _version(package: str) -> str | None:
 
 
 def machine_info() -> dict[str, Any]:
-    """The CPU (model and ISA extensions), its core count and the cores this process may use, OS,
+    """The CPU (model, ISA extensions, family and model numbers, last-level cache), its core count
+    and the cores this process may use, OS,
     JAX backend, local devices, ``XLA_FLAGS``, the malloc (:func:`allocator`) and the versions
     of :data:`PACKAGES`, as a JSON-ready dict (a fresh copy: callers may change it).
     Initialises JAX's backend."""
@@ -94,7 +130,9 @@ def _machine_info() -> dict[str, Any]:
         text = ""
     model, isa = parse_cpuinfo(text)
     kinds = Counter(d.device_kind for d in jax.local_devices())
-    return {"cpu": model or platform.processor() or platform.machine(), "isa": isa, "cpu_count": os.cpu_count(),
+    return {"cpu": model or platform.processor() or platform.machine(), "isa": isa,
+            # recorded, not compared: they move speed; results repeat across them (README, "Reliability")
+            "cpu_id": parse_cpu_id(text), "cache": last_level_cache(), "cpu_count": os.cpu_count(),
             "cores": usable_cores(),
             "platform": platform.platform(), "python": platform.python_version(),
             "backend": jax.default_backend(), "devices": [f"{n} x {k}" for k, n in sorted(kinds.items())],
@@ -135,12 +173,15 @@ def made_by() -> dict[str, Any]:
 
 def describe(record: dict[str, Any] | None = None) -> str:
     """A :func:`made_by` record (default: this process's) as one log line: ``AMD EPYC [sse4_2 avx
-    avx2 fma f16c], 2 usable cores, 1 x cpu; auvjax 0.1.0 at 0123456789ab``."""
+    avx2 fma f16c] (AuthenticAMD family 23 model 1 stepping 2, L3 8192K), 2 usable cores, 1 x cpu;
+    auvjax 0.1.0 at 0123456789ab``."""
     record = made_by() if record is None else record
     m, code = record["machine"], record["code"]
     at = (f" at {code['commit'][:12]}{' with uncommitted changes' if code['dirty'] else ''}"
           if code.get("commit") else "")
-    return f"{machine_label(m)}, {m['cores']} usable cores, {', '.join(m['devices'])}; auvjax {code['version']}{at}"
+    below = ", ".join(x for x in (m.get("cpu_id"), m.get("cache")) if x)  # (records before session 47: neither)
+    return (f"{machine_label(m)}{f' ({below})' if below else ''}, {m['cores']} usable cores, "
+            f"{', '.join(m['devices'])}; auvjax {code['version']}{at}")
 
 
 def machine_differences(before: dict[str, Any] | None, now: dict[str, Any] | None = None) -> list[str]:

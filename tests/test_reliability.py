@@ -13,7 +13,7 @@ import pytest
 
 from auvjax.config import DataConfig
 from auvjax.errors import ConfigError, DatasetError
-from auvjax.provenance import code_version, machine_info, machine_label, made_by
+from auvjax.provenance import code_version, describe, machine_info, made_by
 from auvjax.vehicle import load_vehicle
 
 from .conftest import ROOT
@@ -57,7 +57,7 @@ def test_rerun_skips_a_completed_job_and_resumes_an_interrupted_one(tmp_path, ca
     (out / "results.json").write_text(json.dumps(partial))
     resumed = rerun()
     assert "reusing rf from the interrupted run" in resumed and "training light_lstm" in resumed
-    assert f"on {machine_label(machine_info())}, {machine_info()['cores']} usable cores" in resumed  # where it ran
+    assert f"on {describe()}" in resumed  # where it ran
     assert f"begun on another kind of machine (isa: ['sse4_2', 'avx'] -> {machine_info()['isa']})" in resumed
     final = json.loads((out / "results.json").read_text())
     assert final["complete"] and final["models"]["rf"] == first["models"]["rf"]
