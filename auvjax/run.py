@@ -99,7 +99,9 @@ ADDED_KEYS = {("data", "train_noise"): "fixed", ("data", "eval_stride"): None, (
               **{("train", f.name): f.default for f in dataclasses.fields(TrainConfig) if f.name in LATER_KEYS},
               ("model", "svm", "eval_windows_per_class"): None, ("model", "svm_window", "eval_windows_per_class"): None,
               ("model", "lstm", "readout"): "last", ("model", "light_lstm", "readout"): "last",
-              **{("model", m, "members"): 1 for m in ("lstm", "light_lstm", "mlp_window")}}
+              **{("model", m, "members"): 1 for m in ("lstm", "light_lstm", "mlp_window")},
+              # (a default that equals stored gates' results bit for bit at most batch sizes: README)
+              **{("model", m, "remat"): ARCHITECTURES[m].get("remat", False) for m in ("lstm", "light_lstm")}}
 # the gates an ensemble (a model's ``members`` > 1) can be made of: trained by the optax loop, per window
 ENSEMBLE_MODELS = ("lstm", "light_lstm", "mlp_window")
 # keys that do not change what a job computes: where files go, progress output, the settings of

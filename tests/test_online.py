@@ -28,7 +28,7 @@ from auvjax.missions import (
     votes,
 )
 from auvjax.multimodel import evaluate_forward_model
-from auvjax.provenance import machine_info, machine_label
+from auvjax.provenance import describe, machine_info
 from auvjax.windows import make_splits
 
 from .conftest import ROOT
@@ -254,7 +254,7 @@ def test_monitor_cli_missions_and_cached_gates(tmp_path, caplog):
     res = json.loads((out / "monitor.json").read_text())
     assert {"median_delay_s", "p90_delay_s", "false_switches_per_10000s", "step_latency_us"} <= set(res)
     assert res["gate"] == "light_lstm_stream" and res["model"] == "light_lstm"
-    assert res["machine"] == machine_info() and f"on {machine_label(machine_info())}, " in r.stdout + r.stderr
+    assert res["machine"] == machine_info() and f"on {describe()}" in r.stdout + r.stderr
     assert set(res["gates"]) == {"light_lstm_stream", "light_lstm_windows", "residual"}
     assert res["gates"]["residual"]["missed"] == 0 and res["step_latency_us"] > 0
     # each gate's declaration rule was picked on the calibration missions (seed 1), from the grid

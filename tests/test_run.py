@@ -258,6 +258,9 @@ def test_config_hash_ignores_other_entry_points_and_provenance():
     assert _config_hash(compose_run("sysid.steps=7", "vehicle.source=elsewhere")) == base
     assert _config_hash(compose_run("data.eval_stride=null", "model=svm")) == _config_hash(compose_run("model=svm"))
     assert _config_hash(compose_run("data.eval_stride=7")) != base
+    # an architecture's remat default, spelled out, is the same job; the other setting is not
+    assert _config_hash(compose_run("+model.light_lstm.remat=true", "+model.lstm.remat=false")) == base
+    assert _config_hash(compose_run("+model.light_lstm.remat=false")) != base
 
 
 def test_committed_results_count_as_completed_under_todays_config():

@@ -15,7 +15,7 @@ from auvjax.dynamics import planar_feature_weights
 from auvjax.errors import ConfigError
 from auvjax.inputs import draw_excitations
 from auvjax.logs import Log, Run
-from auvjax.provenance import machine_info, machine_label
+from auvjax.provenance import describe, machine_info
 from auvjax.simulate import simulate
 from auvjax.sysid import (
     SysIdConfig,
@@ -269,7 +269,7 @@ def test_identify_cli_writes_its_outputs(truth, tmp_path):
     assert report["eval"]["nrmse_sim_30s"]["u"] < 0.3
     assert "equation_error" in report and "linear_regression" in report
     assert report["machine"] == machine_info()  # what made it (a rerun elsewhere need not repeat it bit for bit)
-    assert f"on {machine_label(machine_info())}, " in r.stdout + r.stderr  # and the log says so
+    assert f"on {describe()}" in r.stdout + r.stderr  # and the log says so
     header = (out / "eval_predictions.csv").read_text().splitlines()[0]
     assert header == "run,window,step,u,v,r,u_sim,v_sim,r_sim"
     assert (out / "fit.png").stat().st_size > 10_000
