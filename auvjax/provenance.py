@@ -60,12 +60,11 @@ def parse_cpu_id(text: str) -> str:
         if key == "processor" and fields:
             break  # the first processor's block only
         fields[key] = value.strip()
-    if "cpu family" in fields:
-        return " ".join(f"{name} {fields[key]}" if name else fields[key]
-                        for name, key in (("", "vendor_id"), ("family", "cpu family"), ("model", "model"),
-                                          ("stepping", "stepping")) if fields.get(key))
-    return " ".join(f"{name} {fields[key]}" for name, key in (("implementer", "cpu implementer"),
-                                                                ("part", "cpu part")) if fields.get(key))
+    x86 = "cpu family" in fields
+    named = (("family", "cpu family"), ("model", "model"), ("stepping", "stepping")) if x86 else \
+        (("implementer", "cpu implementer"), ("part", "cpu part"))
+    words = [fields.get("vendor_id", "") if x86 else "", *(f"{n} {fields[k]}" for n, k in named if fields.get(k))]
+    return " ".join(w for w in words if w)
 
 
 def last_level_cache(root: Path = Path("/sys/devices/system/cpu/cpu0/cache")) -> str | None:
@@ -113,10 +112,9 @@ def _version(package: str) -> str | None:
 
 def machine_info() -> dict[str, Any]:
     """The CPU (model, ISA extensions, family and model numbers, last-level cache), its core count
-    and the cores this process may use, OS,
-    JAX backend, local devices, ``XLA_FLAGS``, the malloc (:func:`allocator`) and the versions
-    of :data:`PACKAGES`, as a JSON-ready dict (a fresh copy: callers may change it).
-    Initialises JAX's backend."""
+    and the cores this process may use, OS, JAX backend, local devices, ``XLA_FLAGS``, the malloc
+    (:func:`allocator`) and the versions of :data:`PACKAGES`, as a JSON-ready dict (a fresh copy:
+    callers may change it). Initialises JAX's backend."""
     return copy.deepcopy(_machine_info())
 
 

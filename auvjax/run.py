@@ -85,7 +85,7 @@ from auvjax.files import write_text_atomic
 from auvjax.gate import ENSEMBLE_FILE, MODELS, NEURAL, Ensemble, fit, load, load_saved
 from auvjax.gate.baselines import warm_up_minirocket
 from auvjax.gate.distill import residual_teacher
-from auvjax.gate.models import ARCHITECTURES, TEMPORAL
+from auvjax.gate.models import TEMPORAL, build_model
 from auvjax.gate.train import LATER_KEYS, TrainConfig
 from auvjax.generate import cached_dataset, check_features, dataset_path, resolved_yaml
 from auvjax.provenance import describe, machine_differences, made_by
@@ -101,7 +101,7 @@ ADDED_KEYS = {("data", "train_noise"): "fixed", ("data", "eval_stride"): None, (
               ("model", "lstm", "readout"): "last", ("model", "light_lstm", "readout"): "last",
               **{("model", m, "members"): 1 for m in ("lstm", "light_lstm", "mlp_window")},
               # (a default that equals stored gates' results bit for bit at most batch sizes: README)
-              **{("model", m, "remat"): ARCHITECTURES[m].get("remat", False) for m in ("lstm", "light_lstm")}}
+              **{("model", m, "remat"): build_model(m, 2).remat for m in ("lstm", "light_lstm")}}
 # the gates an ensemble (a model's ``members`` > 1) can be made of: trained by the optax loop, per window
 ENSEMBLE_MODELS = ("lstm", "light_lstm", "mlp_window")
 # keys that do not change what a job computes: where files go, progress output, the settings of
@@ -188,7 +188,7 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
 
     if primary and any(m in NEURAL and m not in reusable for m in models):  # once a job: process 0 alone
         _hint_allocator("light_lstm" in models and "light_lstm" not in reusable
-                        and (cfg.model.light_lstm or {}).get("remat", ARCHITECTURES["light_lstm"]["remat"]))
+                        and (cfg.model.light_lstm or {}).get("remat", build_model("light_lstm", 2).remat))
     teacher = None  # (probabilities of the training windows, info) of the distillation teacher, made once a job
     if train_cfg.distill_weight > 0:
         _check_distillation(models, data, resample)

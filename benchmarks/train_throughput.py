@@ -136,7 +136,7 @@ def main() -> None:
         runners = {"torch": torch_runner(name, X, y)}
         for ndev in counts:
             runners[ndev] = jax_runner(name, jnp.asarray(X), jnp.asarray(y), ndev)
-        remat = bool(build_model(name, 10).remat)
+        remat = build_model(name, 10).remat
         if args.flip_remat:
             runners["flipped"] = jax_runner(name, jnp.asarray(X), jnp.asarray(y), 1, remat=not remat)
         # interleaved repeats, median of each: the machine is shared and its speed drifts

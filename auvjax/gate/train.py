@@ -221,13 +221,12 @@ def _check_resumed_settings(saved: dict[str, Any], current: dict[str, Any], wher
     def was(k):  # a key the history predates: its value then where known, else unchecked
         return saved.get(k, BEFORE_RECORDED.get(k, current[k]))
 
-    changed = [k for k in current if saved and was(k) != current[k]]
-    refused = [k for k in changed if k not in MODEL_WARNED_KEYS]
+    changed = {k: f"{k} = {was(k)!r} there, {current[k]!r} here" for k in current if saved and was(k) != current[k]}
+    refused = [diff for k, diff in changed.items() if k not in MODEL_WARNED_KEYS]
     if refused:
-        diff = ", ".join(f"{k} = {was(k)!r} there, {current[k]!r} here" for k in refused)
-        raise CheckpointMismatchError(where, f"trained with other settings ({diff})",
+        raise CheckpointMismatchError(where, f"trained with other settings ({', '.join(refused)})",
                                       fix="resume with its settings, delete it")
-    return [f"{k} = {was(k)!r} there, {current[k]!r} here" for k in changed]
+    return list(changed.values())
 
 
 def _checkpoint_manager(workdir: Path) -> ocp.CheckpointManager:
