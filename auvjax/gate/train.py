@@ -672,7 +672,11 @@ def train_network(model: nn.Module, X_train: np.ndarray, y_train: np.ndarray, X_
             getattr(hist, k).append(v)
         bar.set_postfix(loss=f"{train_loss:.3f}", val_acc=f"{val_acc:.3f}", lr=f"{lr:.2e}")
         if mgr is not None:
-            mgr.save(epoch + 1, args=ocp.args.Composite(default=ocp.args.StandardSave(state),
+            # a host copy in one process: orbax then writes numpy arrays instead of moving each
+            # device array's slices to the host itself (a Light LSTM epoch's save on two CPU
+            # devices: 0.93 -> 0.37 s); the restore puts them back on the devices of `state`
+            saved = state if multiprocess() else jax.device_get(state)
+            mgr.save(epoch + 1, args=ocp.args.Composite(default=ocp.args.StandardSave(saved),
                                                          history=ocp.args.JsonSave(hist.as_dict())))
             mgr.wait_until_finished()
             write_history()
