@@ -30,7 +30,7 @@ FIT = textwrap.dedent(f"""
     import jax
     from auvjax.errors import ConfigError
     from auvjax.gate import fit
-    from tests.test_gate import toy
+    from tests.toys import toy
     X, y = toy(n_per_class=12)
     Xv, yv = toy(n_per_class=5, seed=1)
     kw = dict(model="light_lstm", batch_size=8, progress=False, patience=100, seed=3)
@@ -211,14 +211,21 @@ FAIL_IN_TRAINING = textwrap.dedent("""
     """)
 
 
-def failing_job(tmp_path, module, attribute, *overrides):
-    """``args_of(pid)`` of a two-process smoke job in which process 1 fails at its second call of
-    ``module``'s ``attribute`` (:data:`FAIL_IN_TRAINING`)."""
+@pytest.fixture(scope="module")
+def dataset_cache(tmp_path_factory):
+    """The failing jobs' dataset cache: the first job's process 0 makes the dataset, the later
+    jobs read it (as a rerun would), and fail in training all the same."""
+    return tmp_path_factory.mktemp("cache")
+
+
+def failing_job(tmp_path, cache, module, attribute, *overrides):
+    """``args_of(pid)`` of a two-process smoke job (its dataset in ``cache``) in which process 1
+    fails at its second call of ``module``'s ``attribute`` (:data:`FAIL_IN_TRAINING`)."""
     script = tmp_path / "fail.py"
     script.write_text(FAIL_IN_TRAINING)
     port = free_port()
     return lambda pid: [sys.executable, str(script), module, attribute, "experiment=smoke", "model=[light_lstm]",
-                        "data.num_contexts=4", f"data.cache_dir={tmp_path / 'cache'}", "train.max_epochs=5",
+                        "data.num_contexts=4", f"data.cache_dir={cache}", "train.max_epochs=5",
                         "distributed.enabled=true", *overrides, f"distributed.coordinator_address=127.0.0.1:{port}",
                         "distributed.num_processes=2", f"distributed.process_id={pid}",
                         f"hydra.run.dir={tmp_path / 'run'}"]
@@ -231,23 +238,23 @@ def failing_job(tmp_path, module, attribute, *overrides):
     # service, which alone would wait for JAX's heartbeat timeout (measured: 103 s, then a C++ abort)
     ("orbax.checkpoint", "CheckpointManager.wait_until_finished"),
 ])
-def test_a_process_failing_in_joint_training_stops_the_job_at_once(tmp_path, module, attribute):
+def test_a_process_failing_in_joint_training_stops_the_job_at_once(tmp_path, dataset_cache, module, attribute):
     """Process 1 fails while both train: it ends at once (auvjax.distributed.leave_job)
     instead of waiting minutes in JAX's shutdown barrier, posts why, and process 0 stops on
     that post (or on its failed collective) and says so in one line."""
     t0 = time.perf_counter()
-    rcs, outs = two_processes(failing_job(tmp_path, module, attribute), timeout=200)
+    rcs, outs = two_processes(failing_job(tmp_path, dataset_cache, module, attribute), timeout=200)
     assert time.perf_counter() - t0 < 90  # JAX's heartbeat timeout alone is 100 s, its shutdown barrier 300 s
     assert rcs == [2, 1], "\n".join(o[-3000:] for o in outs)
     assert "MemoryError: simulated: out of memory" in outs[1]  # the failing process: its own traceback
     assert "auvjax: error: another process of the job has stopped (" in outs[0] and "Traceback" not in outs[0]
 
 
-def test_a_process_killed_outright_stops_the_others_after_the_heartbeat_timeout(tmp_path):
+def test_a_process_killed_outright_stops_the_others_after_the_heartbeat_timeout(tmp_path, dataset_cache):
     """A process killed with SIGKILL cannot post why it left: the others, in an orbax barrier,
     wait for the job service's heartbeat timeout (distributed.heartbeat_timeout_s; JAX's
     default of 100 s measured: 103 s), which then stops them."""
-    job = failing_job(tmp_path, "orbax.checkpoint", "CheckpointManager.wait_until_finished",
+    job = failing_job(tmp_path, dataset_cache, "orbax.checkpoint", "CheckpointManager.wait_until_finished",
                       "distributed.heartbeat_timeout_s=5")
     t0 = time.perf_counter()
     rcs, outs = two_processes(job, timeout=200, env_of=lambda pid: {**os.environ, "AUVJAX_TEST_KILL": "1"})

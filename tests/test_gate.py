@@ -18,6 +18,7 @@ from auvjax.generate import build_dataset
 from auvjax.windows import add_noise, make_splits, spread_windows
 
 from .conftest import ROOT
+from .toys import toy
 
 
 @pytest.mark.parametrize("name,classes,shape,expected", [
@@ -268,19 +269,6 @@ def test_random_crops_are_windows_of_each_row_redrawn_every_step_and_the_same_un
     sharded = make_train_step(model, tx, Mesh(np.asarray(jax.devices()[:1]), ("data",)), crop_length=5)
     jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6),
                  sharded(params, state, x, yb, key, 1), cropped(params, state, x, yb, key, 1))
-
-
-def toy(n_per_class=40, length=20, classes=3, seed=0):
-    """Windows whose class sets the frequency of a sinusoid (feature 0) and a noisy level (feature 1)."""
-    rng = np.random.default_rng(seed)
-    t = np.arange(length)
-    X, y = [], []
-    for c in range(classes):
-        for _ in range(n_per_class):
-            phase = rng.uniform(0, 2 * np.pi)
-            w = np.stack([np.sin(0.3 * (c + 1) * t + phase), c + rng.normal(size=length) * 0.3], -1)
-            X.append(w), y.append(c)
-    return np.asarray(X), np.asarray(y)
 
 
 @pytest.mark.parametrize("model", ["light_lstm", "mlp", "rf", "svm", "mlp_window", "rf_window", "svm_window",
@@ -985,7 +973,7 @@ def test_resume_after_kill_matches_uninterrupted_run(tmp_path):
     script = textwrap.dedent(f"""
         import sys, numpy as np
         sys.path.insert(0, {str(ROOT)!r})
-        from tests.test_gate import toy
+        from tests.toys import toy
         from auvjax.gate import fit
         X, y = toy(n_per_class=30); Xv, yv = toy(n_per_class=10, seed=1)
         gate = fit(X, y, Xv, yv, model="light_lstm", max_epochs=12, batch_size=8, progress=False,

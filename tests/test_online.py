@@ -32,7 +32,7 @@ from auvjax.provenance import describe, machine_info
 from auvjax.windows import make_splits
 
 from .conftest import ROOT
-from .test_gate import toy
+from .toys import toy
 
 DATA = DataConfig(num_contexts=5, duration_s=3000.0)
 FEATURES = list(DATA.features)

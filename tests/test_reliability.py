@@ -223,7 +223,7 @@ def test_data_parallel_training_on_two_devices_matches_one_device(tmp_path):
 
     from auvjax.gate import fit
 
-    from .test_gate import toy
+    from .toys import toy
 
     script = textwrap.dedent("""
         import os, sys
@@ -231,7 +231,7 @@ def test_data_parallel_training_on_two_devices_matches_one_device(tmp_path):
         import jax, numpy as np
         from auvjax.errors import ConfigError
         from auvjax.gate import fit
-        from tests.test_gate import toy
+        from tests.toys import toy
         assert jax.device_count() == 2
         X, y = toy(n_per_class=32)
         Xv, yv = toy(n_per_class=10, seed=1)

@@ -18,7 +18,6 @@ import time
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 from tqdm.auto import tqdm
 
 from auvjax.errors import GateError
@@ -33,6 +32,8 @@ def fit_temperature(log_lik: np.ndarray, y: np.ndarray) -> float:
     softmax(log_lik / T), log_lik (n, K) (a bounded search over log T), floored at 1: never
     sharper than the experts' likelihoods themselves (a validation block the teacher gets all
     right would otherwise drive T to 0 and the targets to the one-hot labels)."""
+    from scipy.optimize import minimize_scalar  # here: scipy.optimize is 0.7 s of every entry point's start
+
     y = np.asarray(y)
 
     def nll(log_t):
