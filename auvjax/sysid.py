@@ -554,7 +554,10 @@ def fit_simulation_error(train: Windows, val: Windows, param: Parametrisation, t
             best, best_th = v, th_r
         hist.refined = {"method": cfg.refine, "val_loss": v, "accepted": accepted}
         hist.step.append((hist.step[-1] if hist.step else 0) + cfg.refine_steps)
-        hist.train_loss.append(float(loss(best_th))), hist.val_loss.append(best)
+        # the training loss of the kept θ from the compiled Adam step's value (no new compilation
+        # of the solve; the step's update is discarded)
+        train_value = step(best_th, state)[2] if cfg.steps > 0 else jax.jit(loss)(best_th)
+        hist.train_loss.append(float(train_value)), hist.val_loss.append(best)
         hist.seconds.append(time.perf_counter() - t0)
     return best_th, hist
 

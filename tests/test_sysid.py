@@ -176,7 +176,8 @@ def test_diverging_steps_never_produce_nan_parameters(truth):
     win = make_windows(log, 20.0, 10.0)
     th, hist = fit_simulation_error(win, win, param, param.init(truth), cfg, log.concat("nu").std(0))
     assert all(np.isfinite(np.asarray(x)).all() for x in jax.tree.leaves(th))
-    assert np.isfinite(float(sim_loss(th, _weights_fn(param), win, jnp.asarray(log.concat("nu").std(0)), 1)))
+    scale = jnp.asarray(log.concat("nu").std(0))
+    assert np.isfinite(float(jax.jit(lambda t: sim_loss(t, _weights_fn(param), win, scale, 1))(th)))
 
 
 def test_shift_commands_stays_inside_runs(truth):
