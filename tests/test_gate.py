@@ -277,8 +277,9 @@ def test_fit_predict_evaluate_save_load(model, tmp_path):
     X, y = toy()
     Xv, yv = toy(seed=1)
     neural = model in ("light_lstm", "mlp", "mlp_window")
-    # per-sample MLPs see 20 samples a window: bigger batches, as many steps as the LSTM's
-    kw = dict(max_epochs=30, batch_size=16 if model == "light_lstm" else 128, learning_rate=3e-3,
+    # per-sample MLPs see 20 samples a window: bigger batches, as many steps as the LSTM's; 8 epochs
+    # (validation accuracy 0.91-0.92 for the MLPs then, 1.0 for the Light LSTM from the 3rd)
+    kw = dict(max_epochs=8, batch_size=16 if model == "light_lstm" else 128, learning_rate=3e-3,
               progress=False) if neural else {}
     if model.startswith("svm"):
         kw = dict(grid={"C": [10.0], "gamma": ["scale"]})
