@@ -11,11 +11,12 @@ if os.environ.get("AUVJAX_TEST_XLA_OPT") != "default":
 
 # One fresh persistent XLA cache for the whole session, shared with the CLI subprocesses
 # (they inherit the variable): the suite still starts cold, but compiles each program once.
-# Every program, however quick to compile: a subprocess compiles a hundred small ones (a
-# two-device fit's process, its programs cached: 16-17 s with those under 0.2 s left out, 9-10 s
-# with all kept, session 48). The library's entry points keep their 0.2 s floor.
+# Programs under 0.2 s are left out: kept too (session 48), a two-device fit's subprocess ran in
+# 9-10 s instead of 16-17 s, but the suite took 1,573 s against 1,258 s an hour before, the tests
+# that compile in process up to twice as long: JAX's LRU cache lists the whole folder under its
+# file lock at every write (1,328 programs by the end; the host was slower too).
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", tempfile.mkdtemp(prefix="auvjax-xla-"))
-os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
 os.environ.setdefault("JAX_COMPILATION_CACHE_MAX_SIZE", str(2 << 30))  # with eviction: a file lock
 
 import numpy as np  # noqa: E402
