@@ -431,6 +431,21 @@ def test_minirocket_compiles_one_kernel_ahead_of_its_fit_whatever_the_memory_lay
     assert len(sigs) == 1 and sigs[0][0].layout == "C" and str(sigs[0][0].dtype) == "float32", sigs
 
 
+def test_minirocket_warm_up_child_loads_numpy_and_aeon_only():
+    """The warm-up child runs its file by path: none of auvjax's JAX stack is imported there."""
+    from auvjax.gate import minirocket_warmup
+
+    code = ("import runpy, sys; runpy.run_path(sys.argv[1]); "
+            "print(sorted(m for m in ('auvjax', 'jax', 'flax', 'optax', 'orbax') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-P", "-c", code, minirocket_warmup.__file__], capture_output=True,
+                         text=True, check=True, cwd=ROOT)
+    assert out.stdout.strip() == "[]", out.stdout
+    X = np.asfortranarray(np.arange(24, dtype=np.float64).reshape(2, 4, 3))
+    Z = minirocket_warmup.channels_first(X)  # the one layout numba sees, from the gates' (n, l, f)
+    assert Z.flags.c_contiguous and Z.dtype == np.float32 and Z.shape == (2, 3, 4)
+    np.testing.assert_array_equal(Z, X.transpose(0, 2, 1))
+
+
 def test_pooled_gate_is_the_mean_log_probability_of_its_samples():
     from auvjax.gate import pool_log_proba
 

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from auvjax.errors import GateError
+from auvjax.gate import minirocket_warmup
 from auvjax.gate.train import log_softmax_np
 
 log = logging.getLogger("auvjax")
@@ -127,7 +128,8 @@ def warm_up_minirocket(num_features: int) -> None:
     """Start compiling MiniRocket's numba kernels for windows of ``num_features`` channels.
 
     A child process runs the classifier on a few random windows of the same layout as
-    :func:`fit_minirocket`'s, so that numba compiles the specialisations the real fit will
+    :func:`fit_minirocket`'s (:mod:`auvjax.gate.minirocket_warmup`, run by its path so that it
+    skips auvjax's JAX imports), so that numba compiles the specialisations the real fit will
     use and stores them in its on-disk cache, from which the fit then loads them. It is a
     process, not a thread: numba's compiler holds the GIL most of the time, so a thread
     gained nothing beside the JAX training. At normal priority, because a niced child
@@ -137,21 +139,15 @@ def warm_up_minirocket(num_features: int) -> None:
     multi = num_features > 1
     if multi in _warm_ups or importlib.util.find_spec("aeon") is None:
         return
-    code = f"from auvjax.gate.baselines import _compile_minirocket; _compile_minirocket({num_features})"
-    _warm_ups[multi] = proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.DEVNULL,
-                                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    # -P: the script's folder (auvjax/gate, with its train.py and models.py) is not put on sys.path
+    _warm_ups[multi] = proc = subprocess.Popen([sys.executable, "-P", minirocket_warmup.__file__, str(num_features)],
+                                               stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                               stderr=subprocess.DEVNULL)
     atexit.register(proc.kill)
 
 
-def _compile_minirocket(num_features: int) -> None:
-    X = np.random.default_rng(0).standard_normal((4, 9, num_features))
-    _minirocket(84, 0, 1).fit(X, np.arange(4) % 2).predict(X)
-
-
 def _minirocket(n_kernels: int, seed: int, n_jobs: int) -> ChannelsLast:
-    from aeon.classification.convolution_based import MiniRocketClassifier
-
-    return ChannelsLast(MiniRocketClassifier(n_kernels=n_kernels, random_state=seed, n_jobs=n_jobs))
+    return ChannelsLast(minirocket_warmup.minirocket_classifier(n_kernels, seed, n_jobs))
 
 
 def fit_minirocket(X: np.ndarray, y: np.ndarray, X_val: np.ndarray, y_val: np.ndarray, *,
@@ -182,9 +178,7 @@ class ChannelsLast:
     def __init__(self, estimator):
         self.estimator = estimator
 
-    @staticmethod
-    def _channels_first(X: np.ndarray) -> np.ndarray:
-        return np.ascontiguousarray(np.asarray(X).transpose(0, 2, 1), dtype=np.float32)
+    _channels_first = staticmethod(minirocket_warmup.channels_first)
 
     def fit(self, X: np.ndarray, y: np.ndarray) -> ChannelsLast:
         self.estimator.fit(self._channels_first(X), y)
