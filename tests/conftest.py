@@ -14,7 +14,8 @@ if os.environ.get("AUVJAX_TEST_XLA_OPT") != "default":
 # Programs under 0.2 s are left out: kept too (session 48), a two-device fit's subprocess ran in
 # 9-10 s instead of 16-17 s, but the suite took 1,573 s against 1,258 s an hour before, the tests
 # that compile in process up to twice as long: JAX's LRU cache lists the whole folder under its
-# file lock at every write (1,328 programs by the end; the host was slower too).
+# file lock at every write (1,328 programs by the end; the host was slower too). Kept with no
+# size limit, so with neither the lock nor the scan (session 49): 541 s against 467 s.
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", tempfile.mkdtemp(prefix="auvjax-xla-"))
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
 os.environ.setdefault("JAX_COMPILATION_CACHE_MAX_SIZE", str(2 << 30))  # with eviction: a file lock
