@@ -5,8 +5,8 @@ Reads every ``results.json`` below SWEEP_DIR (the jobs of a Hydra multirun such 
 and writes, as Markdown, CSV and PNG:
 
 * ``fig4_val_acc_vs_series_length.png`` — validation accuracy against series length,
-  one line per class count (dashed: runs with overlapping training windows), one panel per
-  model (the paper's Fig. 4);
+  one line per class count, in one colour throughout (dashed: runs with overlapping training
+  windows), one panel per model with a clean run (the paper's Fig. 4);
 * ``table2`` — the best validation accuracy of each (classes, model) with its training
   accuracy and series length (Table II);
 * ``table3`` — test accuracy without and with noise, at each condition's best
@@ -249,32 +249,40 @@ def collect(sweep: Path, out: Path) -> dict[str, Path]:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
 
-    models = sorted({r["model"] for r in rows})
+    plotted = clean or rows  # a panel for each model with a point to draw
+    models = sorted({r["model"] for r in plotted if r["val_acc"] is not None}) or sorted({r["model"] for r in rows})
     ncols = min(4, len(models))
     nrows = -(-len(models) // ncols)
     fig, axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 3.2 * nrows), squeeze=False, sharey=True)
+    colors = {k: f"C{i}" for i, k in enumerate(sorted({r["num_classes"] for r in plotted}))}
     for ax in axes.flat[len(models):]:
         ax.set_visible(False)
     for ax, model in zip(axes.flat, models):
         # (classes, overlapping training windows?) -> length -> best val acc: the paper's protocol
         # (stride = l) and overlapping-window runs are different experiments, drawn apart
         lines: dict[tuple[int, bool], dict[int, float]] = defaultdict(dict)
-        for r in clean or rows:
+        for r in plotted:
             if r["model"] == model and r["val_acc"] is not None:
                 best = lines[(r["num_classes"], r["stride"] < r["series_length"])]
                 best[r["series_length"]] = max(best.get(r["series_length"], 0.0), r["val_acc"])
-        colors = {k: f"C{i}" for i, k in enumerate(sorted({k for k, _ in lines}))}
         for (k, overlap) in sorted(lines):
             pts = sorted(lines[(k, overlap)].items())
             ax.plot([p[0] for p in pts], [p[1] for p in pts], "s--" if overlap else "o-", color=colors[k],
-                    mfc="none" if overlap else colors[k],
-                    label=f"{k} classes" + (", overlapping training windows" if overlap else ""))
+                    mfc="none" if overlap else colors[k])
+        lengths = sorted({length for line in lines.values() for length in line})
+        if len(lengths) <= 3:  # a point or two: ticks at them, not matplotlib's around them
+            ax.set_xticks(lengths)
         ax.set_title(model), ax.set_xlabel("series length"), ax.grid(alpha=0.3)
-        ax.legend(fontsize=6, loc="best", framealpha=0.7)
     for row in axes:
         row[0].set_ylabel("validation accuracy")
-    fig.tight_layout()
+    # one legend for all panels: a class count has one colour throughout
+    handles = [Line2D([], [], color=c, marker="o", label=f"{k} classes") for k, c in colors.items()]
+    handles.append(Line2D([], [], color="0.4", marker="s", mfc="none", ls="--",
+                          label="overlapping training windows (stride < l)"))
+    fig.legend(handles=handles, loc="upper center", ncol=len(handles), fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0, 1, 1 - 0.35 / fig.get_figheight()))
     fig.savefig(out / "fig4_val_acc_vs_series_length.png", dpi=110)
     plt.close(fig)
     written["fig4"] = out / "fig4_val_acc_vs_series_length.png"

@@ -82,7 +82,7 @@ from auvjax.distributed import (
 )
 from auvjax.errors import ConfigError
 from auvjax.files import write_text_atomic
-from auvjax.gate import ENSEMBLE_FILE, MODELS, NEURAL, Ensemble, fit, load, load_saved
+from auvjax.gate import ENSEMBLE_FILE, MODELS, NEURAL, POOLED, Ensemble, fit, load, load_saved
 from auvjax.gate.baselines import warm_up_minirocket
 from auvjax.gate.distill import residual_teacher
 from auvjax.gate.models import TEMPORAL, build_model
@@ -104,6 +104,8 @@ ADDED_KEYS = {("data", "train_noise"): "fixed", ("data", "eval_stride"): None, (
               **{("model", m, "remat"): build_model(m, 2).remat for m in ("lstm", "light_lstm")}}
 # the gates an ensemble (a model's ``members`` > 1) can be made of: trained by the optax loop, per window
 ENSEMBLE_MODELS = ("lstm", "light_lstm", "mlp_window")
+# the names of one trained network, scored per sample or pooled over the window (Gate.as_model)
+TWINS = {"mlp": "mlp_window", "mlp_window": "mlp"}
 # keys that do not change what a job computes: where files go, progress output, the settings of
 # another entry point (auvjax.identify's sysid group) and the vehicle's provenance text
 UNHASHED_KEYS = (("data", "cache_dir"), ("data", "path"), ("train", "progress"), ("train", "resume"),
@@ -181,6 +183,7 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
     if primary and prev is None:  # from now on a killed job is resumed, not run again
         _write_results(workdir, results)
     gates = {}
+    trained = {}  # model -> (settings, gate) of the twins' networks trained by this run, in every process
 
     def reuse(name):
         log.info("reusing %s from the interrupted run in %s", name, workdir)
@@ -215,7 +218,14 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
             tr, opts["augment_noise_std"] = clean_train, data.noise_std
         if name == "residual":
             opts["features"] = list(data.features)
-        log.info("training %s%s", name, " (fresh training noise every batch)" if fresh_noise else "")
+        twin = TWINS.get(name)  # one network under two names (Gate.as_model): train it once a job
+        settings = (per_class, dict(opts)) if twin else None
+        shared = members == 1 and twin in trained and trained[twin][0] == settings
+        if shared:
+            log.info("%s: the network trained for %s, %s (one training serves both)", name, twin,
+                     "pooled over each window" if name in POOLED else "scored per sample")
+        else:
+            log.info("training %s%s", name, " (fresh training noise every batch)" if fresh_noise else "")
         if per_class is not None:  # selection and scores on a spread subset (slow predictors)
             tr_eval, va, te = (spread_windows(x, int(per_class)) for x in (tr_eval, va, te))
             log.info("%s: scored on %d windows per class (train %d, val %d, test %d)", name, per_class,
@@ -240,13 +250,17 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
                                   later_settings=train_cfg.later_settings() if name in NEURAL else {},
                                   eval_windows_per_class=per_class)
         if name in NEURAL:  # every process trains it, process 0 scores it
-            if members > 1:
+            if shared:
+                gate = trained[twin][1].as_model(name)
+            elif members > 1:
                 gate = _train_members(name, members, train, train_cfg.seed, workdir, fresh=prev is None,
                                       teacher=teacher[1] if "teacher_proba" in opts else None)
             else:
                 gate = train()
                 if "teacher_proba" in opts:
                     gate.info["teacher"] = teacher[1]
+            if settings is not None and members == 1:
+                trained[name] = settings, gate
             primary_alone(f"scoring {name}", functools.partial(score, gate))
         else:
             primary_alone(f"fitting {name}", lambda: score(train()))  # called at once: this model's partials
@@ -477,6 +491,7 @@ def _write_results(workdir: Path, results: dict[str, Any]) -> None:
 
 def plot_results(workdir: Path, results: dict[str, Any], gates: dict[str, Any]) -> None:
     import matplotlib
+    import matplotlib.patches
     import matplotlib.ticker
 
     matplotlib.use("Agg")
@@ -484,11 +499,15 @@ def plot_results(workdir: Path, results: dict[str, Any], gates: dict[str, Any]) 
 
     title = f"{results['experiment']} ({results['num_classes']} classes, l = {results['series_length']})"
     fig, ax = plt.subplots(figsize=(6, 4))
-    for name, gate in gates.items():  # an ensemble: one line a member
+    curves = {}  # one line a training: an ensemble's members apart, one network's two names (TWINS) together
+    for name, gate in gates.items():
         members = gate.gates if isinstance(gate, Ensemble) else [gate]
         for k, g in enumerate(members):
             if g.history and g.history.val_acc:
-                ax.plot(g.history.epoch, g.history.val_acc, label=f"{name} member {k}" if len(members) > 1 else name)
+                label = f"{name} member {k}" if len(members) > 1 else name
+                curves.setdefault(id(g.history), (g.history, []))[1].append(label)
+    for history, labels in curves.values():
+        ax.plot(history.epoch, history.val_acc, label=" = ".join(labels))
     ax.set_xlabel("epoch"), ax.set_ylabel("validation accuracy"), ax.set_title(title, fontsize=10)
     ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
     ax.grid(alpha=0.3)
@@ -514,10 +533,18 @@ def plot_results(workdir: Path, results: dict[str, Any], gates: dict[str, Any]) 
         fig.colorbar(im, ax=ax, fraction=0.046), fig.tight_layout()
         fig.savefig(workdir / f"confusion_{name}.png", dpi=110), plt.close(fig)
 
-    names = list(results["models"])
-    fig, ax = plt.subplots(figsize=(6, 3.5))
-    ax.bar(names, [results["models"][n]["train_time_s"] for n in names], color="C0")
-    ax.set_ylabel("training time (s)"), ax.set_yscale("log"), ax.set_title(title, fontsize=10)
+    names = list(results["models"])[::-1]  # the job's first model on top
+    seconds = [results["models"][n]["train_time_s"] for n in names]
+    colors = ["C1" if results["models"][n].get("per_sample") else "C0" for n in names]
+    fig, ax = plt.subplots(figsize=(6, 1.2 + 0.32 * len(names)))
+    ax.barh(names, seconds, color=colors)
+    for i, t in enumerate(seconds):
+        ax.annotate(f"{t:.3g} s", (t, i), xytext=(3, 0), textcoords="offset points", va="center", fontsize=8)
+    ax.set_xscale("log"), ax.set_xlim(right=max(seconds) * 4)  # room for the last label
+    ax.xaxis.set_major_formatter(matplotlib.ticker.FuncFormatter(lambda x, _: f"{x:g}"))
+    ax.set_xlabel("training time (s)"), ax.set_title(title, fontsize=10)
+    ax.legend(handles=[matplotlib.patches.Patch(color="C0", label="labels each window"),
+                       matplotlib.patches.Patch(color="C1", label="labels each sample")], fontsize=8)
     fig.tight_layout(), fig.savefig(workdir / "train_time.png", dpi=110), plt.close(fig)
 
 

@@ -106,6 +106,18 @@ class Gate:
         self._predict = make_predict(estimator) if params is not None else None
         self.saved_to: Path | None = None  # the folder this gate was last saved to or loaded from
 
+    def as_model(self, model: str) -> Gate:
+        """The same trained network under the other name it goes by: an ``mlp`` gate as
+        ``mlp_window`` (its sample probabilities pooled over each window), or back. Their
+        training is the same (the optax loop selects the epoch on per-sample validation
+        either way), so one training serves both."""
+        if self.params is None or model == self.model or POOLED.get(model, model) != self.base_model:
+            raise GateError(f"a {self.model} gate cannot act as {model}: only the per-sample neural network "
+                            f"'mlp' and its pooled form 'mlp_window' share one training")
+        return Gate(model, self.num_classes, self.scaler, self.estimator, params=self.params, history=self.history,
+                    info=json.loads(json.dumps(self.info)), model_kwargs=dict(self.model_kwargs),
+                    train_time_s=self.train_time_s)
+
     @property
     def base_model(self) -> str:
         """The per-sample classifier a pooled model is built on (else the model itself)."""
