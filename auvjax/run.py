@@ -82,7 +82,7 @@ from auvjax.distributed import (
 )
 from auvjax.errors import ConfigError
 from auvjax.files import write_text_atomic
-from auvjax.gate import ENSEMBLE_FILE, MODELS, NEURAL, POOLED, Ensemble, fit, load, load_saved
+from auvjax.gate import ENSEMBLE_FILE, MODELS, NEURAL, POOLED, TWINS, Ensemble, fit, fit_twins, load, load_saved
 from auvjax.gate.baselines import warm_up_minirocket
 from auvjax.gate.distill import residual_teacher
 from auvjax.gate.models import TEMPORAL, build_model
@@ -104,8 +104,6 @@ ADDED_KEYS = {("data", "train_noise"): "fixed", ("data", "eval_stride"): None, (
               **{("model", m, "remat"): build_model(m, 2).remat for m in ("lstm", "light_lstm")}}
 # the gates an ensemble (a model's ``members`` > 1) can be made of: trained by the optax loop, per window
 ENSEMBLE_MODELS = ("lstm", "light_lstm", "mlp_window")
-# the names of one trained network, scored per sample or pooled over the window (Gate.as_model)
-TWINS = {"mlp": "mlp_window", "mlp_window": "mlp"}
 # keys that do not change what a job computes: where files go, progress output, the settings of
 # another entry point (auvjax.identify's sysid group) and the vehicle's provenance text
 UNHASHED_KEYS = (("data", "cache_dir"), ("data", "path"), ("train", "progress"), ("train", "resume"),
@@ -183,11 +181,26 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
     if primary and prev is None:  # from now on a killed job is resumed, not run again
         _write_results(workdir, results)
     gates = {}
-    trained = {}  # model -> (settings, gate) of the twins' networks trained by this run, in every process
+    ahead = {}  # model -> its gate, made by its twin's fit earlier in the job (auvjax.gate.fit_twins)
 
     def reuse(name):
         log.info("reusing %s from the interrupted run in %s", name, workdir)
         gates[name], results["models"][name] = load_saved(workdir / "gates" / name), prev["models"][name]
+
+    def plan(name):  # how the job fits model `name`: fit's options, windows scored a class, members
+        opts = OmegaConf.to_container(cfg.model[name], resolve=True) or {}
+        opts.pop("name", None)
+        per_class = opts.pop("eval_windows_per_class", None)
+        members = _members(name, opts.pop("members", 1))
+        if data.train_jitter:  # fit crops the longer windows: at random (LSTMs) or to the grid's
+            opts["crop_length"] = data.series_length
+        if name in NEURAL:
+            opts = {**dataclasses.asdict(train_cfg), **opts}
+        if resample and name in NEURAL:
+            opts["augment_noise_std"] = data.noise_std
+        if name == "residual":
+            opts["features"] = list(data.features)
+        return opts, per_class, members
 
     if primary and any(m in NEURAL and m not in reusable for m in models):  # once a job: process 0 alone
         _hint_allocator("light_lstm" in models and "light_lstm" not in reusable
@@ -195,37 +208,29 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
     teacher = None  # (probabilities of the training windows, info) of the distillation teacher, made once a job
     if train_cfg.distill_weight > 0:
         _check_distillation(models, data, resample)
-    for name in models:
+    for i, name in enumerate(models):
         if name in reusable:
             primary_alone(f"loading {name}", functools.partial(reuse, name))
             continue
         if name not in NEURAL and not primary:
             primary_alone(f"fitting {name}", lambda: None)  # process 0 fits it alone: wait for it
             continue
-        opts = OmegaConf.to_container(cfg.model[name], resolve=True) or {}
-        opts.pop("name", None)
-        per_class = opts.pop("eval_windows_per_class", None)
-        members = _members(name, opts.pop("members", 1))
+        opts, per_class, members = plan(name)
         tr, va, te = splits["train"], splits["val"], splits["test"]
         # scored on the grid windows with the fixed noise draw, whatever the training drew
         tr_eval = Split(tr.X[:, :data.series_length], tr.y) if data.train_jitter else tr
-        if data.train_jitter:  # fit crops the longer windows: at random (LSTMs) or to the grid's
-            opts["crop_length"] = data.series_length
         fresh_noise = resample and name in NEURAL
-        if name in NEURAL:
-            opts = {**dataclasses.asdict(train_cfg), **opts}
         if fresh_noise:
-            tr, opts["augment_noise_std"] = clean_train, data.noise_std
-        if name == "residual":
-            opts["features"] = list(data.features)
-        twin = TWINS.get(name)  # one network under two names (Gate.as_model): train it once a job
-        settings = (per_class, dict(opts)) if twin else None
-        shared = members == 1 and twin in trained and trained[twin][0] == settings
-        if shared:
-            log.info("%s: the network trained for %s, %s (one training serves both)", name, twin,
-                     "pooled over each window" if name in POOLED else "scored per sample")
+            tr = clean_train
+        # its twin later in the job with the same settings: one fit makes both gates
+        twin = TWINS.get(name)
+        pair = (twin in models[i + 1:] and twin not in reusable and members == 1
+                and plan(twin) == (opts, per_class, 1))
+        if name in ahead:
+            log.info("%s: %s", name, _shared_fit_note(name))
         else:
-            log.info("training %s%s", name, " (fresh training noise every batch)" if fresh_noise else "")
+            log.info("training %s%s%s", name, " (fresh training noise every batch)" if fresh_noise else "",
+                     f" (and {twin}: one fit makes both)" if pair else "")
         if per_class is not None:  # selection and scores on a spread subset (slow predictors)
             tr_eval, va, te = (spread_windows(x, int(per_class)) for x in (tr_eval, va, te))
             log.info("%s: scored on %d windows per class (train %d, val %d, test %d)", name, per_class,
@@ -243,24 +248,29 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
                          "val %.4f (%.0f s)", teacher[1]["fit_samples"], teacher[1]["temperature"],
                          teacher[1]["teacher_val_acc"], teacher[1]["teacher_s"])
             opts["teacher_proba"] = teacher[0]
-        train = functools.partial(fit, tr.X, tr.y, va.X, va.y, model=name,
-                                  workdir=workdir / "checkpoints" / name if name in NEURAL else None, **opts)
+
+        def train(name=name, pair=pair, **kw):  # this model's gate, and its twin's into `ahead` with `pair`
+            if name in ahead:
+                return ahead.pop(name)
+            kw = {"workdir": workdir / "checkpoints" / name if name in NEURAL else None, **opts, **kw}
+            made = (fit_twins if pair else fit)(tr.X, tr.y, va.X, va.y, model=name, **kw)
+            if not pair:
+                return made
+            ahead[TWINS[name]] = made[TWINS[name]]
+            return made[name]
+
         score = functools.partial(_score, name=name, splits=(tr_eval, va, te), workdir=workdir, results=results,
                                   gates=gates, train_noise="resample" if fresh_noise else "fixed",
                                   later_settings=train_cfg.later_settings() if name in NEURAL else {},
                                   eval_windows_per_class=per_class)
         if name in NEURAL:  # every process trains it, process 0 scores it
-            if shared:
-                gate = trained[twin][1].as_model(name)
-            elif members > 1:
+            if members > 1:
                 gate = _train_members(name, members, train, train_cfg.seed, workdir, fresh=prev is None,
                                       teacher=teacher[1] if "teacher_proba" in opts else None)
             else:
                 gate = train()
                 if "teacher_proba" in opts:
                     gate.info["teacher"] = teacher[1]
-            if settings is not None and members == 1:
-                trained[name] = settings, gate
             primary_alone(f"scoring {name}", functools.partial(score, gate))
         else:
             primary_alone(f"fitting {name}", lambda: score(train()))  # called at once: this model's partials
@@ -282,6 +292,15 @@ def _members(name: str, members) -> int:
         raise ConfigError(f"model.{name}.members: ensembles are made of the neural window-level gates "
                           f"{list(ENSEMBLE_MODELS)}, not of {name}")
     return members
+
+
+def _shared_fit_note(name: str) -> str:
+    """What a gate made by its twin's fit is (the log line when its turn comes)."""
+    twin = TWINS[name]
+    if POOLED.get(name, name) == "mlp":
+        return f"the network trained for {twin}, {'pooled over each window' if name in POOLED else 'scored per sample'}"
+    return (f"the grid fitted for {twin}, selected on {'window-level' if name in POOLED else 'per-sample'} "
+            "validation accuracy")
 
 
 def _saved(directory: Path) -> bool:

@@ -382,6 +382,25 @@ def test_a_resume_that_flips_remat_is_allowed_said_and_recorded(tmp_path, caplog
     assert "with remat = False there, True here" in caplog.text
 
 
+def test_fit_twins_selects_each_form_of_the_forest_as_its_own_search_would():
+    """One pass over the forest grid: the per-sample and the pooled selection may differ, and
+    each is the one fit() makes of that model alone."""
+    from auvjax.gate import fit_twins
+
+    X, y = toy(n_per_class=30, length=10)
+    Xv, yv = toy(n_per_class=30, length=10, seed=1)
+    grid = {"n_estimators": [10, 30], "max_depth": [2, None]}
+    twins = fit_twins(X, y, Xv, yv, model="rf_window", grid=grid, n_jobs=1)
+    assert set(twins) == {"rf", "rf_window"} and twins["rf"].train_time_s == twins["rf_window"].train_time_s
+    for name, gate in twins.items():
+        alone = fit(X, y, Xv, yv, model=name, grid=grid, n_jobs=1)
+        assert gate.model == name and gate.info["best"] == alone.info["best"]
+        assert gate.info["scores"] == alone.info["scores"]
+        np.testing.assert_array_equal(gate.predict_proba(Xv), alone.predict_proba(Xv))
+    with pytest.raises(GateError, match="'svm' has no twin"):  # its pooled form is a calibrated SVC
+        fit_twins(X, y, Xv, yv, model="svm")
+
+
 def test_a_gate_saved_over_another_kind_of_gate_loads_as_itself(tmp_path, monkeypatch):
     X, y = toy()
     neural = fit(X, y, X, y, model="mlp_window", max_epochs=1, progress=False)

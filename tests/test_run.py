@@ -292,10 +292,11 @@ def test_committed_results_count_as_completed_under_todays_config():
     assert checked >= 60
 
 
-def test_mlp_and_mlp_window_share_one_training_and_score_as_if_trained_apart(tmp_path, cache, caplog):
-    """In one job the pooled MLP is the per-sample MLP's network, not a second training of it:
-    its row, history and parameters are those of a job that trains mlp_window alone. With
-    other settings for the two (here its own learning rate) each trains its own."""
+def test_twins_share_one_fit_and_score_as_if_fitted_apart(tmp_path, cache, caplog):
+    """In one job the pooled MLP is the per-sample MLP's network, not a second training of it,
+    and the pooled forest is selected from the per-sample forest's grid fits: their rows,
+    histories and parameters are those of a job that fits each alone. With other settings
+    for a twin (here its own learning rate, its own seed) each fits its own."""
     import jax
     import numpy as np
 
@@ -304,34 +305,46 @@ def test_mlp_and_mlp_window_share_one_training_and_score_as_if_trained_apart(tmp
     from auvjax.run import train_and_evaluate
 
     short = ("train.max_epochs=2", f"data.cache_dir={cache}")
+    four = "model=[mlp,rf,mlp_window,rf_window]"
     with caplog.at_level("INFO", logger="auvjax"):
-        both = train_and_evaluate(compose_run("model=[mlp,mlp_window]", *short), tmp_path / "both")
-    assert "training mlp" in caplog.messages and "training mlp_window" not in caplog.messages
-    assert ("mlp_window: the network trained for mlp, pooled over each window (one training serves both)"
-            in caplog.messages)
-    alone = train_and_evaluate(compose_run("model=mlp_window", *short), tmp_path / "alone")
-    row, ref = both["models"]["mlp_window"], alone["models"]["mlp_window"]
-    for key in ("train_acc", "val_acc", "test_acc", "epochs", "num_params", "per_sample", "test_confusion_matrix"):
-        assert row[key] == ref[key], key
-    assert not row["per_sample"] and both["models"]["mlp"]["per_sample"]
-    assert row["train_time_s"] == both["models"]["mlp"]["train_time_s"]  # the one training's cost
+        both = train_and_evaluate(compose_run(four, *short), tmp_path / "both")
+    for first, second in (("mlp", "mlp_window"), ("rf", "rf_window")):
+        assert f"training {first} (and {second}: one fit makes both)" in caplog.messages
+        assert not any(m.startswith(f"training {second}") for m in caplog.messages)
+    assert "mlp_window: the network trained for mlp, pooled over each window" in caplog.messages
+    assert "rf_window: the grid fitted for rf, selected on window-level validation accuracy" in caplog.messages
+    alone = train_and_evaluate(compose_run("model=[mlp_window,rf_window]", *short), tmp_path / "alone")
+    caplog.clear()
+    with caplog.at_level("INFO", logger="auvjax"):
+        apart = train_and_evaluate(compose_run(four, "+model.mlp_window.learning_rate=3e-3", "+model.rf_window.seed=1",
+                                               *short), tmp_path / "apart")
+    assert {"training mlp", "training rf", "training mlp_window", "training rf_window"} <= set(caplog.messages)
+    keys = ("train_acc", "val_acc", "test_acc", "epochs", "num_params", "per_sample", "test_confusion_matrix",
+            "selected")
+    for job, ref, names in ((both, alone, ("mlp_window", "rf_window")), (both, apart, ("mlp", "rf"))):
+        for name in names:
+            for key in keys:
+                assert job["models"][name].get(key) == ref["models"][name].get(key), (name, key)
+    for first, second in (("mlp", "mlp_window"), ("rf", "rf_window")):  # the one fit's cost
+        assert both["models"][second]["train_time_s"] == both["models"][first]["train_time_s"]
+        assert not both["models"][second]["per_sample"] and both["models"][first]["per_sample"]
     history = [json.loads((tmp_path / d / "history_mlp_window.json").read_text()) for d in ("both", "alone")]
     for key in ("train_loss", "val_loss", "val_acc", "lr", "best_epoch"):
         assert history[0][key] == history[1][key], key
     shared, own = (load(tmp_path / d / "gates" / "mlp_window") for d in ("both", "alone"))
     assert shared.model == "mlp_window" and shared.temporal
+    for a, b in zip(*(jax.tree_util.tree_leaves(g.params) for g in (shared, own))):
+        np.testing.assert_array_equal(a, b)
     windows = np.zeros((2, 5, shared.num_features))
     assert shared.as_model("mlp").predict(windows).shape == (10,)  # a label a sample
     assert shared.predict(windows).shape == (2,)
-    with pytest.raises(GateError, match="cannot act as svm_window"):  # the others' training is their own
+    with pytest.raises(GateError, match="cannot act as svm_window"):  # the others' fits are their own
         shared.as_model("svm_window")
-    for a, b in zip(*(jax.tree_util.tree_leaves(g.params) for g in (shared, own))):
-        np.testing.assert_array_equal(a, b)
-    caplog.clear()
-    with caplog.at_level("INFO", logger="auvjax"):
-        train_and_evaluate(compose_run("model=[mlp,mlp_window]", "+model.mlp_window.learning_rate=3e-3", *short),
-                           tmp_path / "apart")
-    assert "training mlp_window" in caplog.messages and "one training serves both" not in caplog.text
+    forests = [load(tmp_path / d / "gates" / "rf_window").estimator for d in ("both", "alone")]
+    assert len(forests[0].estimators_) == len(forests[1].estimators_)
+    for a, b in zip(*(f.estimators_ for f in forests)):  # the same trees (the forest's predictions sum
+        for part in ("feature", "threshold", "value"):  # them in its threads' order: last bits vary)
+            np.testing.assert_array_equal(getattr(a.tree_, part), getattr(b.tree_, part))
 
 
 def test_resampled_training_noise_reaches_the_neural_gates_only(tmp_path, cache, caplog):

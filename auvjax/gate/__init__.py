@@ -26,6 +26,8 @@ Inputs are standardised with statistics of the training data, stored with the ga
 (the residual gate works in physical units: its scaler is the identity). Several
 trained window-level gates act as one through :class:`Ensemble`: ``fit_ensemble`` trains
 its members with successive seeds, ``Ensemble.save`` and ``load_ensemble`` keep it.
+``fit_twins`` makes a per-sample model and its pooled form (``mlp``/``mlp_window``,
+``rf``/``rf_window``) from one fit, as :func:`fit` would make each.
 """
 
 from __future__ import annotations
@@ -47,7 +49,7 @@ import orbax.checkpoint as ocp
 from auvjax.distributed import is_primary, process_local_checkpointing
 from auvjax.errors import GateError
 from auvjax.files import write_text_atomic
-from auvjax.gate.baselines import fit_baseline, fit_minirocket, pool_log_proba
+from auvjax.gate.baselines import fit_minirocket, grid_search, pool_log_proba
 from auvjax.gate.distill import distillation_targets
 from auvjax.gate.models import TEMPORAL, build_model, count_params, init_input
 from auvjax.gate.residual import fit_residual
@@ -58,9 +60,12 @@ SAMPLE_MODELS = ("mlp", "svm", "rf")
 POOLED = {"mlp_window": "mlp", "svm_window": "svm", "rf_window": "rf"}
 MODELS = ("lstm", "light_lstm", *SAMPLE_MODELS, *POOLED, "minirocket", "residual")
 NEURAL = ("lstm", "light_lstm", "mlp", "mlp_window")  # trained by the optax loop (checkpointed)
-__all__ = ["MODELS", "NEURAL", "POOLED", "SAMPLE_MODELS", "Ensemble", "Gate", "TrainConfig", "cached_gate", "fit",
-           "fit_ensemble", "fit_or_load", "geometric_mean_proba", "load", "load_ensemble", "load_saved",
-           "pool_log_proba", "score_labels"]
+# a per-sample model and its pooled form whose fits are one (fit_twins): the MLP's network, the forest's grid
+# (the pooled SVM is a calibrated SVC, another fit)
+TWINS = {"mlp": "mlp_window", "mlp_window": "mlp", "rf": "rf_window", "rf_window": "rf"}
+__all__ = ["MODELS", "NEURAL", "POOLED", "SAMPLE_MODELS", "TWINS", "Ensemble", "Gate", "TrainConfig", "cached_gate",
+           "fit", "fit_ensemble", "fit_or_load", "fit_twins", "geometric_mean_proba", "load", "load_ensemble",
+           "load_saved", "pool_log_proba", "score_labels"]
 ENSEMBLE_FILE = "ensemble.json"  # marks a whole saved Ensemble, as gate.json marks a Gate
 
 
@@ -403,8 +408,9 @@ ESTIMATOR_OPTIONS = {
 }
 
 
-def _fit_estimator(model, Ztr, y_train, Zva, y_val, overrides) -> tuple[Any, dict]:
-    """SVM, RF (per sample or pooled), MiniRocket or the residual gate on the scaled windows Z."""
+def _fit_estimator(model, Ztr, y_train, Zva, y_val, overrides, twin: str | None = None) -> list[tuple[Any, dict]]:
+    """SVM, RF (per sample or pooled), MiniRocket or the residual gate on the scaled windows Z:
+    [(estimator, info)], and a second pair for the forest's ``twin`` from the same grid fits."""
     base = POOLED.get(model, model)
     allowed = ESTIMATOR_OPTIONS[base]
     kw = {k: overrides.pop(k) for k in allowed if k in overrides}
@@ -413,12 +419,13 @@ def _fit_estimator(model, Ztr, y_train, Zva, y_val, overrides) -> tuple[Any, dic
     if base == "residual":
         if "features" not in kw:
             raise GateError("the residual gate needs the feature names: fit(..., features=[...])")
-        return fit_residual(Ztr, y_train, Zva, y_val, **kw)  # identity scaler: physical units
+        return [fit_residual(Ztr, y_train, Zva, y_val, **kw)]  # identity scaler: physical units
     if base == "minirocket":
-        return fit_minirocket(Ztr, y_train, Zva, y_val, **kw)
+        return [fit_minirocket(Ztr, y_train, Zva, y_val, **kw)]
     f, l, lv = Ztr.shape[2], Ztr.shape[1], Zva.shape[1]
-    return fit_baseline(base, Ztr.reshape(-1, f), np.repeat(y_train, l), Zva.reshape(-1, f), np.repeat(y_val, lv),
-                        pool_length=lv if model in POOLED else None, **kw)
+    pool_lengths = [lv if m in POOLED else None for m in (model, twin) if m is not None]
+    return grid_search(base, Ztr.reshape(-1, f), np.repeat(y_train, l), Zva.reshape(-1, f), np.repeat(y_val, lv),
+                       pool_lengths, **kw)
 
 
 def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: str | Path | None = None,
@@ -445,6 +452,25 @@ def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: s
     added to every training batch), ``grid``, ``svm_max_samples``, ``seed``, ``n_jobs``
     (SVM, RF), ``n_kernels``, ``seed``, ``n_jobs`` (MiniRocket) or ``features``,
     ``fit_samples``, ``ridge``, ``sigma_floor`` (residual)."""
+    return _fit_gates(X_train, y_train, X_val, y_val, model, workdir=workdir, crop_length=crop_length,
+                      restart_mismatched=restart_mismatched, teacher_proba=teacher_proba, **overrides)[model]
+
+
+def fit_twins(X_train, y_train, X_val, y_val, model: str, **options) -> dict[str, Gate]:
+    """``model`` and its twin (:data:`TWINS`), {name: gate}, from one fit: the gates :func:`fit`
+    would make of each, score for score. The MLP's network is trained once and serves both
+    (:meth:`Gate.as_model`); each point of the forest's grid is fitted once and scored on
+    per-sample and on window-level validation, and each gate keeps its own selection. Both
+    gates' ``train_time_s`` is that one fit's."""
+    if model not in TWINS:
+        raise GateError(f"{model!r} has no twin; twins: {sorted(TWINS)}")
+    return _fit_gates(X_train, y_train, X_val, y_val, model, twin=True, **options)
+
+
+def _fit_gates(X_train, y_train, X_val, y_val, model: str, *, workdir: str | Path | None = None,
+               crop_length: int | None = None, restart_mismatched: bool = False, teacher_proba=None,
+               twin: bool = False, **overrides) -> dict[str, Gate]:
+    """:func:`fit`'s work: {model: gate}, with ``twin`` also {TWINS[model]: gate} (:func:`fit_twins`)."""
     if model not in MODELS:
         raise GateError(f"unknown model {model!r}; valid models: {list(MODELS)}")
     X_train, y_train = _check_inputs(X_train, y_train, name="X_train")
@@ -472,9 +498,11 @@ def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: s
     scaler = Scaler.identity(X_train.shape[2]) if model == "residual" else Scaler.fit(X_train)
     Ztr, Zva = scaler(X_train), scaler(X_val)
     t0 = time.perf_counter()
+    names = (model, TWINS[model]) if twin else (model,)
     if base in ESTIMATOR_OPTIONS:
-        est, info = _fit_estimator(model, Ztr, y_train, Zva, y_val, overrides)
-        return Gate(model, K, scaler, est, info=info, train_time_s=time.perf_counter() - t0)
+        fitted = _fit_estimator(model, Ztr, y_train, Zva, y_val, overrides, twin=names[1] if twin else None)
+        fit_s = time.perf_counter() - t0
+        return {m: Gate(m, K, scaler, est, info=info, train_time_s=fit_s) for m, (est, info) in zip(names, fitted)}
     train_keys = {f.name for f in fields(TrainConfig)}
     tcfg = TrainConfig(**{k: overrides.pop(k) for k in list(overrides) if k in train_keys}).validate()
     arch = {k: overrides.pop(k) for k in ("hidden", "dense", "dropout", "readout", "remat") if k in overrides}
@@ -507,8 +535,9 @@ def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: s
     if crop_length is not None:
         info["random_crop"] = {"length": crop_length, "from": int(X_train.shape[1])}
     # a resumed run counts the epochs that earlier runs trained, too
-    return Gate(model, K, scaler, net, params=params, history=hist, info=info,
+    gate = Gate(model, K, scaler, net, params=params, history=hist, info=info,
                 model_kwargs=arch, train_time_s=time.perf_counter() - t0 + hist.restored_s)
+    return {m: gate if m == model else gate.as_model(m) for m in names}
 
 
 def _augment_std(std, num_features: int) -> np.ndarray | None:

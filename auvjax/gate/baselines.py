@@ -31,6 +31,7 @@ import logging
 import subprocess
 import sys
 import time
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -65,32 +66,47 @@ def pool_log_proba(p: np.ndarray, eps: float = 1e-6) -> np.ndarray:
 
 
 def fit_baseline(kind: str, X: np.ndarray, y: np.ndarray, X_val: np.ndarray, y_val: np.ndarray, *,
-                 grid: dict[str, list[Any]] | None = None, seed: int = 0, svm_max_samples: int = 5000,
-                 n_jobs: int = -1, pool_length: int | None = None) -> tuple[Any, dict[str, Any]]:
+                 pool_length: int | None = None, **options) -> tuple[Any, dict[str, Any]]:
     """Grid search on validation; returns (fitted estimator, info with the selection).
 
     X (N, f), y (N,) are samples; with ``pool_length`` l the validation samples are
-    consecutive windows of l samples, scored by their pooled window label."""
-    def score(est) -> float:
-        if pool_length is None:
-            return float((est.predict(X_val) == y_val).mean())
-        p = est.predict_proba(X_val).reshape(-1, pool_length, len(est.classes_))
-        return float((pool_log_proba(p).argmax(1) == y_val[::pool_length]).mean())
+    consecutive windows of l samples, scored by their pooled window label. ``options``:
+    those of :func:`grid_search`."""
+    return grid_search(kind, X, y, X_val, y_val, [pool_length], **options)[0]
 
+
+def grid_search(kind: str, X: np.ndarray, y: np.ndarray, X_val: np.ndarray, y_val: np.ndarray,
+                pool_lengths: Sequence[int | None], *, grid: dict[str, list[Any]] | None = None, seed: int = 0,
+                svm_max_samples: int = 5000, n_jobs: int = -1) -> list[tuple[Any, dict[str, Any]]]:
+    """:func:`fit_baseline` for each of ``pool_lengths`` from one pass over the grid:
+    [(estimator, info)], one selection each. Each grid point is fitted once and scored per
+    sample (None) or pooled over windows of that length; so a forest and its pooled form
+    cost one search, and each is selected as its own search would select it. (The pooled
+    SVM is a calibrated SVC, another fit: one pool length for the SVM.)"""
     # imported here: scikit-learn takes seconds to import, and most jobs train no baseline
     from sklearn.calibration import CalibratedClassifierCV
     from sklearn.ensemble import RandomForestClassifier
     from sklearn.svm import SVC
 
+    if kind == "svm" and len(pool_lengths) > 1:
+        raise ValueError("one pool length for the SVM: its pooled form is another estimator")
+
+    def score(est, pool_length) -> float:
+        if pool_length is None:
+            return float((est.predict(X_val) == y_val).mean())
+        p = est.predict_proba(X_val).reshape(-1, pool_length, len(est.classes_))
+        return float((pool_log_proba(p).argmax(1) == y_val[::pool_length]).mean())
+
     grid = dict(GRIDS[kind] if grid is None else grid)
-    info: dict[str, Any] = {"grid": grid, "scores": []}
+    infos: list[dict[str, Any]] = [{"grid": grid, "scores": []} for _ in pool_lengths]
     if kind == "svm":
         idx = _stratified_subsample(y, svm_max_samples, seed)
         X, y = X[idx], y[idx]
-        info["train_samples_used"] = int(len(idx))
+        infos[0]["train_samples_used"] = int(len(idx))
+
     def estimator(hp):
         if kind == "svm":
-            if pool_length is None:
+            if pool_lengths[0] is None:
                 return SVC(kernel="rbf", decision_function_shape="ovo", random_state=seed, **hp)
             # calibration needs one decision column per class: "ovr" (the fit is ovo either way)
             return CalibratedClassifierCV(SVC(kernel="rbf", random_state=seed, **hp), ensemble=False)
@@ -106,19 +122,24 @@ def fit_baseline(kind: str, X: np.ndarray, y: np.ndarray, X_val: np.ndarray, y_v
         except (TypeError, ValueError) as exc:  # sklearn's InvalidParameterError is both
             raise GateError(f"{kind} grid point {hp}: {exc}") from None
         points.append((hp, est))
-    best, best_score = None, -1.0
+    best: list[Any] = [None] * len(pool_lengths)
+    best_score = [-1.0] * len(pool_lengths)
     t0 = time.perf_counter()
     for hp, est in points:
         t_point = time.perf_counter()
         est.fit(X, y)
-        val_acc = score(est)
-        log.info("%s%s %s: val %.3f (%.0f s)", kind, "" if pool_length is None else " (pooled)", hp, val_acc,
+        scores = [score(est, pl) for pl in pool_lengths]
+        log.info("%s %s: %s (%.0f s)", kind, hp, ", ".join(f"{'val' if pl is None else 'pooled val'} {a:.3f}"
+                                                          for pl, a in zip(pool_lengths, scores)),
                  time.perf_counter() - t_point)
-        info["scores"].append({"params": hp, "val_acc": val_acc})
-        if val_acc > best_score:
-            best, best_score, info["best"] = est, val_acc, hp
-    info["search_s"] = time.perf_counter() - t0
-    return best, info
+        for i, val_acc in enumerate(scores):
+            infos[i]["scores"].append({"params": hp, "val_acc": val_acc})
+            if val_acc > best_score[i]:  # (the earlier point on a tie, as one search would keep)
+                best[i], best_score[i], infos[i]["best"] = est, val_acc, hp
+    search_s = time.perf_counter() - t0
+    for info in infos:
+        info["search_s"] = search_s
+    return list(zip(best, infos))
 
 
 _warm_ups: dict[bool, subprocess.Popen] = {}  # multivariate? -> the process compiling its kernels
