@@ -91,11 +91,18 @@ def grid_search(kind: str, X: np.ndarray, y: np.ndarray, X_val: np.ndarray, y_va
     if kind == "svm" and len(pool_lengths) > 1:
         raise ValueError("one pool length for the SVM: its pooled form is another estimator")
 
-    def score(est, pool_length) -> float:
-        if pool_length is None:
-            return float((est.predict(X_val) == y_val).mean())
-        p = est.predict_proba(X_val).reshape(-1, pool_length, len(est.classes_))
-        return float((pool_log_proba(p).argmax(1) == y_val[::pool_length]).mean())
+    def scores(est) -> list[float]:  # validation accuracy for each pool length
+        if kind == "svm" and pool_lengths[0] is None:  # SVC's own ovo vote
+            return [float((est.predict(X_val) == y_val).mean())]
+        proba = est.predict_proba(X_val)  # once: a forest's predict is its argmax
+        out = []
+        for pool_length in pool_lengths:
+            if pool_length is None:
+                out.append(float((est.classes_[proba.argmax(1)] == y_val).mean()))
+            else:
+                p = proba.reshape(-1, pool_length, proba.shape[1])
+                out.append(float((pool_log_proba(p).argmax(1) == y_val[::pool_length]).mean()))
+        return out
 
     grid = dict(GRIDS[kind] if grid is None else grid)
     infos: list[dict[str, Any]] = [{"grid": grid, "scores": []} for _ in pool_lengths]
@@ -128,11 +135,11 @@ def grid_search(kind: str, X: np.ndarray, y: np.ndarray, X_val: np.ndarray, y_va
     for hp, est in points:
         t_point = time.perf_counter()
         est.fit(X, y)
-        scores = [score(est, pl) for pl in pool_lengths]
+        point_scores = scores(est)
         log.info("%s %s: %s (%.0f s)", kind, hp, ", ".join(f"{'val' if pl is None else 'pooled val'} {a:.3f}"
-                                                          for pl, a in zip(pool_lengths, scores)),
+                                                          for pl, a in zip(pool_lengths, point_scores)),
                  time.perf_counter() - t_point)
-        for i, val_acc in enumerate(scores):
+        for i, val_acc in enumerate(point_scores):
             infos[i]["scores"].append({"params": hp, "val_acc": val_acc})
             if val_acc > best_score[i]:  # (the earlier point on a tie, as one search would keep)
                 best[i], best_score[i], infos[i]["best"] = est, val_acc, hp
