@@ -526,7 +526,8 @@ def plot_results(workdir: Path, results: dict[str, Any], gates: dict[str, Any]) 
                 label = f"{name} member {k}" if len(members) > 1 else name
                 curves.setdefault(id(g.history), (g.history, []))[1].append(label)
     for history, labels in curves.values():
-        ax.plot(history.epoch, history.val_acc, label=" = ".join(labels))
+        ax.plot(history.epoch, history.val_acc,
+                label=labels[0] + (f" (the network of {', '.join(labels[1:])} too)" if labels[1:] else ""))
     ax.set_xlabel("epoch"), ax.set_ylabel("validation accuracy"), ax.set_title(title, fontsize=10)
     ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
     ax.grid(alpha=0.3)
