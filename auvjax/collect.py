@@ -133,6 +133,7 @@ def load_rows(sweep: Path) -> list[dict[str, Any]]:
                          "train_jitter": res.get("train_jitter", 0) if model in ("lstm", "light_lstm") else 0,
                          "vehicle": (hydra.get("vehicle") or {}).get("name"),
                          "machine": machine_label(res.get("machine")),  # a seed repeats only on its kind
+                         "fitted_with": r.get("fitted_with"),  # its twin's fit made it (and timed it)
                          "generation": _generation(hydra)})
     return _name_other_datasets(rows)
 
@@ -347,10 +348,12 @@ def comparison_table(rows: list[dict[str, Any]], out: Path) -> Path:
     classes = sorted({3, 6, 10, 100} | {r["num_classes"] for r in rows})
     cols = [(k, n) for k in classes for n in (False, True)]
     order = {m: i for i, m in enumerate(METHOD_ORDER)}
-    table = []
+    table, shared_fits = [], []
     for model in sorted({r["model"] for r in rows}, key=lambda m: (order.get(m, len(order)), m)):
         mine = [r for r in best.values() if r["model"] == model]
         ref = max(mine, key=lambda r: (not r["noisy"], r["num_classes"]))
+        if ref.get("fitted_with"):
+            shared_fits.append(f"{model} ({ref['fitted_with']}'s fit)")
         pt = ref.get("predict_time_per_window_s")
         table.append([model, ref["level"]] + [best[(model,) + c]["test_acc"] if (model,) + c in best else None
                                               for c in cols]
@@ -394,6 +397,9 @@ def comparison_table(rows: list[dict[str, Any]], out: Path) -> Path:
     if by_acc:
         note.append("Early-stopped and kept at the most accurate validation epoch (train.monitor=val_acc): "
                     f"{', '.join(by_acc)}.")
+    if shared_fits:
+        note.append("Fit time of one fit that made a gate and its twin (auvjax.gate.fit_twins: the MLP's network, "
+                    f"the forest grid's fits): {', '.join(shared_fits)}.")
     if taught:
         note.append("Fit time includes the distillation teacher's (its experts fitted and its temperature set, "
                     f"its probabilities of the training windows): {', '.join(taught)}.")

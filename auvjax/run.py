@@ -262,7 +262,8 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
         score = functools.partial(_score, name=name, splits=(tr_eval, va, te), workdir=workdir, results=results,
                                   gates=gates, train_noise="resample" if fresh_noise else "fixed",
                                   later_settings=train_cfg.later_settings() if name in NEURAL else {},
-                                  eval_windows_per_class=per_class)
+                                  eval_windows_per_class=per_class,
+                                  fitted_with=TWINS[name] if name in ahead else None)
         if name in NEURAL:  # every process trains it, process 0 scores it
             if members > 1:
                 gate = _train_members(name, members, train, train_cfg.seed, workdir, fresh=prev is None,
@@ -367,9 +368,11 @@ def _hint_allocator(recomputed_gates: bool) -> None:
 
 
 def _score(gate, *, name: str, splits, workdir: Path, results: dict[str, Any], gates: dict[str, Any],
-           train_noise: str, later_settings: dict[str, Any], eval_windows_per_class: int | None) -> None:
+           train_noise: str, later_settings: dict[str, Any], eval_windows_per_class: int | None,
+           fitted_with: str | None = None) -> None:
     """Score a trained gate (or ensemble) on the (train, val, test) ``splits``, save it with its
-    history, and rewrite ``results.json`` with its row: nothing is lost if the job is killed later."""
+    history, and rewrite ``results.json`` with its row: nothing is lost if the job is killed later.
+    ``fitted_with``: the twin whose fit made this gate (its row's train time is that fit's)."""
     tr, va, te = splits
     gates[name] = gate
     ensemble = isinstance(gate, Ensemble)
@@ -411,6 +414,8 @@ def _score(gate, *, name: str, splits, workdir: Path, results: dict[str, Any], g
         if gate.info.get("best") is not None:
             row["selected"] = gate.info["best"]
         _write_history(workdir, name, gate)
+    if fitted_with is not None:
+        row["fitted_with"] = fitted_with
     if eval_windows_per_class is not None:
         row["eval_windows"] = {"per_class": int(eval_windows_per_class), "train": len(tr.y), "val": len(va.y),
                                "test": len(te.y)}
@@ -502,10 +507,16 @@ def _write_results(workdir: Path, results: dict[str, Any]) -> None:
     for name, r in results["models"].items():
         lines.append(f"| {name} | {'sample' if r['per_sample'] else 'window'} | {r['train_acc']:.3f} | "
                      f"{r['val_acc']:.3f} | {r['test_acc']:.3f} | "
-                     f"{r['epochs'] if r['epochs'] is not None else '-'} | {r['train_time_s']:.1f} | "
+                     f"{r['epochs'] if r['epochs'] is not None else '-'} | {r['train_time_s']:.1f}"
+                     f"{_shared_time_note(r)} | "
                      f"{1e3 * r['predict_time_per_window_s']:.3f} | "
                      f"{r['num_params'] if r['num_params'] is not None else '-'} |")
     write_text_atomic(workdir / "results.md", "\n".join(lines) + "\n")
+
+
+def _shared_time_note(row: dict[str, Any]) -> str:
+    """After a train time in results.md: whose fit it is, for a gate its twin's fit made."""
+    return f" ({row['fitted_with']}'s fit)" if row.get("fitted_with") else ""
 
 
 def plot_results(workdir: Path, results: dict[str, Any], gates: dict[str, Any]) -> None:

@@ -325,9 +325,17 @@ def test_twins_share_one_fit_and_score_as_if_fitted_apart(tmp_path, cache, caplo
         for name in names:
             for key in keys:
                 assert job["models"][name].get(key) == ref["models"][name].get(key), (name, key)
-    for first, second in (("mlp", "mlp_window"), ("rf", "rf_window")):  # the one fit's cost
+    for first, second in (("mlp", "mlp_window"), ("rf", "rf_window")):  # the one fit's cost, said so
         assert both["models"][second]["train_time_s"] == both["models"][first]["train_time_s"]
         assert not both["models"][second]["per_sample"] and both["models"][first]["per_sample"]
+        assert both["models"][second]["fitted_with"] == first and "fitted_with" not in both["models"][first]
+        assert "fitted_with" not in apart["models"][second]
+    assert "(rf's fit) |" in (tmp_path / "both" / "results.md").read_text()
+    from auvjax.collect import collect
+
+    collect(tmp_path / "both", tmp_path / "table")
+    assert ("the forest grid's fits): mlp_window (mlp's fit), rf_window (rf's fit)."
+            in (tmp_path / "table" / "comparison.md").read_text())
     history = [json.loads((tmp_path / d / "history_mlp_window.json").read_text()) for d in ("both", "alone")]
     for key in ("train_loss", "val_loss", "val_acc", "lr", "best_epoch"):
         assert history[0][key] == history[1][key], key
