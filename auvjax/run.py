@@ -180,8 +180,13 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
         log.info("on %s", describe())
     if primary and prev is None:  # from now on a killed job is resumed, not run again
         _write_results(workdir, results)
+        for stale in (workdir / "checkpoints").glob("*.from_*"):  # another config's twin gates
+            shutil.rmtree(stale, ignore_errors=True)
     gates = {}
     ahead = {}  # model -> its gate, made by its twin's fit earlier in the job (auvjax.gate.fit_twins)
+
+    def kept_for(name):  # where that gate waits for its turn on disk too, so that a killed job resumes it
+        return workdir / "checkpoints" / f"{name}.from_{TWINS[name]}"
 
     def reuse(name):
         log.info("reusing %s from the interrupted run in %s", name, workdir)
@@ -226,7 +231,10 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
         twin = TWINS.get(name)
         pair = (twin in models[i + 1:] and twin not in reusable and members == 1
                 and plan(twin) == (opts, per_class, 1))
-        if name in ahead:
+        if name not in ahead and twin and prev is not None and (kept_for(name) / "gate.json").exists():
+            log.info("reusing %s, made by %s's fit in the interrupted run", name, twin)
+            ahead[name] = load(kept_for(name))
+        elif name in ahead:
             log.info("%s: %s", name, _shared_fit_note(name))
         else:
             log.info("training %s%s%s", name, " (fresh training noise every batch)" if fresh_noise else "",
@@ -257,6 +265,7 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
             if not pair:
                 return made
             ahead[TWINS[name]] = made[TWINS[name]]
+            made[TWINS[name]].save(kept_for(TWINS[name]))  # (process 0 writes)
             return made[name]
 
         score = functools.partial(_score, name=name, splits=(tr_eval, va, te), workdir=workdir, results=results,
@@ -275,6 +284,8 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
             primary_alone(f"scoring {name}", functools.partial(score, gate))
         else:
             primary_alone(f"fitting {name}", lambda: score(train()))  # called at once: this model's partials
+        if twin and primary:  # scored and saved with the gates: no longer kept for a resume
+            shutil.rmtree(kept_for(name), ignore_errors=True)
 
     def finish():
         plot_results(workdir, results, gates)

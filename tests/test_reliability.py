@@ -73,6 +73,48 @@ def test_rerun_skips_a_completed_job_and_resumes_an_interrupted_one(tmp_path, ca
     assert history["resumed_from"] == 0 and history["settings"]["seed"] == 5
 
 
+def test_a_job_killed_between_twins_resumes_the_second_from_the_first_ones_fit(tmp_path, caplog, monkeypatch):
+    """The forest's fit makes rf_window's gate too (auvjax.gate.fit_twins); a job killed before
+    rf_window's turn keeps that gate on disk, and the rerun scores it without fitting again: the
+    rows those of an uninterrupted job, the kept copy gone once it is saved with the gates."""
+    import auvjax.run
+    from auvjax.run import train_and_evaluate
+
+    from .test_run import compose_run
+
+    cfg = compose_run("model=[rf,rf_window]", f"data.cache_dir={tmp_path / 'c'}")
+    whole = train_and_evaluate(cfg, tmp_path / "whole")
+    score = auvjax.run._score
+
+    def killed_at_rf_window(gate, *, name, **kw):
+        if name == "rf_window":
+            raise KeyboardInterrupt  # (as a kill: the job stops there)
+        return score(gate, name=name, **kw)
+
+    out = tmp_path / "job"
+    monkeypatch.setattr(auvjax.run, "_score", killed_at_rf_window)
+    with pytest.raises(KeyboardInterrupt):
+        train_and_evaluate(cfg, out)
+    monkeypatch.setattr(auvjax.run, "_score", score)
+    kept = out / "checkpoints" / "rf_window.from_rf"
+    assert (kept / "gate.json").exists()
+    with caplog.at_level("INFO", logger="auvjax"):
+        resumed = train_and_evaluate(cfg, out)
+    assert "reusing rf_window, made by rf's fit in the interrupted run" in caplog.messages
+    assert not any(m.startswith("training rf") for m in caplog.messages)
+    assert resumed["complete"] and not kept.exists()
+    for name in ("rf", "rf_window"):
+        for key in ("train_acc", "val_acc", "test_acc", "selected", "test_confusion_matrix", "fitted_with"):
+            assert resumed["models"][name].get(key) == whole["models"][name].get(key), (name, key)
+    # a job of another config never takes a kept gate of this one
+    kept.parent.mkdir(parents=True, exist_ok=True)
+    (out / "gates" / "rf_window").rename(kept)
+    caplog.clear()
+    with caplog.at_level("INFO", logger="auvjax"):
+        train_and_evaluate(compose_run("model=[rf_window]", f"data.cache_dir={tmp_path / 'c'}"), out)
+    assert not kept.exists() and "training rf_window" in caplog.messages
+
+
 def test_interrupted_sweep_reruns_only_the_missing_jobs(tmp_path):
     sweep, cache = tmp_path / "sweep", tmp_path / "cache"
     args = ["auvjax.run", "-m", "experiment=smoke", "model=rf", "data.series_length=10,20",
