@@ -54,6 +54,7 @@ import dataclasses
 import functools
 import hashlib
 import json
+import os
 import shutil
 import time
 from pathlib import Path
@@ -239,6 +240,7 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
         else:
             log.info("training %s%s%s", name, " (fresh training noise every batch)" if fresh_noise else "",
                      f" (and {twin}: one fit makes both)" if pair else "")
+        from_twin = name in ahead  # (kept on disk: moved into gates/ when scored, not saved again)
         if per_class is not None:  # selection and scores on a spread subset (slow predictors)
             tr_eval, va, te = (spread_windows(x, int(per_class)) for x in (tr_eval, va, te))
             log.info("%s: scored on %d windows per class (train %d, val %d, test %d)", name, per_class,
@@ -272,7 +274,8 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
                                   gates=gates, train_noise="resample" if fresh_noise else "fixed",
                                   later_settings=train_cfg.later_settings() if name in NEURAL else {},
                                   eval_windows_per_class=per_class,
-                                  fitted_with=TWINS[name] if name in ahead else None)
+                                  fitted_with=twin if from_twin else None,
+                                  saved=kept_for(name) if from_twin else None)
         if name in NEURAL:  # every process trains it, process 0 scores it
             if members > 1:
                 gate = _train_members(name, members, train, train_cfg.seed, workdir, fresh=prev is None,
@@ -284,8 +287,6 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
             primary_alone(f"scoring {name}", functools.partial(score, gate))
         else:
             primary_alone(f"fitting {name}", lambda: score(train()))  # called at once: this model's partials
-        if twin and primary:  # scored and saved with the gates: no longer kept for a resume
-            shutil.rmtree(kept_for(name), ignore_errors=True)
 
     def finish():
         plot_results(workdir, results, gates)
@@ -380,10 +381,11 @@ def _hint_allocator(recomputed_gates: bool) -> None:
 
 def _score(gate, *, name: str, splits, workdir: Path, results: dict[str, Any], gates: dict[str, Any],
            train_noise: str, later_settings: dict[str, Any], eval_windows_per_class: int | None,
-           fitted_with: str | None = None) -> None:
+           fitted_with: str | None = None, saved: Path | None = None) -> None:
     """Score a trained gate (or ensemble) on the (train, val, test) ``splits``, save it with its
     history, and rewrite ``results.json`` with its row: nothing is lost if the job is killed later.
-    ``fitted_with``: the twin whose fit made this gate (its row's train time is that fit's)."""
+    ``fitted_with``: the twin whose fit made this gate (its row's train time is that fit's);
+    ``saved``: a folder where that gate is saved already, moved into place, not written again."""
     tr, va, te = splits
     gates[name] = gate
     ensemble = isinstance(gate, Ensemble)
@@ -431,10 +433,21 @@ def _score(gate, *, name: str, splits, workdir: Path, results: dict[str, Any], g
         row["eval_windows"] = {"per_class": int(eval_windows_per_class), "train": len(tr.y), "val": len(va.y),
                                "test": len(te.y)}
     results["models"][name] = row
-    gate.save(workdir / "gates" / name)
+    if saved is not None and (saved / "gate.json").exists():
+        _move_saved(gate, saved, workdir / "gates" / name)
+    else:
+        gate.save(workdir / "gates" / name)
     log.info("%s: train %.3f val %.3f test %.3f (%.1f s)", name, row["train_acc"], row["val_acc"],
              row["test_acc"], row["train_time_s"])
     _write_results(workdir, results)
+
+
+def _move_saved(gate, saved: Path, target: Path) -> None:
+    """Put the gate saved in ``saved`` at ``target`` (a forest's pickle can be gigabytes)."""
+    if target.exists():
+        shutil.rmtree(target)
+    os.replace(saved, target)
+    gate.saved_to = target
 
 
 def _training_fields(gate) -> dict[str, Any]:

@@ -32,6 +32,7 @@ its members with successive seeds, ``Ensemble.save`` and ``load_ensemble`` keep 
 
 from __future__ import annotations
 
+import copy
 import json
 import os
 import pickle
@@ -120,7 +121,7 @@ class Gate:
             raise GateError(f"a {self.model} gate cannot act as {model}: only the per-sample neural network "
                             f"'mlp' and its pooled form 'mlp_window' share one training")
         return Gate(model, self.num_classes, self.scaler, self.estimator, params=self.params, history=self.history,
-                    info=json.loads(json.dumps(self.info)), model_kwargs=dict(self.model_kwargs),
+                    info=copy.deepcopy(self.info), model_kwargs=dict(self.model_kwargs),
                     train_time_s=self.train_time_s)
 
     @property
