@@ -401,6 +401,33 @@ def test_fit_twins_selects_each_form_of_the_forest_as_its_own_search_would():
         fit_twins(X, y, Xv, yv, model="svm")
 
 
+def test_forest_probabilities_are_the_same_bits_in_every_call_and_for_any_thread_count(tmp_path):
+    """scikit-learn's forest adds its trees' probabilities in the order its threads finish, so
+    its last bits change from call to call; the gates' Forest sums them on a fixed-point grid in
+    any order: the same bits in every call and for any n_jobs, within the grid of sklearn's mean,
+    and a forest gate saved and loaded is one."""
+    from sklearn.ensemble import RandomForestClassifier
+
+    from auvjax.gate.forest import Forest
+
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(3000, 9))
+    y = (2 * X[:, 0] + rng.normal(size=3000)).astype(int) % 4
+    Xv = rng.normal(size=(20_000, 9))
+    forest = Forest(n_estimators=64, max_depth=6, random_state=0, n_jobs=4).fit(X, y)
+    p = forest.predict_proba(Xv)
+    for n_jobs in (4, 4, 4, 1, 2, -1):
+        np.testing.assert_array_equal(forest.set_params(n_jobs=n_jobs).predict_proba(Xv), p)
+    reference = RandomForestClassifier.predict_proba(forest, Xv)  # the same trees, sklearn's sum
+    np.testing.assert_allclose(p, reference, rtol=0, atol=2.0 ** -45)
+    np.testing.assert_array_equal(forest.predict(Xv), forest.classes_[p.argmax(1)])
+
+    Xw, yw = toy(n_per_class=10, length=10)
+    gate = fit(Xw, yw, Xw, yw, model="rf", grid={"n_estimators": [10], "max_depth": [4]})
+    assert isinstance(gate.estimator, Forest)
+    np.testing.assert_array_equal(load(gate.save(tmp_path / "rf")).predict_proba(Xw), gate.predict_proba(Xw))
+
+
 def test_a_gate_saved_over_another_kind_of_gate_loads_as_itself(tmp_path, monkeypatch):
     X, y = toy()
     neural = fit(X, y, X, y, model="mlp_window", max_epochs=1, progress=False)

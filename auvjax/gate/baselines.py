@@ -7,7 +7,8 @@
   pairwise classifiers); for many classes, ``auvjax.run`` can select and score on a
   subset of windows (``eval_windows_per_class``).
 * Random forest: ``RandomForestClassifier`` over a grid of ``n_estimators`` and
-  ``max_depth``.
+  ``max_depth``, as :class:`auvjax.gate.forest.Forest`, whose probabilities do not depend on
+  the thread schedule (scikit-learn's sum the trees in the order its threads finish).
 
 Every grid point is fitted on train and scored on validation; the best is kept
 (refitting on train+val would leak the validation split into model selection). For
@@ -85,8 +86,9 @@ def grid_search(kind: str, X: np.ndarray, y: np.ndarray, X_val: np.ndarray, y_va
     SVM is a calibrated SVC, another fit: one pool length for the SVM.)"""
     # imported here: scikit-learn takes seconds to import, and most jobs train no baseline
     from sklearn.calibration import CalibratedClassifierCV
-    from sklearn.ensemble import RandomForestClassifier
     from sklearn.svm import SVC
+
+    from auvjax.gate.forest import Forest
 
     if kind == "svm" and len(pool_lengths) > 1:
         raise ValueError("one pool length for the SVM: its pooled form is another estimator")
@@ -117,7 +119,7 @@ def grid_search(kind: str, X: np.ndarray, y: np.ndarray, X_val: np.ndarray, y_va
                 return SVC(kernel="rbf", decision_function_shape="ovo", random_state=seed, **hp)
             # calibration needs one decision column per class: "ovr" (the fit is ovo either way)
             return CalibratedClassifierCV(SVC(kernel="rbf", random_state=seed, **hp), ensemble=False)
-        return RandomForestClassifier(random_state=seed, n_jobs=n_jobs, **hp)
+        return Forest(random_state=seed, n_jobs=n_jobs, **hp)
 
     points = []  # every point checked before the first fit, not when the search reaches it
     for values in itertools.product(*grid.values()):
