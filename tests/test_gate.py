@@ -427,6 +427,24 @@ def test_forest_probabilities_are_the_same_bits_in_every_call_and_for_any_thread
     assert isinstance(gate.estimator, Forest)
     np.testing.assert_array_equal(load(gate.save(tmp_path / "rf")).predict_proba(Xw), gate.predict_proba(Xw))
 
+    # a gate holding the very estimator of a saved one (twins) links its pickle, else writes its own
+    import copy
+    import os
+
+    other = copy.copy(gate)
+    pickle_of = {name: tmp_path / name / "estimator.pkl" for name in ("rf", "linked", "written", "again")}
+    other.save(tmp_path / "linked", like=gate)
+    assert os.path.samefile(pickle_of["rf"], pickle_of["linked"])
+    # the same fit, another estimator object: its own pickle
+    fit(Xw, yw, Xw, yw, model="rf", grid={"n_estimators": [10], "max_depth": [4]}).save(tmp_path / "again", like=gate)
+    gate.save(tmp_path / "rf")  # saved again: a new file there, the linked one unchanged
+    assert not os.path.samefile(pickle_of["rf"], pickle_of["linked"])
+    shutil.rmtree(tmp_path / "rf")
+    other.save(tmp_path / "written", like=gate)  # nothing to link to: pickled
+    for name in ("linked", "written", "again"):
+        assert pickle_of[name].stat().st_nlink == 1, name
+        np.testing.assert_array_equal(load(tmp_path / name).predict_proba(Xw), gate.predict_proba(Xw))
+
 
 def test_a_gate_saved_over_another_kind_of_gate_loads_as_itself(tmp_path, monkeypatch):
     X, y = toy()

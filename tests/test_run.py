@@ -350,9 +350,17 @@ def test_twins_share_one_fit_and_score_as_if_fitted_apart(tmp_path, cache, caplo
         shared.as_model("svm_window")
     forests = [load(tmp_path / d / "gates" / "rf_window").estimator for d in ("both", "alone")]
     assert len(forests[0].estimators_) == len(forests[1].estimators_)
-    for a, b in zip(*(f.estimators_ for f in forests)):  # the same trees (the forest's predictions sum
-        for part in ("feature", "threshold", "value"):  # them in its threads' order: last bits vary)
+    for a, b in zip(*(f.estimators_ for f in forests)):  # the same trees
+        for part in ("feature", "threshold", "value"):
             np.testing.assert_array_equal(getattr(a.tree_, part), getattr(b.tree_, part))
+    x = np.random.default_rng(0).normal(size=(500, forests[0].n_features_in_))
+    np.testing.assert_array_equal(*(f.predict_proba(x) for f in forests))
+    # both selected one grid point here: one forest, one pickle under two names (hard-linked)
+    assert both["models"]["rf"]["selected"] == both["models"]["rf_window"]["selected"]
+    pickles = [tmp_path / "both" / "gates" / m / "estimator.pkl" for m in ("rf", "rf_window")]
+    assert pickles[0].stat().st_ino == pickles[1].stat().st_ino and pickles[0].stat().st_nlink == 2
+    assert pickles[0].stat().st_ino != (tmp_path / "alone" / "gates" / "rf_window" / "estimator.pkl").stat().st_ino
+    np.testing.assert_array_equal(load(pickles[0].parent).estimator.predict_proba(x), forests[0].predict_proba(x))
 
 
 def test_resampled_training_noise_reaches_the_neural_gates_only(tmp_path, cache, caplog):

@@ -180,9 +180,12 @@ class Gate:
         X, y = _check_inputs(X, y, num_features=self.num_features, num_classes=self.num_classes)
         return score_labels(self.predict(X), y if self.temporal else np.repeat(y, X.shape[1]), self.num_classes)
 
-    def save(self, directory: str | Path) -> Path:
+    def save(self, directory: str | Path, *, like: Gate | None = None) -> Path:
         """Write the gate to ``directory`` (``gate.json`` last); :func:`load` reads it back.
-        In a job of several processes only process 0 writes (all hold the same gate)."""
+        In a job of several processes only process 0 writes (all hold the same gate).
+        ``like``: another gate, saved, that holds this very estimator (the forest of two twin
+        gates that selected one grid point): its pickle is hard-linked here, not written again
+        (a D10 forest is 1.6 GB); where the file system cannot link, it is written."""
         d = Path(directory).absolute()
         if not is_primary():
             return d
@@ -198,10 +201,21 @@ class Gate:
                 # as NumPy arrays: no device layout is saved (load puts them on its own device),
                 # and with several processes orbax saves host-local arrays only in this form
                 ckpt.save(d / "params", jax.device_get(self.params))
-        else:
+        elif not _link_estimator(like, self.estimator, d / "estimator.pkl"):
             (d / "estimator.pkl").write_bytes(pickle.dumps(self.estimator))
         write_text_atomic(d / "gate.json", json.dumps(meta, indent=1))  # last: it marks a whole save
         return d
+
+
+def _link_estimator(like: Gate | None, estimator, target: Path) -> bool:
+    """Hard-link ``like``'s saved pickle to ``target`` if it is ``estimator``'s; True if linked."""
+    if like is None or like.estimator is not estimator or like.saved_to is None:
+        return False
+    try:
+        os.link(like.saved_to / "estimator.pkl", target)
+    except OSError:  # not saved there any more, or no hard links on this file system
+        return False
+    return True
 
 
 def _clear_saved(d: Path, keep: set[str] = frozenset()) -> None:
