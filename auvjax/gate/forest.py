@@ -17,6 +17,7 @@ import threading
 
 import numpy as np
 from joblib import Parallel, delayed
+from scipy.sparse import issparse
 from sklearn.ensemble import RandomForestClassifier
 from sklearn.utils.validation import check_is_fitted
 
@@ -28,8 +29,8 @@ class Forest(RandomForestClassifier):
     def predict_proba(self, X) -> np.ndarray:
         """Mean class probability of the trees, (n, n_classes), float64."""
         check_is_fitted(self)
-        if self.n_outputs_ != 1:
-            return super().predict_proba(X)  # (not used here: one label a sample)
+        if self.n_outputs_ != 1 or issparse(X):
+            return super().predict_proba(X)  # scikit-learn's sum (the gates use neither)
         first, *rest = self.estimators_
         p = first.predict_proba(X)  # checks X, as the forest's own predict_proba does
         X = np.ascontiguousarray(X, dtype=np.float32)
