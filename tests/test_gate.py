@@ -462,15 +462,20 @@ def test_a_gate_saved_over_another_kind_of_gate_loads_as_itself(tmp_path, monkey
     # a save killed half-way leaves no gate.json: load says so instead of reading the old gate
     import pickle
 
-    def killed(*args, **kwargs):
+    def killed(obj, file, *args, **kwargs):  # part of the pickle written, then the kill
+        file.write(pickle.dumps(obj)[:100])
         raise KeyboardInterrupt
-    monkeypatch.setattr(pickle, "dumps", killed)
+    monkeypatch.setattr(pickle, "dump", killed)
     with pytest.raises(KeyboardInterrupt):
         forest.save(d)
     with pytest.raises(GateError, match="not a saved auvjax gate"):
         load(d)
     monkeypatch.undo()
     forest.save(d)
+    whole = (d / "estimator.pkl").read_bytes()
+    (d / "estimator.pkl").write_bytes(whole[: len(whole) // 2])  # truncated after its save
+    with pytest.raises(GateError, match="estimator.pkl does not read back, damaged"):
+        load(d)
     (d / "estimator.pkl").unlink()
     with pytest.raises(GateError, match="estimator.pkl is missing"):
         load(d)

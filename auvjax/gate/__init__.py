@@ -202,7 +202,8 @@ class Gate:
                 # and with several processes orbax saves host-local arrays only in this form
                 ckpt.save(d / "params", jax.device_get(self.params))
         elif not _link_estimator(like, self.estimator, d / "estimator.pkl"):
-            (d / "estimator.pkl").write_bytes(pickle.dumps(self.estimator))
+            with open(d / "estimator.pkl", "wb") as f:  # streamed: no second copy of a forest in memory
+                pickle.dump(self.estimator, f, protocol=pickle.HIGHEST_PROTOCOL)
         write_text_atomic(d / "gate.json", json.dumps(meta, indent=1))  # last: it marks a whole save
         return d
 
@@ -405,7 +406,8 @@ def load(directory: str | Path) -> Gate:
                     info=meta["info"], model_kwargs=meta["model_kwargs"], train_time_s=meta["train_time_s"])
     else:
         try:
-            estimator = pickle.loads((d / "estimator.pkl").read_bytes())
+            with open(d / "estimator.pkl", "rb") as f:  # streamed, as saved
+                estimator = pickle.load(f)
         except Exception as exc:  # truncated or damaged: EOFError, UnpicklingError, ...
             raise GateError(f"{d}: estimator.pkl does not read back, damaged ({type(exc).__name__}: {exc})") from None
         gate = Gate(meta["model"], meta["num_classes"], scaler, estimator,
