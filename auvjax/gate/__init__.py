@@ -210,7 +210,7 @@ class Gate:
 
 def _link_estimator(like: Gate | None, estimator, target: Path) -> bool:
     """Hard-link ``like``'s saved pickle to ``target`` if it is ``estimator``'s; True if linked."""
-    if like is None or like.estimator is not estimator or like.saved_to is None:
+    if like is None or getattr(like, "estimator", None) is not estimator or like.saved_to is None:
         return False
     try:
         os.link(like.saved_to / "estimator.pkl", target)
