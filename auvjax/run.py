@@ -83,7 +83,8 @@ from auvjax.distributed import (
 )
 from auvjax.errors import ConfigError
 from auvjax.files import write_text_atomic
-from auvjax.gate import ENSEMBLE_FILE, MODELS, NEURAL, POOLED, TWINS, Ensemble, fit, fit_twins, load, load_saved
+from auvjax.gate import (CHECKPOINTED, ENSEMBLE_FILE, MODELS, NEURAL, POOLED, TWINS, Ensemble, fit, fit_twins, load,
+                         load_saved)
 from auvjax.gate.baselines import warm_up_minirocket
 from auvjax.gate.distill import residual_teacher
 from auvjax.gate.models import TEMPORAL, build_model
@@ -262,7 +263,7 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
         def train(name=name, pair=pair, **kw):  # this model's gate, and its twin's into `ahead` with `pair`
             if name in ahead:
                 return ahead.pop(name)
-            kw = {"workdir": workdir / "checkpoints" / name if name in NEURAL else None, **opts, **kw}
+            kw = {"workdir": workdir / "checkpoints" / name if name in CHECKPOINTED else None, **opts, **kw}
             made = (fit_twins if pair else fit)(tr.X, tr.y, va.X, va.y, model=name, **kw)
             if not pair:
                 return made
@@ -286,9 +287,10 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
                     gate.info["teacher"] = teacher[1]
             primary_alone(f"scoring {name}", functools.partial(score, gate))
         else:
-            def fit_and_score(score=score, train=train, twin=twin):  # called at once: this model's partials
+            def fit_and_score(score=score, train=train, twin=twin, name=name):  # called at once: its partials
                 gate = train()
                 score(gate, like=ahead.get(twin))  # a forest the twins share is saved once (hard-linked)
+                shutil.rmtree(workdir / "checkpoints" / name, ignore_errors=True)  # a search's progress: saved now
 
             primary_alone(f"fitting {name}", fit_and_score)
 

@@ -446,6 +446,55 @@ def test_forest_probabilities_are_the_same_bits_in_every_call_and_for_any_thread
         np.testing.assert_array_equal(load(tmp_path / name).predict_proba(Xw), gate.predict_proba(Xw))
 
 
+def test_a_killed_grid_search_resumes_after_its_last_scored_point(tmp_path, monkeypatch, caplog):
+    """With a workdir the forest's grid search keeps each scored point and the best forests so
+    far: killed at its third point, it fits only the last two when run again and selects as an
+    uninterrupted search does; another search's progress there is not used."""
+    from auvjax.gate import fit_twins
+    from auvjax.gate.forest import Forest
+
+    X, y = toy(n_per_class=30, length=10)
+    Xv, yv = toy(n_per_class=30, length=10, seed=1)
+    grid = {"n_estimators": [10, 30], "max_depth": [2, None]}
+    whole = fit_twins(X, y, Xv, yv, model="rf", grid=grid, n_jobs=1)
+    fits, fit_forest = [], Forest.fit
+
+    def counted(self, *args, **kwargs):
+        fits.append(self.get_params()["n_estimators"])
+        if kill_at == len(fits):
+            raise KeyboardInterrupt
+        return fit_forest(self, *args, **kwargs)
+    monkeypatch.setattr(Forest, "fit", counted)
+    work = tmp_path / "search"
+    kill_at = 3
+    with pytest.raises(KeyboardInterrupt):
+        fit_twins(X, y, Xv, yv, model="rf", grid=grid, n_jobs=1, workdir=work)
+    assert len(json.loads((work / "search.json").read_text())["scores"]) == 2
+    fits.clear()
+    kill_at = None
+    with caplog.at_level("INFO", logger="auvjax"):
+        resumed = fit_twins(X, y, Xv, yv, model="rf", grid=grid, n_jobs=1, workdir=work)
+    assert fits == [30, 30] and f"resuming the rf grid search in {work}: 2 of 4 points scored" in caplog.messages
+    for name, gate in resumed.items():
+        assert gate.info["best"] == whole[name].info["best"] and gate.info["scores"] == whole[name].info["scores"]
+        assert gate.info["resumed"]["points"] == 2
+        np.testing.assert_array_equal(gate.predict_proba(Xv), whole[name].predict_proba(Xv))
+    kept = {p.name for p in work.glob("point_*.pkl")}  # the best points' forests only
+    assert kept == {f"point_{j}.pkl" for j in json.loads((work / "search.json").read_text())["best"]}
+    fits.clear()
+    with caplog.at_level("INFO", logger="auvjax"):
+        other = fit(X, y, Xv, yv, model="rf", grid={"n_estimators": [10], "max_depth": [3]}, n_jobs=1, workdir=work)
+    assert fits == [10] and other.info["best"] == {"n_estimators": 10, "max_depth": 3}
+    assert f"{work} holds another grid search's progress: starting afresh" in caplog.messages
+    assert "resumed" not in other.info and {p.name for p in work.glob("point_*.pkl")} == {"point_0.pkl"}
+    (work / "point_0.pkl").write_bytes(b"not a pickle")  # damaged: a warning, and the search starts over
+    fits.clear()
+    with caplog.at_level("INFO", logger="auvjax"):
+        again = fit(X, y, Xv, yv, model="rf", grid={"n_estimators": [10], "max_depth": [3]}, n_jobs=1, workdir=work)
+    assert fits == [10] and "resumed" not in again.info
+    assert any(m.startswith(f"the grid search's progress in {work} does not read back") for m in caplog.messages)
+
+
 def test_a_gate_saved_over_another_kind_of_gate_loads_as_itself(tmp_path, monkeypatch):
     X, y = toy()
     neural = fit(X, y, X, y, model="mlp_window", max_epochs=1, progress=False)

@@ -115,6 +115,42 @@ def test_a_job_killed_between_twins_resumes_the_second_from_the_first_ones_fit(t
     assert not kept.exists() and "training rf_window" in caplog.messages
 
 
+def test_a_job_killed_in_a_grid_search_resumes_it_after_the_last_scored_point(tmp_path, caplog, monkeypatch):
+    """A job killed while the forest's grid search fits its second point resumes the search
+    from checkpoints/rf (the first point's score and forest kept there): one fit more, the rows
+    those of an uninterrupted job, and the search's folder gone once the gates are saved."""
+    from auvjax.gate.forest import Forest
+    from auvjax.run import train_and_evaluate
+
+    from .test_run import compose_run
+
+    grid = "{n_estimators:[20,50],max_depth:[12]}"
+    cfg = compose_run("model=[rf,rf_window]", f"model.rf.grid={grid}", f"model.rf_window.grid={grid}",
+                      f"data.cache_dir={tmp_path / 'c'}")
+    whole = train_and_evaluate(cfg, tmp_path / "whole")
+    assert not (tmp_path / "whole" / "checkpoints" / "rf").exists()
+    fits, fit_forest = [], Forest.fit
+
+    def killed_at_the_second_point(self, *args, **kwargs):
+        fits.append(self.get_params()["n_estimators"])
+        if fits == [20, 50]:
+            raise KeyboardInterrupt  # (as a kill: the job stops there)
+        return fit_forest(self, *args, **kwargs)
+    monkeypatch.setattr(Forest, "fit", killed_at_the_second_point)
+    out = tmp_path / "job"
+    with pytest.raises(KeyboardInterrupt):
+        train_and_evaluate(cfg, out)
+    assert (out / "checkpoints" / "rf" / "search.json").exists()
+    with caplog.at_level("INFO", logger="auvjax"):
+        resumed = train_and_evaluate(cfg, out)
+    assert fits == [20, 50, 50]
+    assert f"resuming the rf grid search in {out / 'checkpoints' / 'rf'}: 1 of 2 points scored" in caplog.messages
+    assert resumed["complete"] and not (out / "checkpoints" / "rf").exists()
+    for name in ("rf", "rf_window"):
+        for key in ("train_acc", "val_acc", "test_acc", "selected", "test_confusion_matrix", "fitted_with"):
+            assert resumed["models"][name].get(key) == whole["models"][name].get(key), (name, key)
+
+
 def test_interrupted_sweep_reruns_only_the_missing_jobs(tmp_path):
     sweep, cache = tmp_path / "sweep", tmp_path / "cache"
     args = ["auvjax.run", "-m", "experiment=smoke", "model=rf", "data.series_length=10,20",

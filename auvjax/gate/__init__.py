@@ -64,9 +64,12 @@ NEURAL = ("lstm", "light_lstm", "mlp", "mlp_window")  # trained by the optax loo
 # a per-sample model and its pooled form whose fits are one (fit_twins): the MLP's network, the forest's grid
 # (the pooled SVM is a calibrated SVC, another fit)
 TWINS = {"mlp": "mlp_window", "mlp_window": "mlp", "rf": "rf_window", "rf_window": "rf"}
-__all__ = ["MODELS", "NEURAL", "POOLED", "SAMPLE_MODELS", "TWINS", "Ensemble", "Gate", "TrainConfig", "cached_gate",
-           "fit", "fit_ensemble", "fit_or_load", "fit_twins", "geometric_mean_proba", "load", "load_ensemble",
-           "load_saved", "pool_log_proba", "score_labels"]
+# fits that keep their progress in a workdir: the optax loop's checkpoints, the grid searches'
+GRID_SEARCHED = ("svm", "rf", "svm_window", "rf_window")
+CHECKPOINTED = (*NEURAL, *GRID_SEARCHED)
+__all__ = ["CHECKPOINTED", "MODELS", "NEURAL", "POOLED", "SAMPLE_MODELS", "TWINS", "Ensemble", "Gate", "TrainConfig",
+           "cached_gate", "fit", "fit_ensemble", "fit_or_load", "fit_twins", "geometric_mean_proba", "load",
+           "load_ensemble", "load_saved", "pool_log_proba", "score_labels"]
 ENSEMBLE_FILE = "ensemble.json"  # marks a whole saved Ensemble, as gate.json marks a Gate
 
 
@@ -425,9 +428,11 @@ ESTIMATOR_OPTIONS = {
 }
 
 
-def _fit_estimator(model, Ztr, y_train, Zva, y_val, overrides, twin: str | None = None) -> list[tuple[Any, dict]]:
+def _fit_estimator(model, Ztr, y_train, Zva, y_val, overrides, twin: str | None = None,
+                   workdir: str | Path | None = None) -> list[tuple[Any, dict]]:
     """SVM, RF (per sample or pooled), MiniRocket or the residual gate on the scaled windows Z:
-    [(estimator, info)], and a second pair for the forest's ``twin`` from the same grid fits."""
+    [(estimator, info)], and a second pair for the forest's ``twin`` from the same grid fits.
+    ``workdir``: where the SVM's and the forest's grid searches keep their progress."""
     base = POOLED.get(model, model)
     allowed = ESTIMATOR_OPTIONS[base]
     kw = {k: overrides.pop(k) for k in allowed if k in overrides}
@@ -442,7 +447,7 @@ def _fit_estimator(model, Ztr, y_train, Zva, y_val, overrides, twin: str | None 
     f, l, lv = Ztr.shape[2], Ztr.shape[1], Zva.shape[1]
     pool_lengths = [lv if m in POOLED else None for m in (model, twin) if m is not None]
     return grid_search(base, Ztr.reshape(-1, f), np.repeat(y_train, l), Zva.reshape(-1, f), np.repeat(y_val, lv),
-                       pool_lengths, **kw)
+                       pool_lengths, workdir=workdir, **kw)
 
 
 def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: str | Path | None = None,
@@ -450,7 +455,9 @@ def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: s
         **overrides) -> Gate:
     """Train a gate.
 
-    ``crop_length`` (windows of ``X_train`` longer than it, e.g. from
+    ``workdir``: where the training keeps its progress, so that a killed fit resumes there: the
+    neural gates' orbax checkpoints, the SVM's and the forest's grid searches (the points
+    scored and the best estimators so far). ``crop_length`` (windows of ``X_train`` longer than it, e.g. from
     ``make_splits(..., train_jitter=J)``): the LSTM gates train on a window of this length
     at a random offset in each training window, redrawn every step; every other model
     trains on the first ``crop_length`` samples of each. ``restart_mismatched``: a checkpoint
@@ -517,8 +524,9 @@ def _fit_gates(X_train, y_train, X_val, y_val, model: str, *, workdir: str | Pat
     t0 = time.perf_counter()
     names = (model, TWINS[model]) if twin else (model,)
     if base in ESTIMATOR_OPTIONS:
-        fitted = _fit_estimator(model, Ztr, y_train, Zva, y_val, overrides, twin=names[1] if twin else None)
-        fit_s = time.perf_counter() - t0
+        fitted = _fit_estimator(model, Ztr, y_train, Zva, y_val, overrides, twin=names[1] if twin else None,
+                                workdir=workdir)
+        fit_s = time.perf_counter() - t0 + fitted[0][1].get("resumed", {}).get("seconds", 0.0)
         return {m: Gate(m, K, scaler, est, info=info, train_time_s=fit_s) for m, (est, info) in zip(names, fitted)}
     train_keys = {f.name for f in fields(TrainConfig)}
     tcfg = TrainConfig(**{k: overrides.pop(k) for k in list(overrides) if k in train_keys}).validate()
@@ -597,4 +605,5 @@ def fit_or_load(directory: str | Path, X_train, y_train, X_val, y_val, model: st
                 **overrides) -> tuple[Gate, bool]:
     """:func:`fit` through :func:`cached_gate`. Returns (gate, loaded)."""
     return cached_gate(directory, lambda workdir: fit(X_train, y_train, X_val, y_val, model=model,
-                                                      workdir=workdir if model in NEURAL else None, **overrides))
+                                                      workdir=workdir if model in CHECKPOINTED else None,
+                                                      **overrides))

@@ -26,18 +26,24 @@ labels, and the SVM's probabilities come from sigmoid (Platt) calibration,
 from __future__ import annotations
 
 import atexit
+import hashlib
 import importlib.util
 import itertools
+import json
 import logging
+import os
+import pickle
 import subprocess
 import sys
 import time
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from auvjax.errors import GateError
+from auvjax.files import write_text_atomic
 from auvjax.gate import minirocket_warmup
 from auvjax.gate.train import log_softmax_np
 
@@ -78,12 +84,15 @@ def fit_baseline(kind: str, X: np.ndarray, y: np.ndarray, X_val: np.ndarray, y_v
 
 def grid_search(kind: str, X: np.ndarray, y: np.ndarray, X_val: np.ndarray, y_val: np.ndarray,
                 pool_lengths: Sequence[int | None], *, grid: dict[str, list[Any]] | None = None, seed: int = 0,
-                svm_max_samples: int = 5000, n_jobs: int = -1) -> list[tuple[Any, dict[str, Any]]]:
+                svm_max_samples: int = 5000, n_jobs: int = -1,
+                workdir: str | Path | None = None) -> list[tuple[Any, dict[str, Any]]]:
     """:func:`fit_baseline` for each of ``pool_lengths`` from one pass over the grid:
     [(estimator, info)], one selection each. Each grid point is fitted once and scored per
     sample (None) or pooled over windows of that length; so a forest and its pooled form
     cost one search, and each is selected as its own search would select it. (The pooled
-    SVM is a calibrated SVC, another fit: one pool length for the SVM.)"""
+    SVM is a calibrated SVC, another fit: one pool length for the SVM.) With ``workdir``
+    the search keeps its scored points and best estimators there (:class:`SearchCheckpoint`):
+    a search killed part-way resumes after its last scored point."""
     # imported here: scikit-learn takes seconds to import, and most jobs train no baseline
     from sklearn.calibration import CalibratedClassifierCV
     from sklearn.svm import SVC
@@ -132,23 +141,99 @@ def grid_search(kind: str, X: np.ndarray, y: np.ndarray, X_val: np.ndarray, y_va
             raise GateError(f"{kind} grid point {hp}: {exc}") from None
         points.append((hp, est))
     best: list[Any] = [None] * len(pool_lengths)
+    best_at: list[int | None] = [None] * len(pool_lengths)  # the best's point index, for the checkpoint
     best_score = [-1.0] * len(pool_lengths)
+    checkpoint = None if workdir is None else SearchCheckpoint(
+        workdir, _search_key(kind, grid, seed, svm_max_samples, pool_lengths, X, y, X_val, y_val))
+    done, kept = checkpoint.restore() if checkpoint else ([], {})
+    if done:
+        log.info("resuming the %s grid search in %s: %d of %d points scored", kind, workdir, len(done), len(points))
+    resumed_s = checkpoint.seconds if checkpoint else 0.0  # the killed runs' share of the search
     t0 = time.perf_counter()
-    for hp, est in points:
+    for j, (hp, est) in enumerate(points):
         t_point = time.perf_counter()
-        est.fit(X, y)
-        point_scores = scores(est)
+        if j < len(done):
+            point_scores = done[j]
+        else:
+            est.fit(X, y)
+            point_scores = scores(est)
         log.info("%s %s: %s (%.0f s)", kind, hp, ", ".join(f"{'val' if pl is None else 'pooled val'} {a:.3f}"
                                                           for pl, a in zip(pool_lengths, point_scores)),
                  time.perf_counter() - t_point)
         for i, val_acc in enumerate(point_scores):
             infos[i]["scores"].append({"params": hp, "val_acc": val_acc})
             if val_acc > best_score[i]:  # (the earlier point on a tie, as one search would keep)
-                best[i], best_score[i], infos[i]["best"] = est, val_acc, hp
-    search_s = time.perf_counter() - t0
+                best[i], best_at[i], best_score[i], infos[i]["best"] = kept.get(j, est), j, val_acc, hp
+        if checkpoint and j >= len(done):
+            checkpoint.record(point_scores, best_at, {j: est} if j in best_at else {},
+                              resumed_s + time.perf_counter() - t0)
+    search_s = resumed_s + time.perf_counter() - t0
     for info in infos:
         info["search_s"] = search_s
+        if done:
+            info["resumed"] = {"points": len(done), "seconds": resumed_s}
     return list(zip(best, infos))
+
+
+class SearchCheckpoint:
+    """A grid search's progress in a folder: ``search.json`` (its key, the scores of the
+    points done in grid order, the index of each selection's best point), written last, and
+    ``point_<j>.pkl``, each point that is a selection's best so far. A folder of another
+    search (another key: kind, grid, seed, pool lengths or data) is started afresh."""
+
+    def __init__(self, directory: str | Path, key: str):
+        self.dir, self.key = Path(directory), key
+        self.scores: list[list[float]] = []
+        self.seconds = 0.0  # the search's time so far, over its runs
+
+    def restore(self) -> tuple[list[list[float]], dict[int, Any]]:
+        """(scores of the points done, {point index: its estimator} for the best ones)."""
+        if not (self.dir / "search.json").exists():
+            return [], {}
+        try:
+            state = json.loads((self.dir / "search.json").read_text())
+            if state.get("key") != self.key:
+                log.info("%s holds another grid search's progress: starting afresh", self.dir)
+                return [], {}
+            scores, seconds = [list(map(float, s)) for s in state["scores"]], float(state["seconds"])
+            kept = {}
+            for j in {j for j in state["best"] if j is not None}:
+                with open(self.dir / f"point_{j}.pkl", "rb") as f:
+                    kept[j] = pickle.load(f)
+        except Exception as exc:  # damaged or half-deleted: the search starts over
+            log.warning("the grid search's progress in %s does not read back (%s: %s): starting afresh",
+                        self.dir, type(exc).__name__, exc)
+            return [], {}
+        self.scores, self.seconds = scores, seconds
+        return list(scores), kept
+
+    def record(self, point_scores: Sequence[float], best_at: Sequence[int | None], new_best: dict[int, Any],
+               seconds: float) -> None:
+        """After each point: its scores, its estimator where it is a new best, the time so far."""
+        self.dir.mkdir(parents=True, exist_ok=True)
+        for j, est in new_best.items():  # pickled before search.json names it
+            tmp = self.dir / f"point_{j}.pkl.tmp"
+            with open(tmp, "wb") as f:
+                pickle.dump(est, f, protocol=pickle.HIGHEST_PROTOCOL)
+            os.replace(tmp, self.dir / f"point_{j}.pkl")
+        self.scores.append([float(a) for a in point_scores])
+        write_text_atomic(self.dir / "search.json", json.dumps(
+            {"key": self.key, "scores": self.scores, "best": list(best_at), "seconds": seconds}))
+        for old in self.dir.glob("point_*.pkl"):  # points no selection holds any more
+            if int(old.stem.split("_")[1]) not in best_at:
+                old.unlink()
+
+
+def _search_key(kind: str, grid: dict[str, list[Any]], seed: int, svm_max_samples: int,
+                pool_lengths: Sequence[int | None], *arrays: np.ndarray) -> str:
+    """What a search's checkpoint must match: its settings and a digest of its data."""
+    h = hashlib.blake2b(digest_size=16)
+    h.update(json.dumps([kind, grid, seed, svm_max_samples, list(pool_lengths)], default=str).encode())
+    for a in arrays:
+        a = np.ascontiguousarray(a)
+        h.update(f"{a.dtype.str}{a.shape}".encode())
+        h.update(a.data)
+    return h.hexdigest()
 
 
 _warm_ups: dict[bool, subprocess.Popen] = {}  # multivariate? -> the process compiling its kernels
