@@ -406,6 +406,8 @@ def test_forest_probabilities_are_the_same_bits_in_every_call_and_for_any_thread
     its last bits change from call to call; the gates' Forest sums them on a fixed-point grid in
     any order: the same bits in every call and for any n_jobs, within the grid of sklearn's mean,
     and a forest gate saved and loaded is one."""
+    import copy
+
     from sklearn.ensemble import RandomForestClassifier
 
     from auvjax.gate.forest import Forest
@@ -426,9 +428,16 @@ def test_forest_probabilities_are_the_same_bits_in_every_call_and_for_any_thread
     gate = fit(Xw, yw, Xw, yw, model="rf", grid={"n_estimators": [10], "max_depth": [4]})
     assert isinstance(gate.estimator, Forest)
     np.testing.assert_array_equal(load(gate.save(tmp_path / "rf")).predict_proba(Xw), gate.predict_proba(Xw))
+    old = copy.copy(gate)  # a gate saved before Forest: scikit-learn's class in its pickle, loaded as a Forest
+    old.estimator = copy.deepcopy(gate.estimator)
+    old.estimator.__class__ = RandomForestClassifier
+    old.save(tmp_path / "sklearn")
+    assert b"auvjax.gate.forest" not in (tmp_path / "sklearn" / "estimator.pkl").read_bytes()
+    loaded = load(tmp_path / "sklearn")
+    assert type(loaded.estimator) is Forest
+    np.testing.assert_array_equal(loaded.predict_proba(Xw), gate.predict_proba(Xw))
 
     # a gate holding the very estimator of a saved one (twins) links its pickle, else writes its own
-    import copy
     import os
 
     other = copy.copy(gate)
