@@ -413,8 +413,10 @@ def load(directory: str | Path) -> Gate:
                 estimator = pickle.load(f)
         except Exception as exc:  # truncated or damaged: EOFError, UnpicklingError, ...
             raise GateError(f"{d}: estimator.pkl does not read back, damaged ({type(exc).__name__}: {exc})") from None
-        if type(estimator).__name__ == "RandomForestClassifier":  # saved before session 51: scikit-learn's own
-            from auvjax.gate.forest import Forest  # the same state, with deterministic probabilities
+        cls = type(estimator)
+        if (cls.__module__, cls.__name__) == ("sklearn.ensemble._forest", "RandomForestClassifier"):
+            # saved before session 51: scikit-learn's own forest
+            from auvjax.gate.forest import Forest  # the same state, the deterministic probabilities
 
             estimator.__class__ = Forest
         gate = Gate(meta["model"], meta["num_classes"], scaler, estimator,
