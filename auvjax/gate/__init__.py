@@ -35,7 +35,6 @@ from __future__ import annotations
 import copy
 import json
 import os
-import pickle
 import shutil
 import tempfile
 import time
@@ -49,7 +48,7 @@ import orbax.checkpoint as ocp
 
 from auvjax.distributed import is_primary, process_local_checkpointing
 from auvjax.errors import GateError
-from auvjax.files import write_text_atomic
+from auvjax.files import read_pickle, write_pickle_atomic, write_text_atomic
 from auvjax.gate.baselines import fit_minirocket, grid_search, pool_log_proba
 from auvjax.gate.distill import distillation_targets
 from auvjax.gate.models import TEMPORAL, build_model, count_params, init_input
@@ -205,8 +204,7 @@ class Gate:
                 # and with several processes orbax saves host-local arrays only in this form
                 ckpt.save(d / "params", jax.device_get(self.params))
         elif not _link_estimator(like, self.estimator, d / "estimator.pkl"):
-            with open(d / "estimator.pkl", "wb") as f:  # streamed: no second copy of a forest in memory
-                pickle.dump(self.estimator, f, protocol=pickle.HIGHEST_PROTOCOL)
+            write_pickle_atomic(d / "estimator.pkl", self.estimator)
         write_text_atomic(d / "gate.json", json.dumps(meta, indent=1))  # last: it marks a whole save
         return d
 
@@ -409,8 +407,7 @@ def load(directory: str | Path) -> Gate:
                     info=meta["info"], model_kwargs=meta["model_kwargs"], train_time_s=meta["train_time_s"])
     else:
         try:
-            with open(d / "estimator.pkl", "rb") as f:  # streamed, as saved
-                estimator = pickle.load(f)
+            estimator = read_pickle(d / "estimator.pkl")
         except Exception as exc:  # truncated or damaged: EOFError, UnpicklingError, ...
             raise GateError(f"{d}: estimator.pkl does not read back, damaged ({type(exc).__name__}: {exc})") from None
         cls = type(estimator)

@@ -31,8 +31,6 @@ import importlib.util
 import itertools
 import json
 import logging
-import os
-import pickle
 import subprocess
 import sys
 import time
@@ -43,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from auvjax.errors import GateError
-from auvjax.files import write_text_atomic
+from auvjax.files import read_pickle, write_pickle_atomic, write_text_atomic
 from auvjax.gate import minirocket_warmup
 from auvjax.gate.train import log_softmax_np
 
@@ -198,8 +196,7 @@ class SearchCheckpoint:
             scores, seconds = [list(map(float, s)) for s in state["scores"]], float(state["seconds"])
             kept = {}
             for j in {j for j in state["best"] if j is not None}:
-                with open(self.dir / f"point_{j}.pkl", "rb") as f:
-                    kept[j] = pickle.load(f)
+                kept[j] = read_pickle(self.dir / f"point_{j}.pkl")
         except Exception as exc:  # damaged or half-deleted: the search starts over
             log.warning("the grid search's progress in %s does not read back (%s: %s): starting afresh",
                         self.dir, type(exc).__name__, exc)
@@ -212,10 +209,7 @@ class SearchCheckpoint:
         """After each point: its scores, its estimator where it is a new best, the time so far."""
         self.dir.mkdir(parents=True, exist_ok=True)
         for j, est in new_best.items():  # pickled before search.json names it
-            tmp = self.dir / f"point_{j}.pkl.tmp"
-            with open(tmp, "wb") as f:
-                pickle.dump(est, f, protocol=pickle.HIGHEST_PROTOCOL)
-            os.replace(tmp, self.dir / f"point_{j}.pkl")
+            write_pickle_atomic(self.dir / f"point_{j}.pkl", est)
         self.scores.append([float(a) for a in point_scores])
         write_text_atomic(self.dir / "search.json", json.dumps(
             {"key": self.key, "scores": self.scores, "best": list(best_at), "seconds": seconds}))
