@@ -52,7 +52,8 @@ OmegaConf.register_new_resolver("auvjax.help_header", _help_header, replace=True
 
 
 def clean_errors(fn):
-    """Report an :class:`AuvjaxError` as one readable line and exit 2, no traceback.
+    """Report an :class:`AuvjaxError`, or a full disk, as one readable line and exit 2, no
+    traceback.
 
     In a job of several processes (:mod:`auvjax.distributed`) every failure also ends the
     process at once (:func:`~auvjax.distributed.leave_job`), so that the others stop at once
@@ -67,6 +68,13 @@ def clean_errors(fn):
             _leave_if_alone(exc, 2)
             raise SystemExit(2) from None
         except Exception as exc:
+            from auvjax.files import disk_full_message
+
+            full = disk_full_message(exc)  # where no auvjax writer saw it (orbax, matplotlib)
+            if full is not None:
+                print(f"auvjax: error: {full}", file=sys.stderr)
+                _leave_if_alone(exc, 2)
+                raise SystemExit(2) from None
             if not _in_job():
                 raise
             from auvjax.distributed import peer_failure, report_stopped_peer

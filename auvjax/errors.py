@@ -42,3 +42,8 @@ class GateError(AuvjaxError, ValueError):
 
 class DistributedError(AuvjaxError, RuntimeError):
     """Another process of a multi-process job failed (see :func:`auvjax.distributed.primary_alone`)."""
+
+
+class OutOfSpaceError(AuvjaxError, OSError):
+    """The disk (or the user's quota) filled up while auvjax wrote a file; nothing partial is
+    left, and a rerun of the same job resumes from what it had saved."""

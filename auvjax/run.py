@@ -514,7 +514,10 @@ def check_free_space(workdir: Path, data: DataConfig, vehicle, num_models: int) 
     """Refuse to start when the output and cache folders cannot hold what the job writes.
 
     The estimate: the dataset (contexts × samples × 15 float64 columns, unless it is
-    cached already) and ~50 MB per model (gates, checkpoints, figures)."""
+    cached already) and ~50 MB per model (gates, checkpoints, figures). A forest gate can be
+    far larger (1.6 GB on D10) and its size is known only once it is fitted; a disk that fills
+    up later stops the job with one line (:class:`~auvjax.errors.OutOfSpaceError`), and the
+    rerun resumes."""
     need = {workdir: 50e6 * max(1, num_models)}
     target = dataset_path(data, vehicle)
     if not target.exists():

@@ -200,6 +200,78 @@ def test_a_full_disk_while_writing_leaves_no_file_and_a_clear_error(tmp_path, mo
     assert os.listdir(tmp_path) == []  # neither the target nor a partial file
 
 
+def test_a_full_disk_while_saving_a_gate_is_one_line_and_the_rerun_resumes(tmp_path, caplog, monkeypatch, capsys):
+    """The disk fills up while the job pickles a forest gate: one line on stderr that names the
+    file, exit 2, no half-written pickle left to fill the disk further, the grid search's
+    progress kept; the rerun, with space again, fits no forest and completes."""
+    import pickle
+
+    from auvjax._cli import clean_errors
+    from auvjax.gate.forest import Forest
+    from auvjax.run import train_and_evaluate
+
+    from .test_run import compose_run
+
+    grid = "{n_estimators:[20,50],max_depth:[12]}"
+    cfg = compose_run("model=[rf,rf_window]", f"model.rf.grid={grid}", f"model.rf_window.grid={grid}",
+                      f"data.cache_dir={tmp_path / 'c'}")
+    dump, out = pickle.dump, tmp_path / "job"
+
+    def full_disk(obj, f, *args, **kwargs):  # a gate's pickle, not the search's point_<j>.pkl
+        if os.path.basename(f.name) == "estimator.pkl.tmp":
+            f.write(b"\x80" * 1000)
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return dump(obj, f, *args, **kwargs)
+
+    monkeypatch.setattr(pickle, "dump", full_disk)
+    with pytest.raises(SystemExit) as stop:
+        clean_errors(train_and_evaluate)(cfg, out)
+    assert stop.value.code == 2
+    saved = out / "checkpoints" / "rf_window.from_rf" / "estimator.pkl"  # the twin's gate, saved first
+    assert capsys.readouterr().err.splitlines()[-1] == (  # (after the simulation's progress bar)
+        f"auvjax: error: could not write {saved}: No space left on device; free some space there and run the "
+        "same command again (a job resumes from what it saved)")
+    assert not [p for p in out.rglob("*") if p.name.endswith(".tmp")]
+    assert (out / "checkpoints" / "rf" / "search.json").exists()
+    monkeypatch.undo()
+    fits, fit_forest = [], Forest.fit
+    monkeypatch.setattr(Forest, "fit", lambda self, *a, **k: fits.append(1) or fit_forest(self, *a, **k))
+    with caplog.at_level("INFO", logger="auvjax"):
+        resumed = train_and_evaluate(cfg, out)
+    assert fits == [] and resumed["complete"] and set(resumed["models"]) == {"rf", "rf_window"}
+    assert f"resuming the rf grid search in {out / 'checkpoints' / 'rf'}: 2 of 2 points scored" in caplog.messages
+
+
+def test_a_full_disk_anywhere_is_one_line_and_an_atomic_write_keeps_the_previous_file(tmp_path, monkeypatch,
+                                                                                      capsys):
+    """A full disk (or quota) that no auvjax writer saw (orbax, matplotlib) is one line too;
+    the atomic text writer keeps the file it was replacing and deletes its temporary file."""
+    from pathlib import Path
+
+    from auvjax._cli import clean_errors
+    from auvjax.errors import OutOfSpaceError
+    from auvjax.files import write_text_atomic
+
+    def plot():
+        raise RuntimeError("saving failed") from OSError(errno.EDQUOT, "Disk quota exceeded", "/out/fit.png")
+
+    with pytest.raises(SystemExit) as stop:
+        clean_errors(plot)()
+    assert stop.value.code == 2
+    assert capsys.readouterr().err.startswith("auvjax: error: could not write /out/fit.png: Disk quota exceeded;")
+    target = write_text_atomic(tmp_path / "report.json", "{}")
+    write_text = Path.write_text
+
+    def full(self, text, *a, **k):
+        write_text(self, text[:3], *a, **k)
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(Path, "write_text", full)
+    with pytest.raises(OutOfSpaceError, match=f"could not write {target}: No space left on device"):
+        write_text_atomic(target, '{"a": 1}')
+    assert os.listdir(tmp_path) == ["report.json"] and target.read_text() == "{}"
+
+
 def test_a_job_killed_while_writing_results_keeps_the_previous_results(tmp_path, monkeypatch):
     """results.json is what a rerun resumes from: a kill in the middle of writing it leaves the
     previous file whole, not a truncated one that would make the rerun start from scratch."""
