@@ -2,7 +2,12 @@
 pickled estimators.
 
 A job killed while writing leaves the previous file or the new one, never a truncated
-one: reruns resume from these files, and users load them."""
+one: reruns resume from these files, and users load them. A full disk leaves neither a
+partial file nor a traceback: :class:`~auvjax.errors.OutOfSpaceError`, naming the file.
+
+An estimator pickled or read here is remembered (weakly: the record goes with the object),
+so that a second save of it, unchanged, hard-links the first file instead of writing
+gigabytes again (:func:`write_pickle_atomic` with ``link_unchanged``)."""
 
 from __future__ import annotations
 
@@ -12,6 +17,7 @@ import errno
 import io
 import os
 import pickle
+import weakref
 from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -59,19 +65,76 @@ def write_text_atomic(path: str | Path, text: str) -> Path:
     return path
 
 
-def write_pickle_atomic(path: str | Path, obj: Any) -> Path:
+def write_pickle_atomic(path: str | Path, obj: Any, *, link_unchanged: bool = False) -> Path:
     """Pickle ``obj`` to ``path`` as :func:`write_text_atomic` writes text, streamed into the
-    file (no second copy of a gigabyte forest in memory)."""
+    file (no second copy of a gigabyte forest in memory). With ``link_unchanged``, a file that
+    this process pickled ``obj`` to or read it from, still that file, is hard-linked to ``path``
+    instead, if ``obj`` is unchanged since: its type and every attribute the very object they
+    were (a fit or ``set_params`` after it makes a new pickle)."""
     path = Path(path)
-    with _replaced(path) as tmp, open(tmp, "wb") as f:
-        pickle.dump(obj, f, protocol=pickle.HIGHEST_PROTOCOL)
+    with _replaced(path) as tmp:
+        if not (link_unchanged and _link_pickled(obj, tmp)):
+            with open(tmp, "wb") as f:
+                pickle.dump(obj, f, protocol=pickle.HIGHEST_PROTOCOL)
+    _remember(obj, path)
     return path
 
 
 def read_pickle(path: str | Path) -> Any:
     """What :func:`write_pickle_atomic` wrote, streamed from the file."""
     with open(path, "rb") as f:
-        return pickle.load(f)
+        obj = pickle.load(f)
+    _remember(obj, Path(path))
+    return obj
+
+
+# id(obj) -> (a weak reference to obj, [(file, its stat signature, obj's fingerprint then)])
+_pickled: dict[int, tuple[weakref.ref, list[tuple[Path, tuple, tuple]]]] = {}
+
+
+def _signature(path: Path) -> tuple | None:
+    """What tells a file from its replacement (the writers here never change a file in place)."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns
+
+
+def _fingerprint(obj: Any) -> tuple:
+    """The type and the identity of each attribute: a refit or ``set_params`` changes it."""
+    return type(obj), tuple((k, id(v)) for k, v in getattr(obj, "__dict__", {}).items())
+
+
+def _remember(obj: Any, path: Path) -> None:
+    key = id(obj)
+    entry = _pickled.get(key)
+    if entry is None or entry[0]() is not obj:
+        try:
+            ref = weakref.ref(obj, lambda _, key=key: _pickled.pop(key, None))
+        except TypeError:  # (lists, dicts: not weakly referable, and not what is saved twice)
+            return
+        entry = _pickled[key] = (ref, [])
+    files = [f for f in entry[1] if f[0] != path.absolute() and _signature(f[0]) == f[1]]
+    entry[1][:] = [*files[-3:], (path.absolute(), _signature(path), _fingerprint(obj))]
+
+
+def _link_pickled(obj: Any, target: Path) -> bool:
+    """Hard-link to ``target`` a file that holds ``obj``'s pickle as it is now; True if linked."""
+    entry = _pickled.get(id(obj))
+    if entry is None or entry[0]() is not obj:
+        return False
+    now = _fingerprint(obj)
+    for source, signature, fingerprint in reversed(entry[1]):
+        if fingerprint != now or _signature(source) != signature:
+            continue
+        target.unlink(missing_ok=True)  # (a killed run's temporary file)
+        try:
+            os.link(source, target)
+        except OSError:  # another file system, or no hard links on this one
+            continue
+        return True
+    return False
 
 
 def write_csv_atomic(path: str | Path, header: Sequence[str], rows: Iterable[Sequence[Any]]) -> Path:

@@ -287,9 +287,9 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
                     gate.info["teacher"] = teacher[1]
             primary_alone(f"scoring {name}", functools.partial(score, gate))
         else:
-            def fit_and_score(score=score, train=train, twin=twin, name=name):  # called at once: its partials
+            def fit_and_score(score=score, train=train, name=name):  # called at once: its partials
                 gate = train()
-                score(gate, like=ahead.get(twin))  # a forest the twins share is saved once (hard-linked)
+                score(gate)  # (a forest the twins share, pickled in the search's checkpoint: hard-linked)
                 shutil.rmtree(workdir / "checkpoints" / name, ignore_errors=True)  # a search's progress: saved now
 
             primary_alone(f"fitting {name}", fit_and_score)
@@ -387,12 +387,11 @@ def _hint_allocator(recomputed_gates: bool) -> None:
 
 def _score(gate, *, name: str, splits, workdir: Path, results: dict[str, Any], gates: dict[str, Any],
            train_noise: str, later_settings: dict[str, Any], eval_windows_per_class: int | None,
-           fitted_with: str | None = None, saved: Path | None = None, like=None) -> None:
+           fitted_with: str | None = None, saved: Path | None = None) -> None:
     """Score a trained gate (or ensemble) on the (train, val, test) ``splits``, save it with its
     history, and rewrite ``results.json`` with its row: nothing is lost if the job is killed later.
     ``fitted_with``: the twin whose fit made this gate (its row's train time is that fit's);
-    ``saved``: a folder where that gate is saved already, moved into place, not written again;
-    ``like``: a saved gate that may hold this gate's very estimator (:meth:`Gate.save`)."""
+    ``saved``: a folder where that gate is saved already, moved into place, not written again."""
     tr, va, te = splits
     gates[name] = gate
     ensemble = isinstance(gate, Ensemble)
@@ -443,7 +442,7 @@ def _score(gate, *, name: str, splits, workdir: Path, results: dict[str, Any], g
     if saved is not None and (saved / "gate.json").exists():
         _move_saved(gate, saved, workdir / "gates" / name)
     else:
-        gate.save(workdir / "gates" / name, **({"like": like} if like is not None else {}))
+        gate.save(workdir / "gates" / name)
     log.info("%s: train %.3f val %.3f test %.3f (%.1f s)", name, row["train_acc"], row["val_acc"],
              row["test_acc"], row["train_time_s"])
     _write_results(workdir, results)

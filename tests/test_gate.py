@@ -437,21 +437,31 @@ def test_forest_probabilities_are_the_same_bits_in_every_call_and_for_any_thread
     assert type(loaded.estimator) is Forest
     np.testing.assert_array_equal(loaded.predict_proba(Xw), gate.predict_proba(Xw))
 
-    # a gate holding the very estimator of a saved one (twins) links its pickle, else writes its own
+    # an estimator pickled or loaded before, unchanged since, is hard-linked, else pickled anew
     import os
 
-    other = copy.copy(gate)
-    pickle_of = {name: tmp_path / name / "estimator.pkl" for name in ("rf", "linked", "written", "again")}
-    other.save(tmp_path / "linked", like=gate)
-    assert os.path.samefile(pickle_of["rf"], pickle_of["linked"])
+    pickle_of = {name: tmp_path / name / "estimator.pkl"
+                 for name in ("rf", "twin", "like", "again", "reloaded", "refit", "written")}
+    other = copy.copy(gate)  # a twin: another gate, the very same forest
+    other.save(tmp_path / "twin")
+    assert os.path.samefile(pickle_of["rf"], pickle_of["twin"])
+    other.save(tmp_path / "like", like=gate)  # (session 51's argument: accepted, no longer needed)
+    assert os.path.samefile(pickle_of["rf"], pickle_of["like"])
     # the same fit, another estimator object: its own pickle
-    fit(Xw, yw, Xw, yw, model="rf", grid={"n_estimators": [10], "max_depth": [4]}).save(tmp_path / "again", like=gate)
-    gate.save(tmp_path / "rf")  # saved again: a new file there, the linked one unchanged
-    assert not os.path.samefile(pickle_of["rf"], pickle_of["linked"])
-    shutil.rmtree(tmp_path / "rf")
-    other.save(tmp_path / "written", like=gate)  # nothing to link to: pickled
-    for name in ("linked", "written", "again"):
-        assert pickle_of[name].stat().st_nlink == 1, name
+    fit(Xw, yw, Xw, yw, model="rf", grid={"n_estimators": [10], "max_depth": [4]}).save(tmp_path / "again")
+    assert not os.path.samefile(pickle_of["rf"], pickle_of["again"])
+    loaded = load(tmp_path / "again")
+    loaded.save(tmp_path / "reloaded")  # loaded, then saved elsewhere: linked
+    assert os.path.samefile(pickle_of["again"], pickle_of["reloaded"])
+    loaded.estimator.set_params(n_jobs=1)  # changed since: pickled anew, with the change
+    loaded.save(tmp_path / "refit")
+    assert not os.path.samefile(pickle_of["again"], pickle_of["refit"])
+    assert load(tmp_path / "refit").estimator.n_jobs == 1 and load(tmp_path / "again").estimator.n_jobs != 1
+    for name in ("rf", "twin", "like"):  # no file left to link to: pickled
+        shutil.rmtree(tmp_path / name)
+    other.save(tmp_path / "written")
+    for name in ("again", "reloaded", "refit", "written"):
+        assert pickle_of[name].stat().st_nlink == (2 if name in ("again", "reloaded") else 1), name
         np.testing.assert_array_equal(load(tmp_path / name).predict_proba(Xw), gate.predict_proba(Xw))
 
 

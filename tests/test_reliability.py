@@ -223,7 +223,11 @@ def test_a_full_disk_while_saving_a_gate_is_one_line_and_the_rerun_resumes(tmp_p
             raise OSError(errno.ENOSPC, "No space left on device")
         return dump(obj, f, *args, **kwargs)
 
+    def no_room_to_link(source, target):  # (a full directory block: linking fails too)
+        raise OSError(errno.ENOSPC, "No space left on device")
+
     monkeypatch.setattr(pickle, "dump", full_disk)
+    monkeypatch.setattr(os, "link", no_room_to_link)
     with pytest.raises(SystemExit) as stop:
         clean_errors(train_and_evaluate)(cfg, out)
     assert stop.value.code == 2

@@ -304,10 +304,24 @@ def test_twins_share_one_fit_and_score_as_if_fitted_apart(tmp_path, cache, caplo
     from auvjax.gate import load
     from auvjax.run import train_and_evaluate
 
+    import pickle
+
+    from auvjax.gate.forest import Forest
+
     short = ("train.max_epochs=2", f"data.cache_dir={cache}")
     four = "model=[mlp,rf,mlp_window,rf_window]"
-    with caplog.at_level("INFO", logger="auvjax"):
+    dump, forests_pickled = pickle.dump, []
+
+    def counted(obj, f, *args, **kwargs):
+        if isinstance(obj, Forest):
+            forests_pickled.append(os.path.relpath(f.name, tmp_path))
+        return dump(obj, f, *args, **kwargs)
+
+    with caplog.at_level("INFO", logger="auvjax"), pytest.MonkeyPatch.context() as mp:
+        mp.setattr(pickle, "dump", counted)
         both = train_and_evaluate(compose_run(four, *short), tmp_path / "both")
+    # once, as the grid search's checkpoint; both gates hard-link that file
+    assert forests_pickled == ["both/checkpoints/rf/point_0.pkl.tmp"]
     for first, second in (("mlp", "mlp_window"), ("rf", "rf_window")):
         assert f"training {first} (and {second}: one fit makes both)" in caplog.messages
         assert not any(m.startswith(f"training {second}") for m in caplog.messages)

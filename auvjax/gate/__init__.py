@@ -185,9 +185,12 @@ class Gate:
     def save(self, directory: str | Path, *, like: Gate | None = None) -> Path:
         """Write the gate to ``directory`` (``gate.json`` last); :func:`load` reads it back.
         In a job of several processes only process 0 writes (all hold the same gate).
-        ``like``: another gate, saved, that holds this very estimator (the forest of two twin
-        gates that selected one grid point): its pickle is hard-linked here, not written again
-        (a D10 forest is 1.6 GB); where the file system cannot link, it is written."""
+        An estimator that this process pickled already, or loaded, and has not changed since
+        (the forest of two twin gates that selected one grid point, a grid search's checkpointed
+        point, a loaded gate saved elsewhere) is hard-linked from that file, not written again (a
+        D10 forest is 1.6 GB; :func:`auvjax.files.write_pickle_atomic`); where the file system
+        cannot link, it is written. ``like`` (session 51: a saved gate holding this very
+        estimator) is no longer needed for that, and is accepted for the callers that pass it."""
         d = Path(directory).absolute()
         if not is_primary():
             return d
@@ -203,21 +206,10 @@ class Gate:
                 # as NumPy arrays: no device layout is saved (load puts them on its own device),
                 # and with several processes orbax saves host-local arrays only in this form
                 ckpt.save(d / "params", jax.device_get(self.params))
-        elif not _link_estimator(like, self.estimator, d / "estimator.pkl"):
-            write_pickle_atomic(d / "estimator.pkl", self.estimator)
+        else:
+            write_pickle_atomic(d / "estimator.pkl", self.estimator, link_unchanged=True)
         write_text_atomic(d / "gate.json", json.dumps(meta, indent=1))  # last: it marks a whole save
         return d
-
-
-def _link_estimator(like: Gate | None, estimator, target: Path) -> bool:
-    """Hard-link ``like``'s saved pickle to ``target`` if it is ``estimator``'s; True if linked."""
-    if like is None or getattr(like, "estimator", None) is not estimator or like.saved_to is None:
-        return False
-    try:
-        os.link(like.saved_to / "estimator.pkl", target)
-    except OSError:  # not saved there any more, or no hard links on this file system
-        return False
-    return True
 
 
 def _clear_saved(d: Path, keep: set[str] = frozenset()) -> None:
