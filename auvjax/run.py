@@ -83,8 +83,8 @@ from auvjax.distributed import (
 )
 from auvjax.errors import ConfigError
 from auvjax.files import write_text_atomic
-from auvjax.gate import (CHECKPOINTED, ENSEMBLE_FILE, MODELS, NEURAL, POOLED, TWINS, Ensemble, fit, fit_twins, load,
-                         load_saved)
+from auvjax.gate import (CHECKPOINTED, ENSEMBLE_FILE, MODELS, NEURAL, POOLED, TWINS, Ensemble, evaluate_twins, fit,
+                         fit_twins, load, load_saved, scored_in_one_pass)
 from auvjax.gate.baselines import warm_up_minirocket
 from auvjax.gate.distill import residual_teacher
 from auvjax.gate.models import TEMPORAL, build_model
@@ -186,6 +186,7 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
             shutil.rmtree(stale, ignore_errors=True)
     gates = {}
     ahead = {}  # model -> its gate, made by its twin's fit earlier in the job (auvjax.gate.fit_twins)
+    scored_ahead = {}  # model -> that gate's evaluations, made in the same passes as its twin's
 
     def kept_for(name):  # where that gate waits for its turn on disk too, so that a killed job resumes it
         return workdir / "checkpoints" / f"{name}.from_{TWINS[name]}"
@@ -276,7 +277,8 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
                                   later_settings=train_cfg.later_settings() if name in NEURAL else {},
                                   eval_windows_per_class=per_class,
                                   fitted_with=twin if from_twin else None,
-                                  saved=kept_for(name) if from_twin else None)
+                                  saved=kept_for(name) if from_twin else None,
+                                  evaluations=scored_ahead.pop(name, None))
         if name in NEURAL:  # every process trains it, process 0 scores it
             if members > 1:
                 gate = _train_members(name, members, train, train_cfg.seed, workdir, fresh=prev is None,
@@ -285,14 +287,16 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
                 gate = train()
                 if "teacher_proba" in opts:
                     gate.info["teacher"] = teacher[1]
-            primary_alone(f"scoring {name}", functools.partial(score, gate))
+            scoring = functools.partial(score, gate, twin_gate=ahead.get(twin))
+            scored_ahead.update(primary_alone(f"scoring {name}", scoring) or {})
         else:
-            def fit_and_score(score=score, train=train, name=name):  # called at once: its partials
+            def fit_and_score(score=score, train=train, name=name, twin=twin):  # called at once: its partials
                 gate = train()
-                score(gate)  # (a forest the twins share, pickled in the search's checkpoint: hard-linked)
+                made = score(gate, twin_gate=ahead.get(twin))  # (a shared forest: pickled once, hard-linked)
                 shutil.rmtree(workdir / "checkpoints" / name, ignore_errors=True)  # a search's progress: saved now
+                return made
 
-            primary_alone(f"fitting {name}", fit_and_score)
+            scored_ahead.update(primary_alone(f"fitting {name}", fit_and_score) or {})
 
     def finish():
         plot_results(workdir, results, gates)
@@ -387,23 +391,36 @@ def _hint_allocator(recomputed_gates: bool) -> None:
 
 def _score(gate, *, name: str, splits, workdir: Path, results: dict[str, Any], gates: dict[str, Any],
            train_noise: str, later_settings: dict[str, Any], eval_windows_per_class: int | None,
-           fitted_with: str | None = None, saved: Path | None = None) -> None:
+           fitted_with: str | None = None, saved: Path | None = None,
+           evaluations: dict[str, dict] | None = None, twin_gate=None) -> dict[str, dict[str, dict]]:
     """Score a trained gate (or ensemble) on the (train, val, test) ``splits``, save it with its
     history, and rewrite ``results.json`` with its row: nothing is lost if the job is killed later.
     ``fitted_with``: the twin whose fit made this gate (its row's train time is that fit's);
-    ``saved``: a folder where that gate is saved already, moved into place, not written again."""
+    ``saved``: a folder where that gate is saved already, moved into place, not written again;
+    ``evaluations``: this gate's on the splits, made with its twin's (:func:`evaluate_twins`);
+    ``twin_gate``: the gate of its twin, scored later in the job. Returns {twin: its evaluations}
+    where the twin holds this gate's forest or network (:func:`scored_in_one_pass`), else {}."""
     tr, va, te = splits
     gates[name] = gate
     ensemble = isinstance(gate, Ensemble)
+    share = not ensemble and evaluations is None and twin_gate is not None and scored_in_one_pass([gate, twin_gate])
+    twin_evaluations = {}
 
-    def evaluate(split):  # the gate's scores, and for an ensemble each member's (one pass of each)
-        return gate.evaluate_members(split.X, split.y) if ensemble else (gate.evaluate(split.X, split.y), None)
+    def evaluate(key, split):  # the gate's scores, and for an ensemble each member's (one pass of each)
+        if ensemble:
+            return gate.evaluate_members(split.X, split.y)
+        if evaluations is not None:
+            return evaluations[key], None
+        if share:
+            own, twin_evaluations[key] = evaluate_twins([gate, twin_gate], split.X, split.y)
+            return own, None
+        return gate.evaluate(split.X, split.y), None
 
-    test, test_members = evaluate(te)  # also the warm-up: compilation is not prediction time
+    test, test_members = evaluate("test", te)  # also the warm-up: compilation is not prediction time
     t0 = time.perf_counter()
     gate.predict(te.X)
     predict_s = (time.perf_counter() - t0) / len(te.y)
-    (train, train_members), (val, val_members) = evaluate(tr), evaluate(va)
+    (train, train_members), (val, val_members) = evaluate("train", tr), evaluate("val", va)
     row = {
         "train_acc": train["accuracy"],
         "val_acc": val["accuracy"],
@@ -446,6 +463,7 @@ def _score(gate, *, name: str, splits, workdir: Path, results: dict[str, Any], g
     log.info("%s: train %.3f val %.3f test %.3f (%.1f s)", name, row["train_acc"], row["val_acc"],
              row["test_acc"], row["train_time_s"])
     _write_results(workdir, results)
+    return {TWINS[name]: twin_evaluations} if twin_evaluations else {}
 
 
 def _move_saved(gate, saved: Path, target: Path) -> None:

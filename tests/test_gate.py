@@ -400,6 +400,16 @@ def test_fit_twins_selects_each_form_of_the_forest_as_its_own_search_would():
     with pytest.raises(GateError, match="'svm' has no twin"):  # its pooled form is a calibrated SVC
         fit_twins(X, y, Xv, yv, model="svm")
 
+    # twins of one grid point are scored from one pass of their forest, as each alone would be
+    from auvjax.gate import evaluate_twins, scored_in_one_pass
+
+    one = fit_twins(X, y, Xv, yv, model="rf", grid={"n_estimators": [10], "max_depth": [3]}, n_jobs=1)
+    pair = [one["rf"], one["rf_window"]]
+    assert scored_in_one_pass(pair) and not scored_in_one_pass([twins["rf"], twins["rf_window"]])
+    for gates in (pair, [twins["rf"], twins["rf_window"]]):
+        for got, gate in zip(evaluate_twins(gates, Xv, yv), gates):
+            assert got == gate.evaluate(Xv, yv)
+
 
 def test_forest_probabilities_are_the_same_bits_in_every_call_and_for_any_thread_count(tmp_path):
     """scikit-learn's forest adds its trees' probabilities in the order its threads finish, so

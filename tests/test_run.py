@@ -297,16 +297,15 @@ def test_twins_share_one_fit_and_score_as_if_fitted_apart(tmp_path, cache, caplo
     and the pooled forest is selected from the per-sample forest's grid fits: their rows,
     histories and parameters are those of a job that fits each alone. With other settings
     for a twin (here its own learning rate, its own seed) each fits its own."""
+    import pickle
+
     import jax
     import numpy as np
 
     from auvjax.errors import GateError
     from auvjax.gate import load
-    from auvjax.run import train_and_evaluate
-
-    import pickle
-
     from auvjax.gate.forest import Forest
+    from auvjax.run import train_and_evaluate
 
     short = ("train.max_epochs=2", f"data.cache_dir={cache}")
     four = "model=[mlp,rf,mlp_window,rf_window]"
@@ -317,11 +316,20 @@ def test_twins_share_one_fit_and_score_as_if_fitted_apart(tmp_path, cache, caplo
             forests_pickled.append(os.path.relpath(f.name, tmp_path))
         return dump(obj, f, *args, **kwargs)
 
+    proba, predicted = Forest.predict_proba, []
+
+    def sized(self, X):
+        predicted.append(len(X))
+        return proba(self, X)
+
     with caplog.at_level("INFO", logger="auvjax"), pytest.MonkeyPatch.context() as mp:
         mp.setattr(pickle, "dump", counted)
+        mp.setattr(Forest, "predict_proba", sized)
         both = train_and_evaluate(compose_run(four, *short), tmp_path / "both")
     # once, as the grid search's checkpoint; both gates hard-link that file
     assert forests_pickled == ["both/checkpoints/rf/point_0.pkl.tmp"]
+    # one pass of the shared forest over the training samples scores both gates (the largest split)
+    assert predicted.count(max(predicted)) == 1
     for first, second in (("mlp", "mlp_window"), ("rf", "rf_window")):
         assert f"training {first} (and {second}: one fit makes both)" in caplog.messages
         assert not any(m.startswith(f"training {second}") for m in caplog.messages)

@@ -67,8 +67,8 @@ TWINS = {"mlp": "mlp_window", "mlp_window": "mlp", "rf": "rf_window", "rf_window
 GRID_SEARCHED = ("svm", "rf", "svm_window", "rf_window")
 CHECKPOINTED = (*NEURAL, *GRID_SEARCHED)
 __all__ = ["CHECKPOINTED", "MODELS", "NEURAL", "POOLED", "SAMPLE_MODELS", "TWINS", "Ensemble", "Gate", "TrainConfig",
-           "cached_gate", "fit", "fit_ensemble", "fit_or_load", "fit_twins", "geometric_mean_proba", "load",
-           "load_ensemble", "load_saved", "pool_log_proba", "score_labels"]
+           "cached_gate", "evaluate_twins", "fit", "fit_ensemble", "fit_or_load", "fit_twins", "geometric_mean_proba",
+           "load", "load_ensemble", "load_saved", "pool_log_proba", "score_labels", "scored_in_one_pass"]
 ENSEMBLE_FILE = "ensemble.json"  # marks a whole saved Ensemble, as gate.json marks a Gate
 
 
@@ -223,6 +223,30 @@ def _clear_saved(d: Path, keep: set[str] = frozenset()) -> None:
         if (d / part).exists():
             shutil.rmtree(d / part)
     (d / "estimator.pkl").unlink(missing_ok=True)
+
+
+def scored_in_one_pass(gates: list[Gate]) -> bool:
+    """Whether ``gates`` hold one forest or one MLP network and scaler (twins from ``fit_twins``
+    that selected one grid point; the MLP's always), so that :func:`evaluate_twins` scores them
+    all from one pass of it."""
+    first = gates[0]
+    return (first.base_model in ("rf", "mlp")  # their per-sample label: the argmax of their probabilities
+            and all(g.estimator is first.estimator and g.params is first.params and g.scaler is first.scaler
+                    and g.base_model == first.base_model for g in gates))
+
+
+def evaluate_twins(gates: list[Gate], X, y) -> list[dict[str, Any]]:
+    """:meth:`Gate.evaluate` of each of ``gates``, the same dictionaries; where they are
+    :func:`scored_in_one_pass`, from one pass over the samples, each pooled form pooling those
+    probabilities. Other gates are evaluated one by one."""
+    if not scored_in_one_pass(gates):
+        return [g.evaluate(X, y) for g in gates]
+    first = gates[0]
+    X, y = _check_inputs(X, y, num_features=first.num_features, num_classes=first.num_classes)
+    p = first._proba(first._inputs(X))  # (n·l, K)
+    window_p = pool_log_proba(p.reshape(len(X), -1, p.shape[-1]))
+    return [score_labels(window_p.argmax(-1), y, g.num_classes) if g.temporal
+            else score_labels(p.argmax(-1), np.repeat(y, X.shape[1]), g.num_classes) for g in gates]
 
 
 def score_labels(pred: np.ndarray, truth: np.ndarray, num_classes: int) -> dict[str, Any]:
