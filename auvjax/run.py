@@ -389,6 +389,11 @@ def _hint_allocator(recomputed_gates: bool) -> None:
         log.info(hint)
 
 
+# scikit-learn's SVM and forest: their first prediction compiles nothing (the JAX gates' and
+# MiniRocket's numba kernels do), so the test split's scoring pass times their prediction
+COMPILES_NOTHING = ("svm", "rf")
+
+
 def _score(gate, *, name: str, splits, workdir: Path, results: dict[str, Any], gates: dict[str, Any],
            train_noise: str, later_settings: dict[str, Any], eval_windows_per_class: int | None,
            fitted_with: str | None = None, saved: Path | None = None,
@@ -416,10 +421,14 @@ def _score(gate, *, name: str, splits, workdir: Path, results: dict[str, Any], g
             return own, None
         return gate.evaluate(split.X, split.y), None
 
-    test, test_members = evaluate("test", te)  # also the warm-up: compilation is not prediction time
     t0 = time.perf_counter()
-    gate.predict(te.X)
-    predict_s = (time.perf_counter() - t0) / len(te.y)
+    test, test_members = evaluate("test", te)
+    if evaluations is None and not ensemble and gate.base_model in COMPILES_NOTHING:
+        predict_s = (time.perf_counter() - t0) / len(te.y)  # that pass was the prediction
+    else:  # it was the warm-up (compilation is not prediction time), or the twin's
+        t0 = time.perf_counter()
+        gate.predict(te.X)
+        predict_s = (time.perf_counter() - t0) / len(te.y)
     (train, train_members), (val, val_members) = evaluate("train", tr), evaluate("val", va)
     row = {
         "train_acc": train["accuracy"],

@@ -328,8 +328,11 @@ def test_twins_share_one_fit_and_score_as_if_fitted_apart(tmp_path, cache, caplo
         both = train_and_evaluate(compose_run(four, *short), tmp_path / "both")
     # once, as the grid search's checkpoint; both gates hard-link that file
     assert forests_pickled == ["both/checkpoints/rf/point_0.pkl.tmp"]
-    # one pass of the shared forest over the training samples scores both gates (the largest split)
-    assert predicted.count(max(predicted)) == 1
+    # one pass of the shared forest over the training samples scores both gates (the largest split);
+    # in all, the grid point's validation pass, rf's passes over test (timed: nothing to compile),
+    # train and val, and rf_window's own timed pass over test
+    assert predicted.count(max(predicted)) == 1 and len(predicted) == 5
+    assert all(both["models"][m]["predict_time_per_window_s"] > 0 for m in ("rf", "rf_window"))
     for first, second in (("mlp", "mlp_window"), ("rf", "rf_window")):
         assert f"training {first} (and {second}: one fit makes both)" in caplog.messages
         assert not any(m.startswith(f"training {second}") for m in caplog.messages)
