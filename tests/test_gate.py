@@ -475,6 +475,41 @@ def test_forest_probabilities_are_the_same_bits_in_every_call_and_for_any_thread
         np.testing.assert_array_equal(load(tmp_path / name).predict_proba(Xw), gate.predict_proba(Xw))
 
 
+def test_an_svm_predicts_on_threads_with_the_same_bits():
+    """libsvm releases the GIL: the SVM gates predict on blocks of samples, one a thread, and get
+    what one call on all samples gets, bit for bit, for the ovo vote, the decision values and
+    the calibrated probabilities alike."""
+    from sklearn.calibration import CalibratedClassifierCV
+    from sklearn.svm import SVC
+
+    from auvjax.gate.baselines import in_threads
+
+    rng = np.random.default_rng(0)
+    X, y = rng.normal(size=(300, 4)), rng.integers(0, 3, 300)
+    Z = rng.normal(size=(9_001, 4))
+    svc = SVC(kernel="rbf", decision_function_shape="ovo", random_state=0).fit(X, y)
+    calibrated = CalibratedClassifierCV(SVC(kernel="rbf", random_state=0), ensemble=False).fit(X, y)
+    blocks = []
+
+    def counted(method):
+        def call(Zb):
+            blocks.append(len(Zb))
+            return method(Zb)
+        return call
+
+    for method in (svc.predict, svc.decision_function, calibrated.predict_proba):
+        whole = method(Z)
+        for n_jobs in (1, 2, 4, -1):
+            blocks.clear()
+            np.testing.assert_array_equal(in_threads(counted(method), Z, n_jobs), whole)
+            assert sum(blocks) == len(Z) and (n_jobs != 1 or blocks == [len(Z)])
+    blocks.clear()
+    in_threads(counted(svc.predict), Z, 4)
+    assert blocks == [2251, 2250, 2250, 2250]  # four threads, each 2,000 samples or more
+    in_threads(counted(svc.predict), Z[:3_999], 4)
+    assert blocks[4:] == [3_999]  # too few samples for two blocks of 2,000
+
+
 def test_a_killed_grid_search_resumes_after_its_last_scored_point(tmp_path, monkeypatch, caplog):
     """With a workdir the forest's grid search keeps each scored point and the best forests so
     far: killed at its third point, it fits only the last two when run again and selects as an

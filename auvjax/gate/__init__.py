@@ -49,7 +49,7 @@ import orbax.checkpoint as ocp
 from auvjax.distributed import is_primary, process_local_checkpointing
 from auvjax.errors import GateError
 from auvjax.files import read_pickle, write_pickle_atomic, write_text_atomic
-from auvjax.gate.baselines import fit_minirocket, grid_search, pool_log_proba
+from auvjax.gate.baselines import fit_minirocket, grid_search, in_threads, pool_log_proba
 from auvjax.gate.distill import distillation_targets
 from auvjax.gate.models import TEMPORAL, build_model, count_params, init_input
 from auvjax.gate.residual import fit_residual
@@ -158,10 +158,15 @@ class Gate:
         if self.params is not None:
             return np.exp(log_softmax_np(self._predict(self.params, Z)))
         if hasattr(self.estimator, "predict_proba"):
-            return self.estimator.predict_proba(Z)
+            return self._estimator_call(self.estimator.predict_proba, Z)
         onehot = np.zeros((len(Z), self.num_classes))  # SVC without probability: hard votes
-        onehot[np.arange(len(Z)), self.estimator.predict(Z)] = 1.0
+        onehot[np.arange(len(Z)), self._estimator_call(self.estimator.predict, Z)] = 1.0
         return onehot
+
+    def _estimator_call(self, method, Z: np.ndarray) -> np.ndarray:
+        """An estimator's prediction ``method(Z)``; an SVM's on every core (:func:`in_threads`:
+        the forest and MiniRocket use them already)."""
+        return in_threads(method, Z) if self.base_model == "svm" else method(Z)
 
     def predict_proba(self, X) -> np.ndarray:
         """Class probabilities: (n, K) per window, or (n·l, K) for the per-sample models."""
@@ -174,7 +179,7 @@ class Gate:
     def predict(self, X) -> np.ndarray:
         """Labels: (n,) per window, or (n·l,) for the per-sample models."""
         if self.params is None and self.model in SAMPLE_MODELS:  # SVC's own ovo vote
-            return self.estimator.predict(self._inputs(X)).astype(np.int64)
+            return self._estimator_call(self.estimator.predict, self._inputs(X)).astype(np.int64)
         return self.predict_proba(X).argmax(-1)
 
     def evaluate(self, X, y) -> dict[str, Any]:
