@@ -81,10 +81,10 @@ from auvjax.distributed import (
     label_process_logs,
     primary_alone,
 )
-from auvjax.errors import ConfigError
+from auvjax.errors import ConfigError, GateError
 from auvjax.files import write_text_atomic
-from auvjax.gate import (CHECKPOINTED, ENSEMBLE_FILE, MODELS, NEURAL, POOLED, TWINS, Ensemble, evaluate_twins, fit,
-                         fit_twins, load, load_saved, scored_in_one_pass)
+from auvjax.gate import (CHECKPOINTED, ENSEMBLE_FILE, MODELS, NEURAL, POOLED, TWINS, Ensemble, check_options,
+                         evaluate_twins, fit, fit_twins, load, load_saved, scored_in_one_pass)
 from auvjax.gate.baselines import warm_up_minirocket
 from auvjax.gate.distill import residual_teacher
 from auvjax.gate.models import TEMPORAL, build_model
@@ -122,8 +122,30 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
     unknown = [m for m in models if m not in MODELS]
     if unknown:
         raise ConfigError(f"unknown model(s) {unknown}; valid models: {list(MODELS)}")
-    for name in models:  # before any work: a bad option stops the job at once
-        _members(name, (cfg.model[name] or {}).get("members", 1))
+    # resampled noise: the neural gates train on clean windows plus a fresh draw every batch
+    resample = data.train_noise == "resample" and np.any(np.asarray(data.noise_std, float) > 0)
+
+    def plan(name):  # how the job fits model `name`: fit's options, windows scored a class, members
+        opts = OmegaConf.to_container(cfg.model[name], resolve=True) or {}
+        opts.pop("name", None)
+        per_class = opts.pop("eval_windows_per_class", None)
+        members = _members(name, opts.pop("members", 1))
+        if data.train_jitter:  # fit crops the longer windows: at random (LSTMs) or to the grid's
+            opts["crop_length"] = data.series_length
+        if name in NEURAL:
+            opts = {**dataclasses.asdict(train_cfg), **opts}
+        if resample and name in NEURAL:
+            opts["augment_noise_std"] = data.noise_std
+        if name == "residual":
+            opts["features"] = list(data.features)
+        return opts, per_class, members
+
+    for name in models:  # before any work: a bad option stops the job at once, not at the model's turn
+        opts, _, _ = plan(name)
+        try:
+            check_options(name, len(data.features), **opts)
+        except (GateError, ConfigError) as exc:  # (a training setting's says train.<key>: the model's own here)
+            raise ConfigError(f"model.{name}: {exc}") from None
     num_classes = int(cfg.get("num_classes") or data.num_contexts)
     if not 2 <= num_classes <= data.num_contexts:
         raise ConfigError(f"num_classes must be in [2, data.num_contexts = {data.num_contexts}] (a gate tells "
@@ -153,8 +175,6 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
     made = primary_alone("making the dataset", dataset)
     ds, path, reused = made if primary else dataset()  # the others read process 0's cached file
     log.info("%s dataset %s: %s", "reusing cached" if reused else "generated", path, ds.states.shape)
-    # resampled noise: the neural gates train on clean windows plus a fresh draw every batch
-    resample = data.train_noise == "resample" and np.any(np.asarray(data.noise_std, float) > 0)
     splits = make_splits(ds, num_classes, data.features, data.series_length, data.stride,
                          eval_stride=data.eval_stride, noise_std=data.noise_std, noise_seed=data.noise_seed,
                          clean_train=resample, train_jitter=data.train_jitter)
@@ -194,21 +214,6 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
     def reuse(name):
         log.info("reusing %s from the interrupted run in %s", name, workdir)
         gates[name], results["models"][name] = load_saved(workdir / "gates" / name), prev["models"][name]
-
-    def plan(name):  # how the job fits model `name`: fit's options, windows scored a class, members
-        opts = OmegaConf.to_container(cfg.model[name], resolve=True) or {}
-        opts.pop("name", None)
-        per_class = opts.pop("eval_windows_per_class", None)
-        members = _members(name, opts.pop("members", 1))
-        if data.train_jitter:  # fit crops the longer windows: at random (LSTMs) or to the grid's
-            opts["crop_length"] = data.series_length
-        if name in NEURAL:
-            opts = {**dataclasses.asdict(train_cfg), **opts}
-        if resample and name in NEURAL:
-            opts["augment_noise_std"] = data.noise_std
-        if name == "residual":
-            opts["features"] = list(data.features)
-        return opts, per_class, members
 
     if primary and any(m in NEURAL and m not in reusable for m in models):  # once a job: process 0 alone
         _hint_allocator("light_lstm" in models and "light_lstm" not in reusable

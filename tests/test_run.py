@@ -534,6 +534,17 @@ def test_bad_config_is_rejected_with_a_clear_message(tmp_path, override, message
 @pytest.mark.parametrize("overrides,message", [
     (("data.features=[u,v,zz]",), "no column 'zz' in a dataset of vehicle 'dagon'"),
     (("model=light_lstm", "model.light_lstm.members=0"), "an integer >= 1"),
+    # a model's options, checked for every selected model before the data and the first gate
+    # (session 52; before it, at that model's turn, after the simulation and the models before it)
+    (("model=[light_lstm,rf]", "+model.rf.foo=1"), r"model.rf: unknown options for rf: \['foo'\]"),
+    (("model=[rf,svm]", "model.svm.grid.C=[-1.0]"),
+     r"model.svm: svm grid point \{'C': -1.0, 'gamma': 'scale'\}: The 'C' parameter of SVC must be"),
+    (("model=rf", "model.rf.grid.n_estimators=7"), "model.rf: rf grid .*each entry must be a non-empty list"),
+    (("model=[rf,light_lstm]", "+model.light_lstm.hidden=[0]"), r"model.light_lstm: hidden = \[0\]"),
+    (("model=light_lstm", "+model.light_lstm.foo=1"), r"model.light_lstm: unknown options \['foo'\]"),
+    (("model=light_lstm", "+model.light_lstm.learning_rate=-1"), "model.light_lstm: .*learning_rate must be positive"),
+    (("model=minirocket", "model.minirocket.n_kernels=0"), "model.minirocket: n_kernels must be an integer >= 1"),
+    (("model=residual", "model.residual.ridge=-1"), "model.residual: ridge must be >= 0"),
 ])
 def test_options_that_would_fail_after_the_simulation_are_refused_before_it(tmp_path, overrides, message):
     from auvjax.errors import ConfigError

@@ -49,10 +49,11 @@ import orbax.checkpoint as ocp
 from auvjax.distributed import is_primary, process_local_checkpointing
 from auvjax.errors import GateError
 from auvjax.files import read_pickle, write_pickle_atomic, write_text_atomic
-from auvjax.gate.baselines import fit_minirocket, grid_search, in_threads, pool_log_proba
+from auvjax.gate.baselines import (check_n_kernels, fit_minirocket, grid_points, grid_search, in_threads,
+                                   pool_log_proba)
 from auvjax.gate.distill import distillation_targets
 from auvjax.gate.models import TEMPORAL, build_model, count_params, init_input
-from auvjax.gate.residual import fit_residual
+from auvjax.gate.residual import check_residual_options, fit_residual
 from auvjax.gate.train import History, TrainConfig, log_softmax_np, make_predict, train_network
 from auvjax.windows import Scaler
 
@@ -67,8 +68,9 @@ TWINS = {"mlp": "mlp_window", "mlp_window": "mlp", "rf": "rf_window", "rf_window
 GRID_SEARCHED = ("svm", "rf", "svm_window", "rf_window")
 CHECKPOINTED = (*NEURAL, *GRID_SEARCHED)
 __all__ = ["CHECKPOINTED", "MODELS", "NEURAL", "POOLED", "SAMPLE_MODELS", "TWINS", "Ensemble", "Gate", "TrainConfig",
-           "cached_gate", "evaluate_twins", "fit", "fit_ensemble", "fit_or_load", "fit_twins", "geometric_mean_proba",
-           "load", "load_ensemble", "load_saved", "pool_log_proba", "score_labels", "scored_in_one_pass"]
+           "cached_gate", "check_options", "evaluate_twins", "fit", "fit_ensemble", "fit_or_load", "fit_twins",
+           "geometric_mean_proba", "load", "load_ensemble", "load_saved", "pool_log_proba", "score_labels",
+           "scored_in_one_pass"]
 ENSEMBLE_FILE = "ensemble.json"  # marks a whole saved Ensemble, as gate.json marks a Gate
 
 
@@ -452,11 +454,9 @@ ESTIMATOR_OPTIONS = {
 }
 
 
-def _fit_estimator(model, Ztr, y_train, Zva, y_val, overrides, twin: str | None = None,
-                   workdir: str | Path | None = None) -> list[tuple[Any, dict]]:
-    """SVM, RF (per sample or pooled), MiniRocket or the residual gate on the scaled windows Z:
-    [(estimator, info)], and a second pair for the forest's ``twin`` from the same grid fits.
-    ``workdir``: where the SVM's and the forest's grid searches keep their progress."""
+def _estimator_options(model: str, overrides: dict[str, Any]) -> dict[str, Any]:
+    """The options of an SVM, forest, MiniRocket or residual gate, taken from ``overrides`` (which
+    must hold nothing else) and checked as far as they can be without data."""
     base = POOLED.get(model, model)
     allowed = ESTIMATOR_OPTIONS[base]
     kw = {k: overrides.pop(k) for k in allowed if k in overrides}
@@ -465,6 +465,59 @@ def _fit_estimator(model, Ztr, y_train, Zva, y_val, overrides, twin: str | None 
     if base == "residual":
         if "features" not in kw:
             raise GateError("the residual gate needs the feature names: fit(..., features=[...])")
+        check_residual_options(**kw)
+    elif base == "minirocket":
+        check_n_kernels(kw.get("n_kernels", 10_000))
+    else:
+        grid_points(base, kw.get("grid"), seed=kw.get("seed", 0), pooled=model in POOLED)
+    return kw
+
+
+def _network_options(model: str, overrides: dict[str, Any], num_features: int):
+    """(TrainConfig, architecture options, per-feature training noise std or None) of a neural
+    gate, taken from ``overrides`` (which may keep only what the caller checks itself)."""
+    base = POOLED.get(model, model)
+    train_keys = {f.name for f in fields(TrainConfig)}
+    tcfg = TrainConfig(**{k: overrides.pop(k) for k in list(overrides) if k in train_keys}).validate()
+    arch = {k: overrides.pop(k) for k in ("hidden", "dense", "dropout", "readout", "remat") if k in overrides}
+    for option in ("readout", "remat"):
+        if option in arch and base not in TEMPORAL:
+            raise GateError(f"{option} is an option of the recurrent gates {sorted(TEMPORAL)}, not of {model}")
+    augment = _augment_std(overrides.pop("augment_noise_std", None), num_features)
+    if overrides:
+        raise GateError(f"unknown options {sorted(overrides)}; training options: "
+                        f"{sorted(train_keys | {'augment_noise_std'})}")
+    build_model(base, 2, **arch)  # the layer sizes, dropout, readout and remat
+    return tcfg, arch, augment
+
+
+def check_options(model: str, num_features: int, **options) -> None:
+    """Raise the :class:`GateError` that :func:`fit` would raise for ``options`` alone, whatever
+    the data: an unknown model or option, a training setting or layer size out of range, a grid
+    point scikit-learn refuses. :func:`fit`'s own keywords (``workdir``, ``crop_length``, ...)
+    are accepted and not checked. ``python -m auvjax.run`` checks every selected model so before
+    it makes its data or trains a gate."""
+    if model not in MODELS:
+        raise GateError(f"unknown model {model!r}; valid models: {list(MODELS)}")
+    overrides = {k: v for k, v in options.items() if k not in FIT_KEYWORDS}
+    if POOLED.get(model, model) in ESTIMATOR_OPTIONS:
+        _estimator_options(model, overrides)
+    else:
+        _network_options(model, overrides, num_features)
+
+
+# fit()'s keywords that are not a model's options
+FIT_KEYWORDS = ("workdir", "crop_length", "restart_mismatched", "teacher_proba")
+
+
+def _fit_estimator(model, Ztr, y_train, Zva, y_val, overrides, twin: str | None = None,
+                   workdir: str | Path | None = None) -> list[tuple[Any, dict]]:
+    """SVM, RF (per sample or pooled), MiniRocket or the residual gate on the scaled windows Z:
+    [(estimator, info)], and a second pair for the forest's ``twin`` from the same grid fits.
+    ``workdir``: where the SVM's and the forest's grid searches keep their progress."""
+    base = POOLED.get(model, model)
+    kw = _estimator_options(model, overrides)
+    if base == "residual":
         return [fit_residual(Ztr, y_train, Zva, y_val, **kw)]  # identity scaler: physical units
     if base == "minirocket":
         return [fit_minirocket(Ztr, y_train, Zva, y_val, **kw)]
@@ -552,16 +605,7 @@ def _fit_gates(X_train, y_train, X_val, y_val, model: str, *, workdir: str | Pat
                                 workdir=workdir)
         fit_s = time.perf_counter() - t0 + fitted[0][1].get("resumed", {}).get("seconds", 0.0)
         return {m: Gate(m, K, scaler, est, info=info, train_time_s=fit_s) for m, (est, info) in zip(names, fitted)}
-    train_keys = {f.name for f in fields(TrainConfig)}
-    tcfg = TrainConfig(**{k: overrides.pop(k) for k in list(overrides) if k in train_keys}).validate()
-    arch = {k: overrides.pop(k) for k in ("hidden", "dense", "dropout", "readout", "remat") if k in overrides}
-    for option in ("readout", "remat"):
-        if option in arch and base not in TEMPORAL:
-            raise GateError(f"{option} is an option of the recurrent gates {sorted(TEMPORAL)}, not of {model}")
-    augment = _augment_std(overrides.pop("augment_noise_std", None), X_train.shape[2])
-    if overrides:
-        raise GateError(f"unknown options {sorted(overrides)}; training options: "
-                        f"{sorted(train_keys | {'augment_noise_std'})}")
+    tcfg, arch, augment = _network_options(model, overrides, X_train.shape[2])
     if (teacher_proba is None) != (tcfg.distill_weight == 0):
         raise GateError("knowledge distillation needs both teacher_proba and distill_weight > 0, got "
                         + ("teacher_proba without distill_weight" if teacher_proba is not None

@@ -106,12 +106,6 @@ def grid_search(kind: str, X: np.ndarray, y: np.ndarray, X_val: np.ndarray, y_va
     SVM is a calibrated SVC, another fit: one pool length for the SVM.) With ``workdir``
     the search keeps its scored points and best estimators there (:class:`SearchCheckpoint`):
     a search killed part-way resumes after its last scored point."""
-    # imported here: scikit-learn takes seconds to import, and most jobs train no baseline
-    from sklearn.calibration import CalibratedClassifierCV
-    from sklearn.svm import SVC
-
-    from auvjax.gate.forest import Forest
-
     if kind == "svm" and len(pool_lengths) > 1:
         raise ValueError("one pool length for the SVM: its pooled form is another estimator")
 
@@ -135,25 +129,7 @@ def grid_search(kind: str, X: np.ndarray, y: np.ndarray, X_val: np.ndarray, y_va
         idx = _stratified_subsample(y, svm_max_samples, seed)
         X, y = X[idx], y[idx]
         infos[0]["train_samples_used"] = int(len(idx))
-
-    def estimator(hp):
-        if kind == "svm":
-            if pool_lengths[0] is None:
-                return SVC(kernel="rbf", decision_function_shape="ovo", random_state=seed, **hp)
-            # calibration needs one decision column per class: "ovr" (the fit is ovo either way)
-            return CalibratedClassifierCV(SVC(kernel="rbf", random_state=seed, **hp), ensemble=False)
-        return Forest(random_state=seed, n_jobs=n_jobs, **hp)
-
-    points = []  # every point checked before the first fit, not when the search reaches it
-    for values in itertools.product(*grid.values()):
-        hp = dict(zip(grid, values))
-        try:
-            est = estimator(hp)
-            for e in (est, est.estimator) if isinstance(est, CalibratedClassifierCV) else (est,):
-                e._validate_params()
-        except (TypeError, ValueError) as exc:  # sklearn's InvalidParameterError is both
-            raise GateError(f"{kind} grid point {hp}: {exc}") from None
-        points.append((hp, est))
+    points = grid_points(kind, grid, seed=seed, n_jobs=n_jobs, pooled=pool_lengths[0] is not None)
     best: list[Any] = [None] * len(pool_lengths)
     best_at: list[int | None] = [None] * len(pool_lengths)  # the best's point index, for the checkpoint
     best_score = [-1.0] * len(pool_lengths)
@@ -187,6 +163,48 @@ def grid_search(kind: str, X: np.ndarray, y: np.ndarray, X_val: np.ndarray, y_va
         if done:
             info["resumed"] = {"points": len(done), "seconds": resumed_s}
     return list(zip(best, infos))
+
+
+def grid_points(kind: str, grid: dict[str, list[Any]] | None = None, *, seed: int = 0, n_jobs: int = -1,
+                pooled: bool = False) -> list[tuple[dict[str, Any], Any]]:
+    """[(hyperparameters, unfitted estimator)] of each point of an SVM (``pooled``: calibrated) or
+    forest grid, each checked by scikit-learn: a point it refuses is a :class:`GateError` before
+    any fit (:func:`auvjax.gate.check_options` calls this before a job makes its data)."""
+    # imported here: scikit-learn takes seconds to import, and most jobs train no baseline
+    from sklearn.calibration import CalibratedClassifierCV
+    from sklearn.svm import SVC
+
+    from auvjax.gate.forest import Forest
+
+    grid = dict(GRIDS[kind] if grid is None else grid)
+    if not all(not isinstance(v, str) and np.ndim(v) == 1 and len(v) > 0 for v in grid.values()):
+        raise GateError(f"{kind} grid {grid}: each entry must be a non-empty list of values")
+
+    def estimator(hp):
+        if kind == "svm":
+            if not pooled:
+                return SVC(kernel="rbf", decision_function_shape="ovo", random_state=seed, **hp)
+            # calibration needs one decision column per class: "ovr" (the fit is ovo either way)
+            return CalibratedClassifierCV(SVC(kernel="rbf", random_state=seed, **hp), ensemble=False)
+        return Forest(random_state=seed, n_jobs=n_jobs, **hp)
+
+    points = []
+    for values in itertools.product(*grid.values()):
+        hp = dict(zip(grid, values))
+        try:
+            est = estimator(hp)
+            for e in (est, est.estimator) if isinstance(est, CalibratedClassifierCV) else (est,):
+                e._validate_params()
+        except (TypeError, ValueError) as exc:  # sklearn's InvalidParameterError is both
+            raise GateError(f"{kind} grid point {hp}: {exc}") from None
+        points.append((hp, est))
+    return points
+
+
+def check_n_kernels(n_kernels) -> None:
+    """MiniRocket's ``n_kernels``: an integer >= 1 (aeon raises 1-83 to 84 itself)."""
+    if not (isinstance(n_kernels, int | np.integer) and not isinstance(n_kernels, bool) and n_kernels >= 1):
+        raise GateError(f"n_kernels must be an integer >= 1, got {n_kernels!r}")
 
 
 class SearchCheckpoint:
@@ -284,8 +302,7 @@ def fit_minirocket(X: np.ndarray, y: np.ndarray, X_val: np.ndarray, y_val: np.nd
         raise GateError("model 'minirocket' needs aeon: pip install 'auvjax[tsc]'") from None
     if X.shape[1] < 9:
         raise GateError(f"minirocket needs windows of at least 9 samples, got {X.shape[1]}")
-    if not (isinstance(n_kernels, int | np.integer) and n_kernels >= 1):  # (aeon raises 1-83 to 84)
-        raise GateError(f"n_kernels must be an integer >= 1, got {n_kernels!r}")
+    check_n_kernels(n_kernels)
     warm_up = _warm_ups.get(X.shape[2] > 1)
     if warm_up is not None:  # it is ahead of this fit: wait, then load its kernels from numba's cache
         warm_up.wait()

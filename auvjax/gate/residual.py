@@ -158,16 +158,22 @@ class ResidualClassifier:
         return np.sqrt(-2.0 * sample_log_likelihood(self.experts, X).mean(axis=1) / 3.0)
 
 
-def fit_residual(X_train: np.ndarray, y_train: np.ndarray, X_val: np.ndarray, y_val: np.ndarray, *,
-                 features: Sequence[str], fit_samples: int = 600, ridge: float = 1e-8,
-                 sigma_floor: float = 1e-3) -> tuple[ResidualClassifier, dict]:
-    """Experts from the first ``fit_samples`` training samples of each class (raw windows)."""
+def check_residual_options(*, fit_samples: int = 600, ridge: float = 1e-8, sigma_floor: float = 1e-3,
+                           features: Sequence[str] | None = None) -> None:
+    """The :class:`GateError` :func:`fit_residual` raises for these options, if any."""
     if not (isinstance(fit_samples, int | np.integer) and fit_samples >= 1):
         raise GateError(f"fit_samples must be an integer >= 1, got {fit_samples!r}")
     if not 0 <= ridge < float("inf"):
         raise GateError(f"ridge must be >= 0 and finite, got {ridge!r}")
     if not 0 < sigma_floor < float("inf"):
         raise GateError(f"sigma_floor (the experts' smallest residual std) must be positive, got {sigma_floor!r}")
+
+
+def fit_residual(X_train: np.ndarray, y_train: np.ndarray, X_val: np.ndarray, y_val: np.ndarray, *,
+                 features: Sequence[str], fit_samples: int = 600, ridge: float = 1e-8,
+                 sigma_floor: float = 1e-3) -> tuple[ResidualClassifier, dict]:
+    """Experts from the first ``fit_samples`` training samples of each class (raw windows)."""
+    check_residual_options(fit_samples=fit_samples, ridge=ridge, sigma_floor=sigma_floor)
     K = int(y_train.max()) + 1
     trajectories = []
     for c in range(K):
