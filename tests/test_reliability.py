@@ -24,6 +24,15 @@ def logs(r):
     return r.stdout + r.stderr
 
 
+def forest_pair_job(tmp_path):
+    """The job of rf and rf_window on a two-point forest grid, data cached under ``tmp_path``."""
+    from .test_run import compose_run
+
+    grid = "{n_estimators:[20,50],max_depth:[12]}"
+    return compose_run("model=[rf,rf_window]", f"model.rf.grid={grid}", f"model.rf_window.grid={grid}",
+                       f"data.cache_dir={tmp_path / 'c'}")
+
+
 def test_rerun_skips_a_completed_job_and_resumes_an_interrupted_one(tmp_path, caplog):
     from auvjax.run import train_and_evaluate
 
@@ -122,11 +131,7 @@ def test_a_job_killed_in_a_grid_search_resumes_it_after_the_last_scored_point(tm
     from auvjax.gate.forest import Forest
     from auvjax.run import train_and_evaluate
 
-    from .test_run import compose_run
-
-    grid = "{n_estimators:[20,50],max_depth:[12]}"
-    cfg = compose_run("model=[rf,rf_window]", f"model.rf.grid={grid}", f"model.rf_window.grid={grid}",
-                      f"data.cache_dir={tmp_path / 'c'}")
+    cfg = forest_pair_job(tmp_path)
     whole = train_and_evaluate(cfg, tmp_path / "whole")
     assert not (tmp_path / "whole" / "checkpoints" / "rf").exists()
     fits, fit_forest = [], Forest.fit
@@ -210,11 +215,7 @@ def test_a_full_disk_while_saving_a_gate_is_one_line_and_the_rerun_resumes(tmp_p
     from auvjax.gate.forest import Forest
     from auvjax.run import train_and_evaluate
 
-    from .test_run import compose_run
-
-    grid = "{n_estimators:[20,50],max_depth:[12]}"
-    cfg = compose_run("model=[rf,rf_window]", f"model.rf.grid={grid}", f"model.rf_window.grid={grid}",
-                      f"data.cache_dir={tmp_path / 'c'}")
+    cfg = forest_pair_job(tmp_path)
     dump, out = pickle.dump, tmp_path / "job"
 
     def full_disk(obj, f, *args, **kwargs):  # a gate's pickle, not the search's point_<j>.pkl

@@ -452,6 +452,8 @@ ESTIMATOR_OPTIONS = {
     "minirocket": ("n_kernels", "seed", "n_jobs"),
     "residual": ("features", "fit_samples", "ridge", "sigma_floor"),
 }
+# fit()'s keywords that are not a model's options (check_options passes them by)
+FIT_KEYWORDS = ("workdir", "crop_length", "restart_mismatched", "teacher_proba")
 
 
 def _estimator_options(model: str, overrides: dict[str, Any]) -> dict[str, Any]:
@@ -504,10 +506,6 @@ def check_options(model: str, num_features: int, **options) -> None:
         _estimator_options(model, overrides)
     else:
         _network_options(model, overrides, num_features)
-
-
-# fit()'s keywords that are not a model's options
-FIT_KEYWORDS = ("workdir", "crop_length", "restart_mismatched", "teacher_proba")
 
 
 def _fit_estimator(model, Ztr, y_train, Zva, y_val, overrides, twin: str | None = None,
