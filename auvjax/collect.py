@@ -40,7 +40,9 @@ from typing import Any
 
 import yaml
 
+from auvjax._cli import clean_errors
 from auvjax.config import load_data_config
+from auvjax.errors import ConfigError
 from auvjax.files import write_csv_atomic, write_text_atomic
 from auvjax.provenance import machine_label
 from auvjax.windows import resolve_strides
@@ -51,12 +53,31 @@ PAPER_D10_TEST = {("lstm", False): 0.949, ("light_lstm", False): 0.958,
 
 
 def _hydra_config(path: Path) -> dict[str, Any]:
-    """The job's Hydra config (``noise=both`` writes into clean/ and noise/), or {}."""
+    """The config an older ``results.json``'s job recorded in ``.hydra/config.yaml``
+    (``noise=both`` writes into clean/ and noise/), or {}: where there is none, and, with a
+    warning, where it is not a config a job could have run (unreadable, or refused: a later run
+    in the same folder that was refused still rewrote it)."""
     for d in (path.parent, path.parent.parent):
         cfg = d / ".hydra" / "config.yaml"
         if cfg.exists():
-            return yaml.safe_load(cfg.read_text()) or {}
-    return {}
+            break
+    else:
+        return {}
+    try:
+        hydra = yaml.safe_load(cfg.read_text()) or {}
+        if not isinstance(hydra, dict):
+            raise ConfigError("not a mapping of config groups")
+        for group in ("vehicle", "train"):
+            if not isinstance(hydra.get(group) or {}, dict):
+                raise ConfigError(f"its {group} is not a mapping")
+        load_data_config(hydra.get("data") or {})
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, ConfigError) as exc:
+        first = (str(exc).strip().splitlines() or [""])[0]
+        print(f"auvjax.collect: warning: {path}: its job's {cfg.relative_to(path.parent.parent)} is not a config a "
+              f"job ran ({first}); its row takes today's defaults for what results.json does not record",
+              file=sys.stderr)
+        return {}
+    return hydra
 
 
 def _train_stride(res: dict[str, Any], hydra: dict[str, Any]) -> int:
@@ -96,11 +117,14 @@ def load_rows(sweep: Path) -> list[dict[str, Any]]:
             continue
         noise = res.get("noise_std")
         noisy = bool(any(float(x) > 0 for x in noise)) if isinstance(noise, list) else float(noise or 0) > 0
-        # older results.json files lack the stride and ema_decay: their Hydra config has them
-        hydra = _hydra_config(path)
+        # results.json holds all a row reads since session 53 (its "generation"); an older one
+        # lacks some of it (the vehicle, the data settings, the stride, defaults left out), which
+        # its job's Hydra record has, where no later run in the same folder has overwritten it
+        hydra = {} if "generation" in res else _hydra_config(path)
         stride = _train_stride(res, hydra)
         hydra_ema = (hydra.get("train") or {}).get("ema_decay")
         hydra_monitor = (hydra.get("train") or {}).get("monitor", "val_loss")
+        generation = _generation(res, hydra)
         for model, r in res.get("models", {}).items():
             # another head on the same layers, or a teacher's targets, make another method, not
             # another try of the paper's
@@ -131,20 +155,20 @@ def load_rows(sweep: Path) -> list[dict[str, Any]]:
                          "weight_decay": r.get("weight_decay"),
                          # the LSTM gates alone train on jittered windows
                          "train_jitter": res.get("train_jitter", 0) if model in ("lstm", "light_lstm") else 0,
-                         "vehicle": (hydra.get("vehicle") or {}).get("name"),
+                         "vehicle": res.get("vehicle", (hydra.get("vehicle") or {}).get("name")),
                          "machine": machine_label(res.get("machine")),  # a seed repeats only on its kind
                          "fitted_with": r.get("fitted_with"),  # its twin's fit made it (and timed it)
-                         "generation": _generation(hydra)})
+                         "generation": generation})
     return _name_other_datasets(rows)
 
 
-def _generation(hydra: dict[str, Any]) -> str:
-    """The run's data-generation settings (:meth:`DataConfig.generation_dict`, with today's
-    defaults for keys its config predates) as JSON, but for its number of contexts: context k
-    depends only on (seed, k), so D3 is the first 3 contexts of D100."""
-    settings = load_data_config(hydra.get("data") or {}).generation_dict()
-    del settings["num_contexts"]
-    return json.dumps(settings, sort_keys=True)
+def _generation(res: dict[str, Any], hydra: dict[str, Any]) -> str:
+    """The run's data-generation settings (:meth:`DataConfig.generation_dict`: its
+    ``results.json``'s, or for an older file its Hydra record's, with today's defaults for keys
+    that config predates) as JSON, but for its number of contexts: context k depends only on
+    (seed, k), so D3 is the first 3 contexts of D100."""
+    settings = res.get("generation") or load_data_config(hydra.get("data") or {}).generation_dict()
+    return json.dumps({k: v for k, v in settings.items() if k != "num_contexts"}, sort_keys=True)
 
 
 def _label_minority(rows: list[dict[str, Any]], key: str, label) -> None:
@@ -422,6 +446,7 @@ def comparison_table(rows: list[dict[str, Any]], out: Path) -> Path:
     return out / "comparison.md"
 
 
+@clean_errors
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(prog="python -m auvjax.collect", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -8,7 +8,9 @@ writes to the Hydra output directory:
   "models": {NAME: {"train_acc", "val_acc", "test_acc", "epochs", "train_time_s",
   "predict_time_per_window_s", "num_params", "per_sample", ...}}}`` plus ``"machine"`` and ``"code"``,
   what ran it (:func:`auvjax.provenance.made_by`: a seed repeats a result only on the same kind of
-  machine), and ``"dataset_made_by"``, the dataset file's own record; and ``results.md``, the same as a table;
+  machine), ``"dataset_made_by"``, the dataset file's own record, and ``"vehicle"`` (its name) and
+  ``"generation"`` (the data's generation settings), what :mod:`auvjax.collect` groups runs by;
+  and ``results.md``, the same as a table;
 * ``history_<model>.json`` per neural model, ``gates/<model>/`` (saved gates);
 * figures: ``val_accuracy.png`` (the paper's Fig. 3), ``confusion_<model>.png``,
   ``train_time.png`` (Fig. 5).
@@ -189,6 +191,9 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
                                "stride": stride, "eval_stride": eval_stride, "train_noise": data.train_noise,
                                "train_jitter": data.train_jitter,
                                "dataset": str(path), "config_hash": config_hash, "complete": False,
+                               # what auvjax.collect reads of the data (before session 53: of .hydra/,
+                               # which a later run in the same folder overwrites even when it fails)
+                               "vehicle": vehicle.name, "generation": data.generation_dict(),
                                **made_by(),
                                # its last bits depend on the machine and code that simulated it
                                "dataset_made_by": json.loads(ds.made_by) if ds.made_by else None, "models": {}}

@@ -52,6 +52,16 @@ def test_smoke_runs_the_whole_pipeline(tmp_path, cache, caplog):
         assert (out / fig).stat().st_size > 5_000, fig
     assert "| lstm |" in (out / "results.md").read_text()
     assert (out / "history_light_lstm.json").exists()
+    # results.json records what auvjax.collect groups runs by, so a refused rerun in the same
+    # folder, which still rewrites .hydra/ (Hydra writes it before the job starts), changes no row
+    from auvjax.collect import load_rows
+
+    assert res["vehicle"] == "dagon" and res["generation"]["duration_s"] == 3000
+    rows = load_rows(out)
+    r = run(["auvjax.run", "experiment=smoke", "data.duration_s=-1", f"hydra.run.dir={out}", f"data.cache_dir={cache}"])
+    assert r.returncode == 2 and "data.duration_s must be positive" in r.stderr and "Traceback" not in r.stderr
+    assert "duration_s: -1" in (out / ".hydra" / "config.yaml").read_text()
+    assert load_rows(out) == rows
     # a second job (in process) reuses the cached dataset (same generating config),
     # and a model can be selected and scored on a few spread windows a class
     with caplog.at_level("INFO", logger="auvjax"):
@@ -225,6 +235,33 @@ def test_collect_keeps_runs_on_another_vehicle_out_of_the_cells_of_the_rest(tmp_
             (tmp_path / "out" / "comparison.md").read_text().splitlines() if line.startswith("| residual")}
     assert rows["| residual"][8] == "0.970" and rows["| residual (period_hold_s=100.0)"][8] == "0.995"
     assert rows["| residual (dagon_asymmetric)"][8] == "0.990"
+
+
+def test_collect_reads_an_older_results_file_past_a_hydra_record_no_job_ran(tmp_path, capsys):
+    """An older results.json (before session 53 it left the vehicle and the data settings to
+    .hydra/) beside a Hydra record that no job ran (a refused rerun's, or damaged) is collected
+    with today's defaults and a warning naming it, not a traceback."""
+    from auvjax.collect import main
+
+    res = {"experiment": "smoke", "num_classes": 3, "series_length": 20, "noise_std": 0.0,
+           "models": {"rf": {"train_acc": 1.0, "val_acc": 0.9, "test_acc": 0.8}}}
+    records = {"refused": "data:\n  duration_s: -1\n", "unparsable": "data: [1\n", "groups": "- 1\n",
+               "vehicle": "vehicle: dagon\n", "stride": "data:\n  stride: every\n"}
+    for job, text in records.items():
+        (tmp_path / job / ".hydra").mkdir(parents=True)
+        (tmp_path / job / "results.json").write_text(json.dumps(res))
+        (tmp_path / job / ".hydra" / "config.yaml").write_text(text)
+    main([str(tmp_path)])
+    err = capsys.readouterr().err
+    for job in records:
+        assert f"{tmp_path / job / 'results.json'}: its job's {job}/.hydra/config.yaml is not a config a job ran" in err
+    assert "data.duration_s must be positive" in err and "its vehicle is not a mapping" in err
+    with (tmp_path / "collected" / "all_runs.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert sorted(r["job"] for r in rows) == sorted(records) and {r["stride"] for r in rows} == {"20"}
+    # each is the one method, rf: today's default settings for all five, none another dataset
+    assert [line.split(" | ")[:3] for line in (tmp_path / "collected" / "comparison.md").read_text().splitlines()
+            if line.startswith("| rf")] == [["| rf", "sample", "0.800"]]
 
 
 def test_config_hash_of_the_default_training_noise_is_that_of_older_configs():
