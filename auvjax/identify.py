@@ -2,11 +2,14 @@
 
 Writes to the Hydra output directory: ``vehicle.yaml`` (loadable as
 ``conf/vehicle/<name>.yaml``), ``report.json``, ``eval_predictions.csv``, ``fit.png``
-and ``history.json``.
+and ``history.json``. While it fits, ``checkpoints/simulation_error.pkl`` keeps the
+simulation-error fit's progress: the same command with the same ``hydra.run.dir`` resumes a
+killed identification from there (deleted once the outputs are written).
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 from pathlib import Path
 
@@ -42,7 +45,8 @@ def write_outputs(result: Identification, out: Path) -> None:
     write_text_atomic(out / "report.json", json.dumps({**result.report, **made_by()}, indent=1))
     h = result.history
     write_text_atomic(out / "history.json", json.dumps(
-        {"step": h.step, "train_loss": h.train_loss, "val_loss": h.val_loss, "seconds": h.seconds}, indent=1))
+        {"step": h.step, "train_loss": h.train_loss, "val_loss": h.val_loss, "seconds": h.seconds,
+         **({"resumed": h.resumed} if h.resumed else {})}, indent=1))
     win, sim = result.eval_windows, result.eval_sim
     write_csv_atomic(out / "eval_predictions.csv", ["run", "window", "step", "u", "v", "r", "u_sim", "v_sim", "r_sim"],
                      ([int(win.run[k]), k, s, *(f"{x:.6g}" for x in win.nu[k, s]), *(f"{x:.6g}" for x in sim[k, s])]
@@ -92,8 +96,12 @@ def main(cfg: DictConfig) -> None:
     prior = load_vehicle(scfg.prior)
     log.info("identifying %s from %s: runs %s (%d samples), on %s", scfg.name, data.source, data.run_ids,
              sum(len(r) for r in data.runs), describe())
-    result = identify(data, prior, scfg, eval_log)
+    checkpoint = out / "checkpoints" / "simulation_error.pkl"
+    result = identify(data, prior, scfg, eval_log, checkpoint=checkpoint)
     write_outputs(result, out)
+    checkpoint.unlink(missing_ok=True)
+    with contextlib.suppress(OSError):  # (unless something else is kept there)
+        checkpoint.parent.rmdir()
     r = result.report
     for split in ("train", "eval"):
         log.info("%s NRMSE 30 s sim: %s | accel: %s", split,

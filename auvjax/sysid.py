@@ -37,6 +37,9 @@ the same functions the simulator uses): nothing is re-implemented here.
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
+import json
 import logging
 import time
 from collections.abc import Callable
@@ -54,6 +57,7 @@ from tqdm.auto import tqdm
 
 from auvjax.dynamics import is_asymmetric, planar_feature_weights, planar_features
 from auvjax.errors import ConfigError, LogError
+from auvjax.files import read_pickle, write_pickle_atomic
 from auvjax.logs import Log, Run
 from auvjax.vehicle import PLANAR_DOF, PlanarVehicle, Thrusters, Vehicle, to_planar
 
@@ -481,16 +485,61 @@ class FitHistory:
     val_loss: list[float] = field(default_factory=list)
     seconds: list[float] = field(default_factory=list)
     refined: dict[str, Any] = field(default_factory=dict)
+    resumed: dict[str, Any] = field(default_factory=dict)  # {"step", "seconds"} of a resumed fit
+
+
+# the settings that do not change what the simulation-error fit computes (a checkpoint of a
+# run with other values of these resumes; the fit's data is in the checkpoint's key itself)
+_UNFITTED = ("progress", "name", "eval_data", "eval_runs")
+
+
+def _fit_key(train: Windows, val: Windows, th0, scale, cfg: SysIdConfig, lam: float) -> str:
+    """What a checkpoint of :func:`fit_simulation_error` must have been made from to resume
+    it: the windows, the start θ, the scale and the fit's settings (a digest)."""
+    h = hashlib.sha256()
+    for a in (train.nu, train.cmd, val.nu, val.cmd, np.asarray(scale), *jax.tree.leaves(th0)):
+        a = np.ascontiguousarray(a)
+        h.update(f"{a.dtype}{a.shape}".encode())
+        h.update(a.tobytes())
+    settings = {k: v for k, v in dataclasses.asdict(cfg).items() if k not in _UNFITTED}
+    h.update(json.dumps({**settings, "dt": [train.dt, val.dt], "eq_weight_used": lam}, sort_keys=True,
+                        default=str).encode())
+    return h.hexdigest()[:16]
+
+
+def _resumed(checkpoint: Path | None, key: str):
+    """The state a killed fit saved in ``checkpoint``, or None (none there, or another fit's)."""
+    if checkpoint is None or not checkpoint.exists():
+        return None
+    try:
+        saved = read_pickle(checkpoint)
+    except Exception as exc:  # (a file no fit wrote: it is replaced by this fit's)
+        logger.warning("%s is not a checkpoint of the simulation-error fit (%s): fitting from the start",
+                       checkpoint, type(exc).__name__)
+        return None
+    if not isinstance(saved, dict) or saved.get("key") != key:
+        logger.warning("%s holds the checkpoint of another fit (other logs, settings or start: the equation-error "
+                       "start differs in its last bits on another kind of machine): fitting from the start", checkpoint)
+        return None
+    return saved
 
 
 def fit_simulation_error(train: Windows, val: Windows, param: Parametrisation, th0, cfg: SysIdConfig,
-                         scale, eq_residuals: Callable | None = None) -> tuple[Any, FitHistory]:
+                         scale, eq_residuals: Callable | None = None, *,
+                         checkpoint: str | Path | None = None) -> tuple[Any, FitHistory]:
     """Adam (then Levenberg–Marquardt or L-BFGS) on the multiple-shooting loss, early-stopped on ``val``.
 
     With ``cfg.eq_weight`` > 0 the training loss adds that weight times the mean squared
     ``eq_residuals`` (:func:`equation_error_residuals` of the training log): the fit must
     also explain the logged accelerations, which holds it near the equation-error
     solution. Early stopping always uses the simulation error on ``val`` alone.
+
+    With ``checkpoint`` (a file path), the Adam loop saves its whole state there at every
+    evaluation (atomically: θ, the optimiser's state, the best θ so far, the history), and
+    a fit of the same windows, start and settings that finds it there resumes from it
+    instead of from ``th0``: a fit killed and run again ends as the uninterrupted one,
+    bit for bit. ``history.resumed`` then says from which step, and ``history.seconds``
+    counts the killed run's time. The caller deletes the file once it no longer needs it.
     """
     wfn = _weights_fn(param)
     scale = jnp.asarray(scale)
@@ -515,11 +564,30 @@ def fit_simulation_error(train: Windows, val: Windows, param: Parametrisation, t
 
     hist = FitHistory()
     th, best_th = th0, th0
-    best = float(val_loss(th0))
-    since_best = 0
-    t0 = time.perf_counter()
-    bar = tqdm(range(cfg.steps), desc="simulation-error fit", disable=not cfg.progress, leave=False)
+    since_best, done, stopped, before = 0, 0, False, 0.0
+    checkpoint = Path(checkpoint) if checkpoint is not None else None
+    key = _fit_key(train, val, th0, scale, cfg, lam) if checkpoint is not None else ""
+    saved = _resumed(checkpoint, key)
+    if checkpoint is not None:
+        checkpoint.parent.mkdir(parents=True, exist_ok=True)
+    if saved is not None:
+        # (the saved arrays as the leaves of the start's own trees: the same types, so the
+        # compiled step is the one an uninterrupted fit runs)
+        as_of = lambda like, tree: jax.tree.unflatten(jax.tree.structure(like), jax.tree.leaves(tree))  # noqa: E731
+        th, best_th, state = as_of(th0, saved["th"]), as_of(th0, saved["best_th"]), as_of(state, saved["state"])
+        best, since_best, done, stopped = saved["best"], saved["since_best"], saved["step"], saved["stopped"]
+        hist = FitHistory(**saved["history"])
+        before = hist.seconds[-1] if hist.seconds else 0.0
+        hist.resumed = {"step": done, "seconds": before}
+        logger.info("resuming the simulation-error fit at step %d of %d from %s", done, cfg.steps, checkpoint)
+    else:
+        best = float(val_loss(th0))
+    t0 = time.perf_counter() - before
+    bar = tqdm(range(done, cfg.steps), desc="simulation-error fit", disable=not cfg.progress, leave=False,
+               initial=done, total=cfg.steps)
     for i in bar:
+        if stopped:
+            break
         th, state, value = step(th, state)
         if (i + 1) % cfg.eval_every == 0 or i + 1 == cfg.steps:
             v = float(val_loss(th))
@@ -530,8 +598,12 @@ def fit_simulation_error(train: Windows, val: Windows, param: Parametrisation, t
                 best, best_th, since_best = v, th, 0
             else:
                 since_best += 1
-                if since_best >= cfg.patience:
-                    break
+                stopped = since_best >= cfg.patience
+            if checkpoint is not None:
+                write_pickle_atomic(checkpoint, {
+                    "key": key, "step": i + 1, "stopped": stopped, "best": best, "since_best": since_best,
+                    "th": jax.device_get(th), "best_th": jax.device_get(best_th), "state": jax.device_get(state),
+                    "history": dataclasses.asdict(hist)})
     bar.close()
     if cfg.refine != "none" and cfg.refine_steps > 0:
         if cfg.refine == "lm":
@@ -688,8 +760,13 @@ def split_logs(log: Log, eval_log: Log | None, cfg: SysIdConfig) -> tuple[Log, L
     return train, val, eval_log
 
 
-def identify(log: Log, prior: Vehicle, cfg: SysIdConfig, eval_log: Log | None = None) -> Identification:
-    """Equation-error initialisation, then the simulation-error fit; metrics of all estimators."""
+def identify(log: Log, prior: Vehicle, cfg: SysIdConfig, eval_log: Log | None = None, *,
+             checkpoint: str | Path | None = None) -> Identification:
+    """Equation-error initialisation, then the simulation-error fit; metrics of all estimators.
+
+    ``checkpoint``: the file the simulation-error fit keeps its progress in, and resumes from
+    (:func:`fit_simulation_error`); ``report["timing"]`` then counts the killed run's fit time
+    up to its last save and says from which step it resumed."""
     cfg.validate()
     t_start = time.perf_counter()
     train, val, ev = split_logs(log, eval_log, cfg)
@@ -718,8 +795,10 @@ def identify(log: Log, prior: Vehicle, cfg: SysIdConfig, eval_log: Log | None = 
     win_val = make_windows(val, cfg.window_s, cfg.window_stride_s)
     t0 = time.perf_counter()
     th_sim, hist = fit_simulation_error(win_train, win_val, param, th_eq, cfg, scale,
-                                        equation_error_residuals(train, param) if cfg.eq_weight else None)
-    t_sim = time.perf_counter() - t0
+                                        equation_error_residuals(train, param) if cfg.eq_weight else None,
+                                        checkpoint=checkpoint)
+    earlier = hist.resumed.get("seconds", 0.0)  # the killed run's fit, up to its last save
+    t_sim = time.perf_counter() - t0 + earlier
 
     planar = param.vehicle(th_sim)
     W = np.asarray(planar_feature_weights(planar))
@@ -735,9 +814,9 @@ def identify(log: Log, prior: Vehicle, cfg: SysIdConfig, eval_log: Log | None = 
         "command_lead": {"samples": lead, "seconds": lead * log.sample_period_s,
                          "val_nrmse_accel_by_lead": lead_scores},
         "timing": {"equation_error_s": t_eq, "simulation_error_s": t_sim,
-                   "total_s": time.perf_counter() - t_start,
+                   "total_s": time.perf_counter() - t_start + earlier,
                    "steps": hist.step[-1] if hist.step else 0, "refinement": hist.refined,
-                   "windows": int(win_train.nu.shape[0])},
+                   "windows": int(win_train.nu.shape[0]), **({"resumed": hist.resumed} if hist.resumed else {})},
     }
     vehicle = embed_planar(planar, prior, cfg.name)
     _, eval_windows, eval_sim = sims[0][1]

@@ -180,6 +180,51 @@ def test_diverging_steps_never_produce_nan_parameters(truth):
     assert np.isfinite(float(jax.jit(lambda t: sim_loss(t, _weights_fn(param), win, scale, 1))(th)))
 
 
+def test_a_killed_simulation_error_fit_resumes_from_its_checkpoint_bit_for_bit(truth, tmp_path, monkeypatch, caplog):
+    """The Adam loop saves its state at every evaluation; a fit stopped after its third save and
+    run again ends with the uninterrupted fit's θ and history; a checkpoint of another fit is
+    not resumed."""
+    import auvjax.sysid as sysid
+
+    log = synthetic_log(truth, runs=1, seconds=60.0)
+    cfg = SysIdConfig(**FAST, steps=30, learning_rate=0.03, eval_every=5, refine="none")
+    param = make_parametrisation(cfg, truth)
+    win = make_windows(log, 10.0, 10.0)
+    scale = log.concat("nu").std(0)
+    th0 = param.init(perturbed(truth, 1.2))
+    th_a, hist_a = fit_simulation_error(win, win, param, th0, cfg, scale, checkpoint=tmp_path / "a.pkl")
+
+    write, saves = sysid.write_pickle_atomic, []
+
+    def killed_after_three(path, obj, **kwargs):
+        write(path, obj, **kwargs)
+        saves.append(obj["step"])
+        if len(saves) == 3:
+            raise KeyboardInterrupt
+
+    with monkeypatch.context() as mp:
+        mp.setattr(sysid, "write_pickle_atomic", killed_after_three)
+        with pytest.raises(KeyboardInterrupt):
+            fit_simulation_error(win, win, param, th0, cfg, scale, checkpoint=tmp_path / "b.pkl")
+    assert saves == [5, 10, 15]
+    with caplog.at_level("INFO", logger="auvjax"):
+        th_b, hist_b = fit_simulation_error(win, win, param, th0, cfg, scale, checkpoint=tmp_path / "b.pkl")
+    assert "resuming the simulation-error fit at step 15 of 30" in caplog.text
+    assert hist_b.resumed["step"] == 15 and hist_a.resumed == {}
+    for key in ("step", "train_loss", "val_loss"):
+        assert getattr(hist_b, key) == getattr(hist_a, key), key
+    assert hist_b.resumed["seconds"] == hist_b.seconds[2] <= hist_b.seconds[3]  # the killed run's time counted
+    for a, b in zip(jax.tree.leaves(th_a), jax.tree.leaves(th_b), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    # another fit's checkpoint (here: one of 30 Adam steps, for a fit of none) is said and not resumed
+    caplog.clear()
+    with caplog.at_level("INFO", logger="auvjax"):
+        th_c, hist_c = fit_simulation_error(win, win, param, th0, dataclasses.replace(cfg, steps=0), scale,
+                                            checkpoint=tmp_path / "b.pkl")
+    assert "holds the checkpoint of another fit" in caplog.text and "resuming" not in caplog.text
+    assert hist_c.resumed == {} and hist_c.step == [] and th_c is th0
+
+
 def test_shift_commands_stays_inside_runs(truth):
     log = synthetic_log(truth, runs=2, seconds=20.0)
     shifted = shift_commands(log, 2)
@@ -276,6 +321,7 @@ def test_identify_cli_writes_its_outputs(truth, tmp_path):
     assert (out / "fit.png").stat().st_size > 10_000
     v = load_vehicle(out / "vehicle.yaml")  # loadable as conf/vehicle/<name>.yaml
     assert v.name == "dagon"
+    assert not (out / "checkpoints").exists()  # the fit's progress, kept while it ran
     bad = subprocess.run([*cmd[:3], "sysid.data=/nonexistent.csv", f"hydra.run.dir={out}"], cwd=ROOT,
                          capture_output=True, text=True, timeout=300)
     assert bad.returncode == 2 and "no such log file" in bad.stderr and "Traceback" not in bad.stderr
