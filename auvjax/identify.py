@@ -11,7 +11,16 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
 from pathlib import Path
+
+# equinox's runtime checks inside diffrax's solve (its inputs: the save times increasing and
+# inside [t0, t1]) are host callbacks, and JAX never keeps a program with one in its persistent
+# compilation cache: every identification compiled its ~16 s of programs afresh. The windowed
+# solves here take fixed steps on save times the code builds, so those checks cannot fire; with
+# "nan" one that did would make its result NaN (a skipped Adam step, never NaN parameters)
+# instead of raising. Set before diffrax is imported; a value the user set is kept.
+os.environ.setdefault("EQX_ON_ERROR", "nan")
 
 import hydra
 import numpy as np

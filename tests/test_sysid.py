@@ -2,6 +2,7 @@
 
 import dataclasses
 import json
+import os
 import subprocess
 import sys
 
@@ -306,8 +307,12 @@ def test_identify_cli_writes_its_outputs(truth, tmp_path):
            # the smallest model: the CLI's outputs are checked here, the estimators above
            "sysid.damping=diagonal", "sysid.linear_damping=diagonal", "sysid.thruster_terms=quad",
            "sysid.thrust_asymmetry=false", "sysid.fit_directions=false"]
-    r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600)
+    xla = tmp_path / "xla"  # its own persistent compilation cache, to look into
+    r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600,
+                       env={**os.environ, "JAX_COMPILATION_CACHE_DIR": str(xla)})
     assert r.returncode == 0, r.stderr[-3000:]
+    # the fit's programs are kept for the next run (no equinox host callback in them)
+    assert list(xla.glob("jit_step-*-cache")) and list(xla.glob("jit_simulate_windows-*-cache"))
     report = json.loads((out / "report.json").read_text())
     for split in ("train", "eval"):
         assert set(report[split]["nrmse_sim_30s"]) == {"u", "v", "r"}
