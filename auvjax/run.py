@@ -389,11 +389,16 @@ def _check_distillation(models: list[str], data: DataConfig, resample: bool) -> 
                           + ("data.train_jitter" if data.train_jitter else "data.train_noise=resample"))
 
 
-@functools.cache
+_HINTED: set[bool] = set()  # (not functools.cache: a joblib sweep pickles this module's main by value)
+
+
 def _hint_allocator(recomputed_gates: bool) -> None:
     """Once a process, before CPU training: say how to train faster (:func:`allocator_hint`)."""
     import jax
 
+    if recomputed_gates in _HINTED:
+        return
+    _HINTED.add(recomputed_gates)
     hint = allocator_hint(recomputed_gates) if jax.default_backend() == "cpu" else None
     if hint:
         log.info(hint)

@@ -74,10 +74,13 @@ def test_smoke_runs_the_whole_pipeline(tmp_path, cache, caplog):
 
 
 def test_multirun_sweep_and_collect(tmp_path, cache):
+    """A sweep whose jobs run in two worker processes (Hydra's joblib launcher, which pickles the
+    task function into them: before session 53 it failed to load there), then collected."""
     sweep = tmp_path / "sweep"
-    r = run(["auvjax.run", "-m", "experiment=smoke", "data.series_length=10,20", "model=light_lstm",
-             f"hydra.sweep.dir={sweep}", f"data.cache_dir={cache}"])
+    r = run(["auvjax.run", "-m", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2", "experiment=smoke",
+             "data.series_length=10,20", "model=light_lstm", f"hydra.sweep.dir={sweep}", f"data.cache_dir={cache}"])
     assert r.returncode == 0, r.stderr[-3000:]
+    assert "Joblib.Parallel(n_jobs=2" in r.stdout + r.stderr
     assert len(list(sweep.rglob("results.json"))) == 2
     c = subprocess.run([sys.executable, "-m", "auvjax.collect", str(sweep)], cwd=ROOT, capture_output=True,
                        text=True, timeout=300)
