@@ -570,11 +570,12 @@ def fit_simulation_error(train: Windows, val: Windows, param: Parametrisation, t
     saved = _resumed(checkpoint, key)
     if checkpoint is not None:
         checkpoint.parent.mkdir(parents=True, exist_ok=True)
+    if saved is not None and jax.tree.structure(saved["state"]) != jax.tree.structure(state):
+        logger.warning("%s holds an optimiser state of another structure (another optax version?): fitting from "
+                       "the start", checkpoint)
+        saved = None
     if saved is not None:
-        # (the saved arrays as the leaves of the start's own trees: the same types, so the
-        # compiled step is the one an uninterrupted fit runs)
-        as_of = lambda like, tree: jax.tree.unflatten(jax.tree.structure(like), jax.tree.leaves(tree))  # noqa: E731
-        th, best_th, state = as_of(th0, saved["th"]), as_of(th0, saved["best_th"]), as_of(state, saved["state"])
+        th, best_th, state = saved["th"], saved["best_th"], saved["state"]
         best, since_best, done, stopped = saved["best"], saved["since_best"], saved["step"], saved["stopped"]
         hist = FitHistory(**saved["history"])
         before = hist.seconds[-1] if hist.seconds else 0.0
