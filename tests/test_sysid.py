@@ -217,6 +217,11 @@ def test_a_killed_simulation_error_fit_resumes_from_its_checkpoint_bit_for_bit(t
     assert hist_b.resumed["seconds"] == hist_b.seconds[2] <= hist_b.seconds[3]  # the killed run's time counted
     for a, b in zip(jax.tree.leaves(th_a), jax.tree.leaves(th_b), strict=True):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    # a fit that ran to its end and finds its own checkpoint takes no step more (nothing compiled)
+    th_again, hist_again = fit_simulation_error(win, win, param, th0, cfg, scale, checkpoint=tmp_path / "a.pkl")
+    assert hist_again.step == hist_a.step and hist_again.resumed["step"] == 30
+    for a, b in zip(jax.tree.leaves(th_a), jax.tree.leaves(th_again), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     # another fit's checkpoint (here: one of 30 Adam steps, for a fit of none) is said and not resumed
     caplog.clear()
     with caplog.at_level("INFO", logger="auvjax"):
