@@ -4,12 +4,16 @@ Writes to the Hydra output directory: ``vehicle.yaml`` (loadable as
 ``conf/vehicle/<name>.yaml``), ``report.json``, ``eval_predictions.csv``, ``fit.png``
 and ``history.json``. While it fits, ``checkpoints/simulation_error.pkl`` keeps the
 simulation-error fit's progress: the same command with the same ``hydra.run.dir`` resumes a
-killed identification from there (deleted once the outputs are written).
+killed identification from there (deleted once the outputs are written), and skips a finished
+one (``report.json`` records its ``config_hash``: the settings, the log files' bytes and the
+prior; ``skip_completed=false`` redoes it).
 """
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
+import hashlib
 import json
 import os
 from pathlib import Path
@@ -32,7 +36,7 @@ from auvjax.files import write_csv_atomic, write_text_atomic
 from auvjax.logs import load_log
 from auvjax.provenance import describe, made_by
 from auvjax.sysid import DOF, Identification, SysIdConfig, identify
-from auvjax.vehicle import CONF_DIR, load_vehicle, save_vehicle
+from auvjax.vehicle import CONF_DIR, load_vehicle, save_vehicle, vehicle_to_dict
 
 PROJECT_ROOT = CONF_DIR.parent
 
@@ -45,13 +49,37 @@ def resolve_path(path: str) -> Path:
     return PROJECT_ROOT / p if (PROJECT_ROOT / p).exists() else p
 
 
-def write_outputs(result: Identification, out: Path) -> None:
+OUTPUTS = ("vehicle.yaml", "report.json", "history.json", "eval_predictions.csv", "fit.png")
+
+
+def identification_key(cfg: SysIdConfig, logs: list[Path], prior) -> str:
+    """What an identification computes from (a digest): its settings (not the progress bar),
+    the bytes of its log files and the prior vehicle. A folder whose ``report.json`` records
+    the same key holds this identification's outputs."""
+    h = hashlib.sha256()
+    settings = {k: v for k, v in dataclasses.asdict(cfg).items() if k not in ("progress", "data", "eval_data")}
+    h.update(json.dumps({"settings": settings, "prior": vehicle_to_dict(prior)}, sort_keys=True, default=str).encode())
+    for path in logs:  # the data itself, wherever the file lies
+        with open(path, "rb") as f:
+            h.update(hashlib.file_digest(f, "sha256").digest())
+    return h.hexdigest()[:16]
+
+
+def completed(out: Path, key: str) -> bool:
+    """Whether ``out`` holds every output of the identification ``key``."""
+    try:
+        done = json.loads((out / "report.json").read_text()).get("config_hash") == key
+    except (OSError, ValueError, AttributeError):
+        return False
+    return done and all((out / name).exists() for name in OUTPUTS)
+
+
+def write_outputs(result: Identification, out: Path, key: str | None = None) -> None:
     """vehicle.yaml, report.json, history.json, eval_predictions.csv and fit.png in ``out``."""
     notes = ("Identified by auvjax.identify from logs; planar terms fitted, heave/roll/pitch "
              "from the prior. Eval NRMSE (30 s free simulation): "
              + ", ".join(f"{d} {result.report['eval']['nrmse_sim_30s'][d]:.3f}" for d in DOF))
     save_vehicle(result.vehicle, out / "vehicle.yaml", notes=notes)
-    write_text_atomic(out / "report.json", json.dumps({**result.report, **made_by()}, indent=1))
     h = result.history
     write_text_atomic(out / "history.json", json.dumps(
         {"step": h.step, "train_loss": h.train_loss, "val_loss": h.val_loss, "seconds": h.seconds,
@@ -61,6 +89,9 @@ def write_outputs(result: Identification, out: Path) -> None:
                      ([int(win.run[k]), k, s, *(f"{x:.6g}" for x in win.nu[k, s]), *(f"{x:.6g}" for x in sim[k, s])]
                       for k in range(win.nu.shape[0]) for s in range(win.nu.shape[1])))
     plot_fit(win, sim, out / "fit.png", result.report)
+    # last: with its key, the report says that every output above is this identification's
+    write_text_atomic(out / "report.json", json.dumps(
+        {**result.report, **made_by(), **({"config_hash": key} if key else {})}, indent=1))
 
 
 def plot_fit(win, sim, path: Path, report: dict, max_windows: int = 4) -> None:
@@ -103,11 +134,16 @@ def main(cfg: DictConfig) -> None:
     eval_log = (load_log(resolve_path(scfg.eval_data), sample_period_s=scfg.sample_period_s)
                 if scfg.eval_data else None)
     prior = load_vehicle(scfg.prior)
+    key = identification_key(scfg, [Path(data.source)] + ([Path(eval_log.source)] if eval_log else []), prior)
+    if cfg.get("skip_completed", True) and completed(out, key):
+        log.info("skipping %s: it already holds this identification (report.json; skip_completed=false redoes "
+                 "it)", out)
+        return
     log.info("identifying %s from %s: runs %s (%d samples), on %s", scfg.name, data.source, data.run_ids,
              sum(len(r) for r in data.runs), describe())
     checkpoint = out / "checkpoints" / "simulation_error.pkl"
     result = identify(data, prior, scfg, eval_log, checkpoint=checkpoint)
-    write_outputs(result, out)
+    write_outputs(result, out, key)
     checkpoint.unlink(missing_ok=True)
     with contextlib.suppress(OSError):  # (unless something else is kept there)
         checkpoint.parent.rmdir()

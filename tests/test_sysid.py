@@ -332,6 +332,23 @@ def test_identify_cli_writes_its_outputs(truth, tmp_path):
     v = load_vehicle(out / "vehicle.yaml")  # loadable as conf/vehicle/<name>.yaml
     assert v.name == "dagon"
     assert not (out / "checkpoints").exists()  # the fit's progress, kept while it ran
+    # the same command again in the same folder: the finished identification is skipped, its outputs kept
+    report_bytes = (out / "report.json").read_bytes()
+    again = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0 and "it already holds this identification" in again.stdout + again.stderr
+    assert (out / "report.json").read_bytes() == report_bytes and "identifying" not in again.stdout + again.stderr
+    from auvjax.identify import identification_key
+
+    scfg, prior = SysIdConfig(fit_runs=[1, 2], eval_runs=[3]), load_vehicle("dagon_provisional")
+    key = identification_key(scfg, [csv], prior)
+    assert report["config_hash"] != key  # (the CLI's settings differ from these)
+    assert identification_key(dataclasses.replace(scfg, progress=False), [csv], prior) == key
+    assert identification_key(dataclasses.replace(scfg, steps=7), [csv], prior) != key
+    moved = tmp_path / "moved.csv"  # the same bytes elsewhere: the same identification
+    moved.write_bytes(csv.read_bytes())
+    assert identification_key(dataclasses.replace(scfg, data=str(moved)), [moved], prior) == key
+    moved.write_bytes(csv.read_bytes() + csv.read_bytes().splitlines(keepends=True)[-1])  # one sample more
+    assert identification_key(scfg, [moved], prior) != key
     bad = subprocess.run([*cmd[:3], "sysid.data=/nonexistent.csv", f"hydra.run.dir={out}"], cwd=ROOT,
                          capture_output=True, text=True, timeout=300)
     assert bad.returncode == 2 and "no such log file" in bad.stderr and "Traceback" not in bad.stderr
