@@ -23,8 +23,10 @@ from pathlib import Path
 # compilation cache: every identification compiled its ~16 s of programs afresh. The windowed
 # solves here take fixed steps on save times the code builds, so those checks cannot fire; with
 # "nan" one that did would make its result NaN (a skipped Adam step, never NaN parameters)
-# instead of raising. Set before diffrax is imported; a value the user set is kept.
-os.environ.setdefault("EQX_ON_ERROR", "nan")
+# instead of raising. Set before diffrax is imported, by the entry point only (a module that
+# imports this one keeps equinox's default); a value the user set is kept.
+if __name__ == "__main__":
+    os.environ.setdefault("EQX_ON_ERROR", "nan")
 
 import hydra
 import numpy as np
