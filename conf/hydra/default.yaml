@@ -10,9 +10,11 @@ job:
   chdir: false
   config:
     override_dirname:
-      # one folder for all processes of a job
-      exclude_keys: [data.path, data.cache_dir, train.resume, distributed.enabled, distributed.coordinator_address,
-                     distributed.num_processes, distributed.process_id, distributed.heartbeat_timeout_s]
+      # one folder for all processes of a job; file paths (their slashes would nest the job's folder
+      # in folders named after the path: the job number keeps the jobs apart)
+      exclude_keys: [data.path, data.cache_dir, sysid.data, sysid.eval_data, train.resume, distributed.enabled,
+                     distributed.coordinator_address, distributed.num_processes, distributed.process_id,
+                     distributed.heartbeat_timeout_s]
 help:   # --help: what the entry point does (its module docstring), then its config groups and config
   header: |
     ${auvjax.help_header:${hydra.help.app_name}}
