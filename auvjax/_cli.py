@@ -175,6 +175,19 @@ def precheck_output_dirs(argv: list[str]) -> None:
             raise SystemExit(2)
 
 
+def _importable(main):
+    """``main`` as its module's own attribute where it runs as ``python -m auvjax.X``, so that a
+    launcher that pickles the task function into worker processes (Hydra's joblib and submitit)
+    sends it by reference and the workers import the module, instead of a copy by value of the
+    function from ``__main__`` whose module globals must each pickle."""
+    spec = getattr(sys.modules.get("__main__"), "__spec__", None)
+    if getattr(main, "__module__", None) != "__main__" or spec is None:
+        return main
+    # (the entry points name conf/ by its absolute path: imported, not run, a module's relative
+    # config_path would be looked up as a Python package)
+    return getattr(importlib.import_module(spec.name), main.__name__)
+
+
 def entry(main) -> None:
     """Run a Hydra ``main`` after :func:`precheck_output_dirs`, with JAX's persistent
     compilation cache on (:func:`auvjax.enable_compilation_cache`), and end quietly when
@@ -184,7 +197,7 @@ def entry(main) -> None:
     precheck_output_dirs(sys.argv[1:])
     enable_compilation_cache(export=True)  # a sweep's worker processes inherit it
     try:
-        main()
+        _importable(main)()
         sys.stdout.flush()
     except BrokenPipeError:
         # stdout's reader left (``--help | head``): end quietly, as a Unix tool does on SIGPIPE.

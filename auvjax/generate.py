@@ -26,7 +26,7 @@ from auvjax.errors import ConfigError, DatasetError
 from auvjax.inputs import SineExcitation, draw_excitations
 from auvjax.provenance import made_by
 from auvjax.simulate import simulate
-from auvjax.vehicle import Vehicle, load_vehicle, to_planar, vehicle_to_dict
+from auvjax.vehicle import CONF_DIR, Vehicle, load_vehicle, to_planar, vehicle_to_dict
 
 
 def dataset_columns(thruster_names: tuple[str, ...]) -> list[str]:
@@ -179,7 +179,7 @@ def resolved_yaml(cfg: DictConfig) -> str:
     return OmegaConf.to_yaml(cfg, resolve=True)
 
 
-@hydra.main(version_base="1.3", config_path="../conf", config_name="config")
+@hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="config")
 @clean_errors
 def main(cfg: DictConfig) -> None:
     data = load_data_config(cfg.data)

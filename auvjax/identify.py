@@ -126,7 +126,7 @@ def plot_fit(win, sim, path: Path, report: dict, max_windows: int = 4) -> None:
     plt.close(fig)
 
 
-@hydra.main(version_base="1.3", config_path="../conf", config_name="config")
+@hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="config")
 @clean_errors
 def main(cfg: DictConfig) -> None:
     scfg: SysIdConfig = structured(SysIdConfig, cfg.sysid, "sysid")

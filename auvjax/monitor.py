@@ -61,7 +61,7 @@ from auvjax.missions import (
     votes,
 )
 from auvjax.provenance import describe, made_by
-from auvjax.vehicle import load_vehicle
+from auvjax.vehicle import CONF_DIR, load_vehicle
 from auvjax.windows import add_noise, make_splits
 
 
@@ -390,7 +390,7 @@ def monitor(cfg: DictConfig, out: Path) -> dict[str, Any]:
     return summary
 
 
-@hydra.main(version_base="1.3", config_path="../conf", config_name="monitor")
+@hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="monitor")
 @clean_errors
 def main(cfg: DictConfig) -> None:
     out = output_dir()

@@ -93,7 +93,7 @@ from auvjax.gate.models import TEMPORAL, build_model
 from auvjax.gate.train import LATER_KEYS, TrainConfig
 from auvjax.generate import cached_dataset, check_features, dataset_path, resolved_yaml
 from auvjax.provenance import describe, machine_differences, made_by
-from auvjax.vehicle import load_vehicle
+from auvjax.vehicle import CONF_DIR, load_vehicle
 from auvjax.windows import Split, make_splits, resolve_strides, spread_windows
 
 NOISE_CONDITIONS = ("clean", "noise")
@@ -389,16 +389,11 @@ def _check_distillation(models: list[str], data: DataConfig, resample: bool) -> 
                           + ("data.train_jitter" if data.train_jitter else "data.train_noise=resample"))
 
 
-_HINTED: set[bool] = set()  # (not functools.cache: a joblib sweep pickles this module's main by value)
-
-
+@functools.cache
 def _hint_allocator(recomputed_gates: bool) -> None:
     """Once a process, before CPU training: say how to train faster (:func:`allocator_hint`)."""
     import jax
 
-    if recomputed_gates in _HINTED:
-        return
-    _HINTED.add(recomputed_gates)
     hint = allocator_hint(recomputed_gates) if jax.default_backend() == "cpu" else None
     if hint:
         log.info(hint)
@@ -654,7 +649,7 @@ def plot_results(workdir: Path, results: dict[str, Any], gates: dict[str, Any]) 
     fig.tight_layout(), fig.savefig(workdir / "train_time.png", dpi=110), plt.close(fig)
 
 
-@hydra.main(version_base="1.3", config_path="../conf", config_name="config")
+@hydra.main(version_base="1.3", config_path=str(CONF_DIR), config_name="config")
 @clean_errors
 def main(cfg: DictConfig) -> float | None:
     out = output_dir()
