@@ -38,6 +38,7 @@ the same functions the simulator uses): nothing is re-implemented here.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import logging
@@ -417,6 +418,116 @@ def sim_loss(th, weights_fn, win: Windows, scale, substeps: int):
     return jnp.mean(((sim[:, 1:] - nu[:, 1:]) / scale) ** 2)
 
 
+@functools.partial(jax.tree_util.register_dataclass, data_fields=["Phi", "acc", "scale"], meta_fields=["param"])
+@dataclass(frozen=True)
+class EquationError:
+    """θ -> the model's ν̇ minus the logged accelerations, over their std: (3 T,).
+
+    A pytree of its arrays (``param`` static), so compiled fits take it as an argument:
+    another log of the same length reuses their programs.
+
+    Attributes:
+        Phi: (T, f) physical features φ(ν, n) at the log's samples.
+        acc: (T, 3) logged (or differenced) accelerations, m/s² and rad/s².
+        scale: (3,) their std.
+        param: the parametrisation θ is read with.
+    """
+
+    Phi: jax.Array
+    acc: jax.Array
+    scale: jax.Array
+    param: Parametrisation
+
+    def __call__(self, th) -> jax.Array:
+        W = planar_feature_weights(self.param.vehicle(th))
+        return ((self.Phi @ W.T - self.acc) / self.scale).reshape(-1)
+
+
+@functools.partial(jax.tree_util.register_dataclass, data_fields=["nu", "cmd", "scale", "eq", "eq_weight"],
+                   meta_fields=["param", "dt", "substeps"])
+@dataclass(frozen=True)
+class ShootingLoss:
+    """The multiple-shooting loss of :func:`fit_simulation_error` and what it is computed from.
+
+    A pytree whose arrays are the windows (``param``, ``dt`` and ``substeps`` static): the
+    compiled Adam step, validation loss and Levenberg–Marquardt residuals take it as an
+    argument, so a fit of other windows of the same shapes (a resumed fit, a sweep's next
+    job in the same process) runs the programs already compiled, which hold no data.
+
+    Attributes:
+        nu: (N, W+1, 3) measured velocities of the windows.
+        cmd: (N, W+1, n) commands at their samples.
+        scale: (3,) the velocity scale the errors are divided by.
+        eq: the :class:`EquationError` term, or None.
+        eq_weight: its weight (a scalar; 0 without one).
+    """
+
+    nu: jax.Array
+    cmd: jax.Array
+    scale: jax.Array
+    eq: EquationError | None
+    eq_weight: jax.Array
+    param: Parametrisation
+    dt: float
+    substeps: int
+
+    @classmethod
+    def of(cls, win: Windows, param: Parametrisation, scale, substeps: int,
+           eq: EquationError | None = None, eq_weight: float = 0.0) -> ShootingLoss:
+        return cls(jnp.asarray(win.nu), jnp.asarray(win.cmd), jnp.asarray(scale), eq,
+                   jnp.asarray(float(eq_weight) if eq is not None else 0.0), param, float(win.dt), int(substeps))
+
+    def simulate(self, th, forward_mode: bool = False) -> jax.Array:
+        W = planar_feature_weights(self.param.vehicle(th))
+        return simulate_windows(W, self.nu[:, 0], self.cmd, self.dt, self.substeps, forward_mode=forward_mode)
+
+    def simulation_error(self, th) -> jax.Array:
+        """Mean squared normalised velocity error of the windows' free simulations."""
+        return jnp.mean(((self.simulate(th)[:, 1:] - self.nu[:, 1:]) / self.scale) ** 2)
+
+    def __call__(self, th) -> jax.Array:
+        """The training loss: the simulation error (+ eq_weight × the mean squared equation error)."""
+        value = self.simulation_error(th)
+        return value if self.eq is None else value + self.eq_weight * jnp.mean(self.eq(th) ** 2)
+
+    def residuals(self, th) -> jax.Array:
+        """Residuals whose ½‖r‖² the Levenberg–Marquardt refinement minimises (forward mode
+        through the solve); ‖r‖² is the training loss when there is an equation-error term."""
+        r = ((self.simulate(th, forward_mode=True)[:, 1:] - self.nu[:, 1:]) / self.scale).reshape(-1)
+        if self.eq is None:
+            return r
+        e = self.eq(th)
+        return jnp.concatenate([r / np.sqrt(r.shape[0]), jnp.sqrt(self.eq_weight / e.shape[0]) * e])
+
+
+@jax.jit
+def _simulation_error(th, loss: ShootingLoss):
+    return loss.simulation_error(th)
+
+
+@jax.jit
+def _loss_value(th, loss: ShootingLoss):
+    return loss(th)
+
+
+@functools.lru_cache(maxsize=8)
+def _adam(learning_rate: float, steps: int) -> tuple[optax.GradientTransformation, Callable]:
+    """The fit's optimiser and its compiled step ``(θ, state, loss) -> (θ, state, value)``;
+    one per setting, so fits of the same settings share the compiled step."""
+    schedule = optax.warmup_cosine_decay_schedule(0.0, learning_rate, min(50, steps // 10 + 1),
+                                                  max(steps, 2), learning_rate * 0.05)
+    opt = optax.apply_if_finite(optax.chain(optax.clip_by_global_norm(1.0), optax.adam(schedule)),
+                                max_consecutive_errors=50)
+
+    @jax.jit
+    def step(th, state, loss: ShootingLoss):
+        value, grad = jax.value_and_grad(loss)(th)
+        updates, state = opt.update(grad, state, th)
+        return optax.apply_updates(th, updates), state, value
+
+    return opt, step
+
+
 # ------------------------------------------------------------------ estimators
 
 
@@ -452,11 +563,16 @@ def _levenberg_marquardt(residuals, th0, args, steps: int):
     return sol.value if ok else th0
 
 
-def equation_error_residuals(log: Log, param: Parametrisation) -> Callable:
+def equation_error_residuals(log: Log, param: Parametrisation) -> EquationError:
     """θ -> the model's ν̇ minus the logged accelerations, over their std: (3 T,)."""
     Phi, acc = _feature_targets(log, param.asymmetric)
-    scale, acc = jnp.asarray(np.std(acc, axis=0)), jnp.asarray(acc)
-    return lambda th: ((Phi @ planar_feature_weights(param.vehicle(th)).T - acc) / scale).reshape(-1)
+    return EquationError(jnp.asarray(Phi), jnp.asarray(acc), jnp.asarray(np.std(acc, axis=0)), param)
+
+
+def _call_residuals(th, residuals):
+    """``residuals(θ)``: a fixed function, so optimistix reuses its compiled solve for another
+    :class:`EquationError` or :class:`ShootingLoss` of the same shapes (they are its ``args``)."""
+    return residuals.residuals(th) if isinstance(residuals, ShootingLoss) else residuals(th)
 
 
 def fit_equation_error(log: Log, param: Parametrisation, th0, steps: int = 100):
@@ -467,7 +583,7 @@ def fit_equation_error(log: Log, param: Parametrisation, th0, steps: int = 100):
     Returns (θ, mean squared normalised residual).
     """
     residuals = equation_error_residuals(log, param)
-    th = _levenberg_marquardt(lambda t, _: residuals(t), th0, None, steps)
+    th = _levenberg_marquardt(_call_residuals, th0, residuals, steps)
     return th, float(jnp.mean(residuals(th) ** 2))
 
 
@@ -541,26 +657,12 @@ def fit_simulation_error(train: Windows, val: Windows, param: Parametrisation, t
     bit for bit. ``history.resumed`` then says from which step, and ``history.seconds``
     counts the killed run's time. The caller deletes the file once it no longer needs it.
     """
-    wfn = _weights_fn(param)
-    scale = jnp.asarray(scale)
     lam = float(cfg.eq_weight) if eq_residuals is not None else 0.0
-
-    def loss(th):
-        value = sim_loss(th, wfn, train, scale, cfg.substeps)
-        return value + lam * jnp.mean(eq_residuals(th) ** 2) if lam else value
-
-    val_loss = jax.jit(lambda th: sim_loss(th, wfn, val, scale, cfg.substeps))
-    schedule = optax.warmup_cosine_decay_schedule(0.0, cfg.learning_rate, min(50, cfg.steps // 10 + 1),
-                                                  max(cfg.steps, 2), cfg.learning_rate * 0.05)
-    opt = optax.apply_if_finite(optax.chain(optax.clip_by_global_norm(1.0), optax.adam(schedule)),
-                                max_consecutive_errors=50)
+    scale = jnp.asarray(scale)
+    loss = ShootingLoss.of(train, param, scale, cfg.substeps, eq_residuals if lam else None, lam)
+    val_data = ShootingLoss.of(val, param, scale, cfg.substeps)
+    opt, step = _adam(float(cfg.learning_rate), int(cfg.steps))
     state = opt.init(th0)
-
-    @jax.jit
-    def step(th, state):
-        value, grad = jax.value_and_grad(loss)(th)
-        updates, state = opt.update(grad, state, th)
-        return optax.apply_updates(th, updates), state, value
 
     hist = FitHistory()
     th, best_th = th0, th0
@@ -582,16 +684,16 @@ def fit_simulation_error(train: Windows, val: Windows, param: Parametrisation, t
         hist.resumed = {"step": done, "seconds": before}
         logger.info("resuming the simulation-error fit at step %d of %d from %s", done, cfg.steps, checkpoint)
     else:
-        best = float(val_loss(th0))
+        best = float(_simulation_error(th0, val_data))
     t0 = time.perf_counter() - before
     bar = tqdm(range(done, cfg.steps), desc="simulation-error fit", disable=not cfg.progress, leave=False,
                initial=done, total=cfg.steps)
     for i in bar:
         if stopped:
             break
-        th, state, value = step(th, state)
+        th, state, value = step(th, state, loss)
         if (i + 1) % cfg.eval_every == 0 or i + 1 == cfg.steps:
-            v = float(val_loss(th))
+            v = float(_simulation_error(th, val_data))
             hist.step.append(i + 1), hist.train_loss.append(float(value))
             hist.val_loss.append(v), hist.seconds.append(time.perf_counter() - t0)
             bar.set_postfix(train=f"{float(value):.4f}", val=f"{v:.4f}")
@@ -608,20 +710,10 @@ def fit_simulation_error(train: Windows, val: Windows, param: Parametrisation, t
     bar.close()
     if cfg.refine != "none" and cfg.refine_steps > 0:
         if cfg.refine == "lm":
-            nu, cmd = jnp.asarray(train.nu), jnp.asarray(train.cmd)
-
-            def residuals(th, _):
-                sim = simulate_windows(wfn(th), nu[:, 0], cmd, train.dt, cfg.substeps, forward_mode=True)
-                r = ((sim[:, 1:] - nu[:, 1:]) / scale).reshape(-1)
-                if lam:  # ‖r‖² is then the training loss
-                    e = eq_residuals(th)
-                    r = jnp.concatenate([r / np.sqrt(r.shape[0]), np.sqrt(lam / e.shape[0]) * e])
-                return r
-
-            th_r = _levenberg_marquardt(residuals, best_th, None, cfg.refine_steps)
+            th_r = _levenberg_marquardt(_call_residuals, best_th, loss, cfg.refine_steps)
         else:
             th_r, _ = _lbfgs(loss, best_th, cfg.refine_steps)
-        v = float(val_loss(th_r))
+        v = float(_simulation_error(th_r, val_data))
         accepted = bool(np.isfinite(v) and v < best)
         if accepted:
             best, best_th = v, th_r
@@ -629,7 +721,7 @@ def fit_simulation_error(train: Windows, val: Windows, param: Parametrisation, t
         hist.step.append((hist.step[-1] if hist.step else 0) + cfg.refine_steps)
         # the training loss of the kept θ from the compiled Adam step's value (no new compilation
         # of the solve; the step's update is discarded)
-        train_value = step(best_th, state)[2] if cfg.steps > 0 else jax.jit(loss)(best_th)
+        train_value = step(best_th, state, loss)[2] if cfg.steps > 0 else _loss_value(best_th, loss)
         hist.train_loss.append(float(train_value)), hist.val_loss.append(best)
         hist.seconds.append(time.perf_counter() - t0)
     return best_th, hist

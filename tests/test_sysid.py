@@ -1,5 +1,6 @@
 """System identification: synthetic recovery, gradients, robustness, CLI outputs."""
 
+import contextlib
 import dataclasses
 import json
 import os
@@ -74,6 +75,18 @@ def perturbed(planar, factor):
 def identifiable(planar):
     return np.r_[np.diag(planar.M)[1:], [planar.D[i, i, i] for i in range(3)], np.diag(planar.D_lin),
                  planar.thrusters.k_quad, planar.thrusters.allocation[2]]
+
+
+@contextlib.contextmanager
+def compilations():
+    """The names of JAX's tracing and compiling events inside the block (a list)."""
+    names = []
+    listener = lambda name, secs, **_: names.append(name) if name.startswith("/jax/core/compile") else None
+    jax.monitoring.register_event_duration_secs_listener(listener)
+    try:
+        yield names
+    finally:
+        jax.monitoring.unregister_event_duration_listener(listener)
 
 
 @pytest.fixture(scope="module")
@@ -181,18 +194,21 @@ def test_diverging_steps_never_produce_nan_parameters(truth):
     assert np.isfinite(float(jax.jit(lambda t: sim_loss(t, _weights_fn(param), win, scale, 1))(th)))
 
 
-def test_a_killed_simulation_error_fit_resumes_from_its_checkpoint_bit_for_bit(truth, tmp_path, monkeypatch, caplog):
-    """The Adam loop saves its state at every evaluation; a fit stopped after its third save and
-    run again ends with the uninterrupted fit's θ and history; a checkpoint of another fit is
-    not resumed."""
-    import auvjax.sysid as sysid
-
+def short_fit(truth):
+    """(windows, parametrisation, config, scale, θ0) of a 30-step Adam fit on 60 s of run 1."""
     log = synthetic_log(truth, runs=1, seconds=60.0)
     cfg = SysIdConfig(**FAST, steps=30, learning_rate=0.03, eval_every=5, refine="none")
     param = make_parametrisation(cfg, truth)
-    win = make_windows(log, 10.0, 10.0)
-    scale = log.concat("nu").std(0)
-    th0 = param.init(perturbed(truth, 1.2))
+    return make_windows(log, 10.0, 10.0), param, cfg, log.concat("nu").std(0), param.init(perturbed(truth, 1.2))
+
+
+def test_a_killed_simulation_error_fit_resumes_from_its_checkpoint_bit_for_bit(truth, tmp_path, monkeypatch, caplog):
+    """The Adam loop saves its state at every evaluation; a fit stopped after its third save and
+    run again ends with the uninterrupted fit's θ and history; a checkpoint of another fit is
+    not resumed. The fits share their compiled programs (the windows are their arguments)."""
+    import auvjax.sysid as sysid
+
+    win, param, cfg, scale, th0 = short_fit(truth)
     th_a, hist_a = fit_simulation_error(win, win, param, th0, cfg, scale, checkpoint=tmp_path / "a.pkl")
 
     write, saves = sysid.write_pickle_atomic, []
@@ -208,7 +224,8 @@ def test_a_killed_simulation_error_fit_resumes_from_its_checkpoint_bit_for_bit(t
         with pytest.raises(KeyboardInterrupt):
             fit_simulation_error(win, win, param, th0, cfg, scale, checkpoint=tmp_path / "b.pkl")
     assert saves == [5, 10, 15]
-    with caplog.at_level("INFO", logger="auvjax"):
+    # the compiled programs hold no data: the fits below, of the same shapes, compile nothing
+    with compilations() as compiled, caplog.at_level("INFO", logger="auvjax"):
         th_b, hist_b = fit_simulation_error(win, win, param, th0, cfg, scale, checkpoint=tmp_path / "b.pkl")
     assert "resuming the simulation-error fit at step 15 of 30" in caplog.text
     assert hist_b.resumed["step"] == 15 and hist_a.resumed == {}
@@ -229,6 +246,33 @@ def test_a_killed_simulation_error_fit_resumes_from_its_checkpoint_bit_for_bit(t
                                             checkpoint=tmp_path / "b.pkl")
     assert "holds the checkpoint of another fit" in caplog.text and "resuming" not in caplog.text
     assert hist_c.resumed == {} and hist_c.step == [] and th_c is th0
+    # another run's windows, of the same shapes, run the same programs
+    other = make_windows(synthetic_log(truth, runs=2, seconds=60.0).select([2]), 10.0, 10.0)
+    assert other.nu.shape == win.nu.shape and not np.array_equal(other.nu, win.nu)
+    with compilations() as compiled_d:
+        th_d, _ = fit_simulation_error(other, other, param, th0, cfg, scale)
+    assert compiled == compiled_d == []
+    assert not all(np.array_equal(a, b) for a, b in zip(jax.tree.leaves(th_a), jax.tree.leaves(th_d)))
+
+
+def test_a_checkpoint_whose_optimiser_state_has_another_structure_is_not_resumed(truth, tmp_path, caplog):
+    """A checkpoint with this fit's key but an optimiser state of another structure (as another
+    optax version would save) is said and fitted over from the start, not resumed into."""
+    import auvjax.sysid as sysid
+
+    win, param, cfg, scale, th0 = short_fit(truth)
+    path = tmp_path / "fit.pkl"
+    th_a, hist_a = fit_simulation_error(win, win, param, th0, cfg, scale, checkpoint=path)
+    saved = sysid.read_pickle(path)
+    assert saved["step"] == 30
+    sysid.write_pickle_atomic(path, {**saved, "step": 5, "state": (saved["state"], ())})
+    with caplog.at_level("INFO", logger="auvjax"):
+        th_b, hist_b = fit_simulation_error(win, win, param, th0, cfg, scale, checkpoint=path)
+    assert "holds an optimiser state of another structure" in caplog.text and "resuming" not in caplog.text
+    assert hist_b.resumed == {} and hist_b.step == hist_a.step == [5, 10, 15, 20, 25, 30]
+    for a, b in zip(jax.tree.leaves(th_a), jax.tree.leaves(th_b), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert sysid.read_pickle(path)["state"].__class__ is saved["state"].__class__  # this fit's own saves
 
 
 def test_shift_commands_stays_inside_runs(truth):
