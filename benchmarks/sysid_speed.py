@@ -2,10 +2,13 @@
 
     python benchmarks/sysid_speed.py --json benchmarks/results/sysid_speed.json
 
-* ``auvjax_adam``: one jitted value-and-gradient of the multiple-shooting loss through
-  the stacked diffrax solve of all windows (reverse mode) plus the Adam update.
-* ``auvjax_lm``: one Levenberg–Marquardt step (forward-mode Jacobian through diffrax):
-  6 steps minus 1 step, over 5, both compiled beforehand.
+* ``auvjax_adam``: one step of the fit's own compiled Adam step (``auvjax.sysid._adam``:
+  the value and gradient of the multiple-shooting loss through the stacked diffrax solve of
+  all windows in reverse mode, gradient clipping, the Adam update), on the fit's
+  :class:`~auvjax.sysid.ShootingLoss`.
+* ``auvjax_lm``: one step of the fit's Levenberg–Marquardt refinement (forward-mode
+  Jacobian through diffrax, the same residuals): 6 steps minus 1 step, over 5, both
+  compiled beforehand.
 * ``scipy_least_squares``: ``scipy.optimize.least_squares`` (trf) on the same residuals,
   simulated in NumPy with the same Tsit5 tableau, Jacobians by finite differences
   (``jac="2-point"``). Time per Jacobian evaluation, i.e. per step.
@@ -23,7 +26,6 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 from jax.flatten_util import ravel_pytree
 
 import auvjax  # noqa: F401
@@ -32,8 +34,8 @@ from auvjax.identify import resolve_path
 from auvjax.logs import load_log
 from auvjax.provenance import made_by
 from auvjax.simulate import tableau
-from auvjax.sysid import (SysIdConfig, _levenberg_marquardt, _weights_fn, make_parametrisation,
-                          make_windows, shift_commands, sim_loss, simulate_windows, split_logs)
+from auvjax.sysid import (ShootingLoss, SysIdConfig, _adam, _call_residuals, _levenberg_marquardt,
+                          make_parametrisation, make_windows, shift_commands, split_logs)
 from auvjax.vehicle import load_vehicle, to_planar
 
 
@@ -70,46 +72,33 @@ def main() -> None:
     th0 = param.init(prior)
     win = make_windows(train, cfg.window_s, cfg.window_stride_s)
     scale = jnp.asarray(train.concat("nu").std(0))
-    wfn = _weights_fn(param)
+    loss = ShootingLoss.of(win, param, scale, 1)
     flat0, unravel = ravel_pytree(th0)
     n_params = int(flat0.size)
     results = {"windows": int(win.nu.shape[0]), "window_samples": int(win.nu.shape[1]), "params": n_params,
                "cases": []}
 
-    opt = optax.adam(1e-2)
-
-    @jax.jit
-    def adam_step(th, state):
-        v, g = jax.value_and_grad(lambda t: sim_loss(t, wfn, win, scale, 1))(th)
-        upd, state = opt.update(g, state, th)
-        return optax.apply_updates(th, upd), state, v
-
+    opt, adam_step = _adam(cfg.learning_rate, cfg.steps)
     th, st = th0, opt.init(th0)
     t0 = time.perf_counter()
-    th, st, v = adam_step(th, st)
+    th, st, v = adam_step(th, st, loss)
     jax.block_until_ready(v)
     compile_s = time.perf_counter() - t0
     t0 = time.perf_counter()
     for _ in range(args.repeats):
-        th, st, v = adam_step(th, st)
+        th, st, v = adam_step(th, st, loss)
     jax.block_until_ready(v)
     adam_s = (time.perf_counter() - t0) / args.repeats
     results["cases"].append({"impl": "auvjax_adam", "step_s": adam_s, "compile_s": compile_s})
 
-    nu, cmd = jnp.asarray(win.nu), jnp.asarray(win.cmd)
-
-    def residuals(th, _):
-        sim = simulate_windows(wfn(th), nu[:, 0], cmd, win.dt, 1, forward_mode=True)
-        return ((sim[:, 1:] - nu[:, 1:]) / scale).reshape(-1)
-
     # max_steps is static in optimistix's loop: compile both step counts before timing either
-    _levenberg_marquardt(residuals, th0, None, 1)
-    _levenberg_marquardt(residuals, th0, None, 6)
+    _levenberg_marquardt(_call_residuals, th0, loss, 1)
+    _levenberg_marquardt(_call_residuals, th0, loss, 6)
     t0 = time.perf_counter()
-    _levenberg_marquardt(residuals, th0, None, 6)
+    _levenberg_marquardt(_call_residuals, th0, loss, 6)
     t6 = time.perf_counter() - t0
     t0 = time.perf_counter()
-    _levenberg_marquardt(residuals, th0, None, 1)
+    _levenberg_marquardt(_call_residuals, th0, loss, 1)
     t1 = time.perf_counter() - t0
     results["cases"].append({"impl": "auvjax_lm", "step_s": (t6 - t1) / 5})
 
@@ -123,7 +112,7 @@ def main() -> None:
         return ((sim[:, 1:] - nu_np[:, 1:]) / scale_np).reshape(-1)
 
     # the NumPy model is the same model: check before timing
-    ref = np.asarray(residuals(th0, None))
+    ref = np.asarray(loss.residuals(th0))
     assert np.allclose(np_residuals(np.asarray(flat0)), ref, rtol=1e-8, atol=1e-10)
     t0 = time.perf_counter()
     res = least_squares(np_residuals, np.asarray(flat0), jac="2-point", method="trf",
