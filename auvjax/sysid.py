@@ -404,18 +404,7 @@ def simulate_windows(W_feat, nu0, cmd, dt: float, substeps: int = 1, forward_mod
     return jnp.transpose(sol.ys, (2, 0, 1))
 
 
-def _weights_fn(param: Parametrisation) -> Callable:
-    """θ -> regressor weights W of the parametrised vehicle."""
-    return lambda th: planar_feature_weights(param.vehicle(th))
-
-
 simulate_windows_jit = jax.jit(simulate_windows, static_argnames=("dt", "substeps", "forward_mode"))
-
-
-def sim_loss(th, weights_fn, win: Windows, scale, substeps: int):
-    nu = jnp.asarray(win.nu)
-    sim = simulate_windows(weights_fn(th), nu[:, 0], jnp.asarray(win.cmd), win.dt, substeps)
-    return jnp.mean(((sim[:, 1:] - nu[:, 1:]) / scale) ** 2)
 
 
 @functools.partial(jax.tree_util.register_dataclass, data_fields=["Phi", "acc", "scale"], meta_fields=["param"])
@@ -641,7 +630,7 @@ def _resumed(checkpoint: Path | None, key: str):
 
 
 def fit_simulation_error(train: Windows, val: Windows, param: Parametrisation, th0, cfg: SysIdConfig,
-                         scale, eq_residuals: Callable | None = None, *,
+                         scale, eq_residuals: EquationError | None = None, *,
                          checkpoint: str | Path | None = None) -> tuple[Any, FitHistory]:
     """Adam (then Levenberg–Marquardt or L-BFGS) on the multiple-shooting loss, early-stopped on ``val``.
 
@@ -657,6 +646,8 @@ def fit_simulation_error(train: Windows, val: Windows, param: Parametrisation, t
     bit for bit. ``history.resumed`` then says from which step, and ``history.seconds``
     counts the killed run's time. The caller deletes the file once it no longer needs it.
     """
+    if eq_residuals is not None and not isinstance(eq_residuals, EquationError):
+        raise TypeError(f"eq_residuals must be equation_error_residuals(log, param), got {type(eq_residuals).__name__}")
     lam = float(cfg.eq_weight) if eq_residuals is not None else 0.0
     scale = jnp.asarray(scale)
     loss = ShootingLoss.of(train, param, scale, cfg.substeps, eq_residuals if lam else None, lam)

@@ -27,9 +27,8 @@ from auvjax.sysid import (
     make_parametrisation,
     make_windows,
     shift_commands,
-    sim_loss,
     split_logs,
-    _weights_fn,
+    ShootingLoss,
 )
 from auvjax.vehicle import load_vehicle, to_planar, vehicle_from_dict, vehicle_to_dict
 
@@ -169,9 +168,9 @@ def test_gradient_through_the_solve_matches_finite_differences(truth):
     param = make_parametrisation(cfg, truth)
     th = param.init(perturbed(truth, 1.2))
     win = make_windows(log, 10.0, 10.0)
-    scale = jnp.asarray(log.concat("nu").std(0))
-    f = jax.jit(lambda t: sim_loss(t, _weights_fn(param), win, scale, 1))
-    g = jax.grad(lambda t: sim_loss(t, _weights_fn(param), win, scale, 1))(th)
+    loss = ShootingLoss.of(win, param, log.concat("nu").std(0), 1)
+    f = jax.jit(loss.simulation_error)
+    g = jax.grad(loss.simulation_error)(th)
     flat, unravel = jax.flatten_util.ravel_pytree(th)
     gflat = jax.flatten_util.ravel_pytree(g)[0]
     rng = np.random.default_rng(0)
@@ -190,8 +189,7 @@ def test_diverging_steps_never_produce_nan_parameters(truth):
     win = make_windows(log, 20.0, 10.0)
     th, hist = fit_simulation_error(win, win, param, param.init(truth), cfg, log.concat("nu").std(0))
     assert all(np.isfinite(np.asarray(x)).all() for x in jax.tree.leaves(th))
-    scale = jnp.asarray(log.concat("nu").std(0))
-    assert np.isfinite(float(jax.jit(lambda t: sim_loss(t, _weights_fn(param), win, scale, 1))(th)))
+    assert np.isfinite(float(ShootingLoss.of(win, param, log.concat("nu").std(0), 1).simulation_error(th)))
 
 
 def short_fit(truth):
