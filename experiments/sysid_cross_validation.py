@@ -15,12 +15,18 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import time
 from pathlib import Path
+
+# As python -m auvjax.identify does (see there): equinox's checks of diffrax's inputs are host
+# callbacks, and JAX keeps no program with one in its persistent compilation cache.
+os.environ.setdefault("EQX_ON_ERROR", "nan")
 
 import numpy as np
 from omegaconf import OmegaConf
 
+import auvjax
 from auvjax.logs import load_log
 from auvjax.sysid import DOF, SysIdConfig, identify
 from auvjax.vehicle import CONF_DIR, load_vehicle
@@ -82,6 +88,7 @@ def main() -> None:
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a sysid config key, e.g. --set eq_weight=0.3 (repeatable)")
     args = ap.parse_args()
+    auvjax.enable_compilation_cache()
 
     conf = OmegaConf.merge(OmegaConf.load(CONF_DIR / "sysid/default.yaml"), OmegaConf.from_dotlist(args.set))
     base = SysIdConfig(**OmegaConf.to_container(conf))

@@ -21,7 +21,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 from pathlib import Path
+
+# As python -m auvjax.identify does (see there): equinox's checks of diffrax's inputs are host
+# callbacks, and JAX keeps no program with one in its persistent compilation cache.
+os.environ.setdefault("EQX_ON_ERROR", "nan")
 
 import jax.numpy as jnp
 import numpy as np
