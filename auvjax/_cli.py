@@ -188,17 +188,61 @@ def _importable(main):
     return getattr(importlib.import_module(spec.name), main.__name__)
 
 
+class KeptRecord:
+    """The Hydra record (``.hydra/``) of the folder a single run names with ``hydra.run.dir=``,
+    kept from before the run: Hydra rewrites it before the job starts, so a rerun there that is
+    refused (a bad value: exit 2) would leave the finished job's results beside the record of a
+    job that never ran. :meth:`restore` puts the record back where the refused run left every
+    other file in the folder as it found it (the job's log aside)."""
+
+    def __init__(self, argv: list[str]):
+        self.files: dict[Path, bytes] = {}
+        self.outputs: dict[str, tuple[int, int]] = {}
+        self.folder: Path | None = None
+        if any(a in ("-m", "--multirun") for a in argv) or "distributed.enabled=true" in argv:
+            return  # a sweep's folders are its jobs'; a job of several processes shares one folder
+        for arg in argv:
+            key, _, value = arg.partition("=")
+            if key.lstrip("+") == "hydra.run.dir" and value:
+                self.folder = Path(value).expanduser()
+        record = self.folder / ".hydra" if self.folder is not None else None
+        if record is not None and record.is_dir():
+            self.files = {p: p.read_bytes() for p in record.iterdir() if p.is_file()}
+            self.outputs = self._outputs()
+
+    def _outputs(self) -> dict[str, tuple[int, int]]:
+        """(size, mtime) of every file in the folder but the record and the logs."""
+        return {str(p.relative_to(self.folder)): (p.stat().st_size, p.stat().st_mtime_ns)
+                for p in self.folder.rglob("*") if p.is_file() and ".hydra" not in p.relative_to(self.folder).parts
+                and p.suffix != ".log"}
+
+    def restore(self) -> None:
+        if not self.files or self._outputs() != self.outputs:
+            return
+        for path, data in self.files.items():
+            if not path.exists() or path.read_bytes() != data:
+                path.write_bytes(data)
+        log.info("kept the Hydra record already in %s (.hydra/): the refused run changed nothing else there",
+                 self.folder)
+
+
 def entry(main) -> None:
     """Run a Hydra ``main`` after :func:`precheck_output_dirs`, with JAX's persistent
     compilation cache on (:func:`auvjax.enable_compilation_cache`), and end quietly when
-    stdout's reader closes the pipe early."""
+    stdout's reader closes the pipe early. A single run refused in a folder that holds a
+    record leaves that record as it was (:class:`KeptRecord`)."""
     from auvjax import enable_compilation_cache
 
     precheck_output_dirs(sys.argv[1:])
     enable_compilation_cache(export=True)  # a sweep's worker processes inherit it
+    kept = KeptRecord(sys.argv[1:])
     try:
         _importable(main)()
         sys.stdout.flush()
+    except SystemExit as exc:
+        if exc.code == 2:
+            kept.restore()
+        raise
     except BrokenPipeError:
         # stdout's reader left (``--help | head``): end quietly, as a Unix tool does on SIGPIPE.
         # stdout goes to /dev/null so that the interpreter's own flush at exit cannot fail again.

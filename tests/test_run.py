@@ -52,15 +52,16 @@ def test_smoke_runs_the_whole_pipeline(tmp_path, cache, caplog):
         assert (out / fig).stat().st_size > 5_000, fig
     assert "| lstm |" in (out / "results.md").read_text()
     assert (out / "history_light_lstm.json").exists()
-    # results.json records what auvjax.collect groups runs by, so a refused rerun in the same
-    # folder, which still rewrites .hydra/ (Hydra writes it before the job starts), changes no row
+    # a refused rerun in the same folder keeps the finished job's Hydra record (Hydra rewrites it
+    # before the job starts; the entry point puts it back), and results.json records what
+    # auvjax.collect groups runs by, so no collected row changes
     from auvjax.collect import load_rows
 
     assert res["vehicle"] == "dagon" and res["generation"]["duration_s"] == 3000
-    rows = load_rows(out)
+    rows, record = load_rows(out), {p.name: p.read_bytes() for p in (out / ".hydra").iterdir()}
     r = run(["auvjax.run", "experiment=smoke", "data.duration_s=-1", f"hydra.run.dir={out}", f"data.cache_dir={cache}"])
     assert r.returncode == 2 and "data.duration_s must be positive" in r.stderr and "Traceback" not in r.stderr
-    assert "duration_s: -1" in (out / ".hydra" / "config.yaml").read_text()
+    assert {p.name: p.read_bytes() for p in (out / ".hydra").iterdir()} == record
     assert load_rows(out) == rows
     # a second job (in process) reuses the cached dataset (same generating config),
     # and a model can be selected and scored on a few spread windows a class
@@ -238,6 +239,38 @@ def test_collect_keeps_runs_on_another_vehicle_out_of_the_cells_of_the_rest(tmp_
             (tmp_path / "out" / "comparison.md").read_text().splitlines() if line.startswith("| residual")}
     assert rows["| residual"][8] == "0.970" and rows["| residual (period_hold_s=100.0)"][8] == "0.995"
     assert rows["| residual (dagon_asymmetric)"][8] == "0.990"
+
+
+def test_a_refused_run_keeps_the_folders_hydra_record_only_where_it_changed_nothing_else(tmp_path):
+    """The entry points' :class:`~auvjax._cli.KeptRecord`: the record of a folder named by
+    hydra.run.dir comes back after a refused run that left its other files as they were (its log
+    aside); a run that wrote outputs there keeps its own record; sweeps are left alone."""
+    from auvjax._cli import KeptRecord
+
+    out = tmp_path / "job"
+    (out / ".hydra").mkdir(parents=True)
+    (out / ".hydra" / "config.yaml").write_text("data:\n  duration_s: 3000\n")
+    (out / ".hydra" / "overrides.yaml").write_text("- experiment=smoke\n")
+    (out / "results.json").write_text("{}")
+    argv = ["experiment=smoke", "data.duration_s=-1", f"hydra.run.dir={out}"]
+
+    kept = KeptRecord(argv)
+    (out / ".hydra" / "config.yaml").write_text("data:\n  duration_s: -1\n")  # what Hydra writes first
+    (out / ".hydra" / "overrides.yaml").unlink()
+    (out / "run.log").write_text("auvjax: error: ...")
+    kept.restore()
+    assert (out / ".hydra" / "config.yaml").read_text() == "data:\n  duration_s: 3000\n"
+    assert (out / ".hydra" / "overrides.yaml").read_text() == "- experiment=smoke\n"
+
+    kept = KeptRecord(argv)
+    (out / ".hydra" / "config.yaml").write_text("data:\n  duration_s: 10\n")
+    (out / "checkpoints").mkdir()
+    (out / "checkpoints" / "lstm.pkl").write_bytes(b"a job that started")
+    kept.restore()
+    assert (out / ".hydra" / "config.yaml").read_text() == "data:\n  duration_s: 10\n"
+
+    for other in (["-m", *argv], [*argv, "distributed.enabled=true"], ["experiment=smoke"]):
+        assert KeptRecord(other).files == {}
 
 
 def test_collect_reads_an_older_results_file_past_a_hydra_record_no_job_ran(tmp_path, capsys):
