@@ -27,7 +27,8 @@ Estimators:
    held-out runs; then optionally Levenberg–Marquardt (optimistix, forward-mode
    through diffrax) or L-BFGS, kept only if the held-out loss improves. Non-finite losses or gradients (a step that
    made a window diverge) are skipped by ``optax.apply_if_finite``, so parameters
-   never become NaN.
+   never become NaN. The loss is a pytree of the windows (:class:`ShootingLoss`), an
+   argument of the compiled programs, which therefore serve every fit of the same shapes.
 3. :func:`fit_linear_regression` — the unconstrained baseline: ordinary least squares
    of ν̇ on the physical features φ(ν, n) (:func:`~auvjax.dynamics.planar_features`).
 
