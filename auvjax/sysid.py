@@ -225,6 +225,19 @@ class Parametrisation:
         return PlanarVehicle(M=M, D=D, D_lin=D_lin, thrusters=thrusters)
 
 
+@functools.partial(jax.jit, static_argnames="param")
+def vehicle_of(th, param: Parametrisation) -> PlanarVehicle:
+    """``param.vehicle(θ)`` as one compiled program. Run eagerly, its ~300 small operations
+    each compile once a process, about 4 s of an identification."""
+    return param.vehicle(th)
+
+
+@functools.partial(jax.jit, static_argnames="param")
+def feature_weights_of(th, param: Parametrisation) -> jax.Array:
+    """The regressor weights W (3, f) of ``param.vehicle(θ)``, compiled (see :func:`vehicle_of`)."""
+    return planar_feature_weights(param.vehicle(th))
+
+
 def make_parametrisation(cfg: SysIdConfig, prior: PlanarVehicle) -> Parametrisation:
     A = np.asarray(prior.thrusters.allocation)
     return Parametrisation(
@@ -559,6 +572,11 @@ def equation_error_residuals(log: Log, param: Parametrisation) -> EquationError:
     return EquationError(jnp.asarray(Phi), jnp.asarray(acc), jnp.asarray(np.std(acc, axis=0)), param)
 
 
+@jax.jit
+def _mean_square(th, residuals: EquationError) -> jax.Array:
+    return jnp.mean(residuals(th) ** 2)
+
+
 def _call_residuals(th, residuals):
     """``residuals(θ)``: a fixed function, so optimistix reuses its compiled solve for another
     :class:`EquationError` or :class:`ShootingLoss` of the same shapes (they are its ``args``)."""
@@ -574,7 +592,7 @@ def fit_equation_error(log: Log, param: Parametrisation, th0, steps: int = 100):
     """
     residuals = equation_error_residuals(log, param)
     th = _levenberg_marquardt(_call_residuals, th0, residuals, steps)
-    return th, float(jnp.mean(residuals(th) ** 2))
+    return th, float(_mean_square(th, residuals))
 
 
 def fit_linear_regression(log: Log, asymmetric: bool = False) -> np.ndarray:
@@ -885,9 +903,9 @@ def identify(log: Log, prior: Vehicle, cfg: SysIdConfig, eval_log: Log | None = 
     earlier = hist.resumed.get("seconds", 0.0)  # the killed run's fit, up to its last save
     t_sim = time.perf_counter() - t0 + earlier
 
-    planar = param.vehicle(th_sim)
-    W = np.asarray(planar_feature_weights(planar))
-    W_eq = np.asarray(planar_feature_weights(param.vehicle(th_eq)))
+    planar = vehicle_of(th_sim, param)
+    W = np.asarray(feature_weights_of(th_sim, param))
+    W_eq = np.asarray(feature_weights_of(th_eq, param))
     metrics, sims = split_metrics([W, W_eq, W_lr], [fit_log, ev], cfg.substeps)
     (m_train, m_eval), (eq_train, eq_eval), (lr_train, lr_eval) = metrics
     report = {
