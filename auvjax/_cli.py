@@ -160,12 +160,17 @@ def existing_ancestor(path: Path) -> Path:
     return path
 
 
+def _overrides(argv: list[str]) -> dict[str, str]:
+    """The command line's ``key=value`` overrides, ``+``/``++`` prefixes taken off the keys."""
+    return {key.lstrip("+"): value for key, sep, value in (a.partition("=") for a in argv) if sep}
+
+
 def precheck_output_dirs(argv: list[str]) -> None:
     """Hydra creates ``hydra.run.dir`` / ``hydra.sweep.dir`` before the job starts and fails
     with a traceback when it cannot: check those overrides first and exit with one line."""
-    for arg in argv:
-        key, _, value = arg.partition("=")
-        if key.lstrip("+") not in ("hydra.run.dir", "hydra.sweep.dir") or not value:
+    overrides = _overrides(argv)
+    for value in (overrides.get("hydra.run.dir"), overrides.get("hydra.sweep.dir")):
+        if not value:
             continue
         probe = existing_ancestor(Path(value).expanduser().absolute())
         problem = (f"{probe} is not a directory" if not probe.is_dir() else
@@ -199,22 +204,25 @@ class KeptRecord:
         self.files: dict[Path, bytes] = {}
         self.outputs: dict[str, tuple[int, int]] = {}
         self.folder: Path | None = None
-        if any(a in ("-m", "--multirun") for a in argv) or "distributed.enabled=true" in argv:
+        overrides = _overrides(argv)
+        if any(a in ("-m", "--multirun") for a in argv) or overrides.get("distributed.enabled", "").lower() == "true":
             return  # a sweep's folders are its jobs'; a job of several processes shares one folder
-        for arg in argv:
-            key, _, value = arg.partition("=")
-            if key.lstrip("+") == "hydra.run.dir" and value:
-                self.folder = Path(value).expanduser()
-        record = self.folder / ".hydra" if self.folder is not None else None
-        if record is not None and record.is_dir():
-            self.files = {p: p.read_bytes() for p in record.iterdir() if p.is_file()}
-            self.outputs = self._outputs()
+        if overrides.get("hydra.run.dir"):
+            self.folder = Path(overrides["hydra.run.dir"]).expanduser()
+            record = self.folder / ".hydra"
+            if record.is_dir():
+                self.files = {p: p.read_bytes() for p in record.iterdir() if p.is_file()}
+                self.outputs = self._outputs()
 
     def _outputs(self) -> dict[str, tuple[int, int]]:
         """(size, mtime) of every file in the folder but the record and the logs."""
-        return {str(p.relative_to(self.folder)): (p.stat().st_size, p.stat().st_mtime_ns)
-                for p in self.folder.rglob("*") if p.is_file() and ".hydra" not in p.relative_to(self.folder).parts
-                and p.suffix != ".log"}
+        out = {}
+        for p in self.folder.rglob("*"):
+            rel = p.relative_to(self.folder)
+            if ".hydra" not in rel.parts and p.suffix != ".log" and p.is_file():
+                st = p.stat()
+                out[str(rel)] = (st.st_size, st.st_mtime_ns)
+        return out
 
     def restore(self) -> None:
         if not self.files or self._outputs() != self.outputs:

@@ -232,10 +232,8 @@ def vehicle_of(th, param: Parametrisation) -> PlanarVehicle:
     return param.vehicle(th)
 
 
-@functools.partial(jax.jit, static_argnames="param")
-def feature_weights_of(th, param: Parametrisation) -> jax.Array:
-    """The regressor weights W (3, f) of ``param.vehicle(θ)``, compiled (see :func:`vehicle_of`)."""
-    return planar_feature_weights(param.vehicle(th))
+# the regressor weights W (3, f) of a planar vehicle, compiled (see vehicle_of)
+feature_weights_jit = jax.jit(planar_feature_weights)
 
 
 def make_parametrisation(cfg: SysIdConfig, prior: PlanarVehicle) -> Parametrisation:
@@ -445,6 +443,8 @@ class EquationError:
         W = planar_feature_weights(self.param.vehicle(th))
         return ((self.Phi @ W.T - self.acc) / self.scale).reshape(-1)
 
+    residuals = __call__  # what Levenberg–Marquardt minimises (as ShootingLoss.residuals)
+
 
 @functools.partial(jax.tree_util.register_dataclass, data_fields=["nu", "cmd", "scale", "eq", "eq_weight"],
                    meta_fields=["param", "dt", "substeps"])
@@ -577,10 +577,10 @@ def _mean_square(th, residuals: EquationError) -> jax.Array:
     return jnp.mean(residuals(th) ** 2)
 
 
-def _call_residuals(th, residuals):
-    """``residuals(θ)``: a fixed function, so optimistix reuses its compiled solve for another
+def _call_residuals(th, loss: EquationError | ShootingLoss):
+    """``loss.residuals(θ)``: a fixed function, so optimistix reuses its compiled solve for another
     :class:`EquationError` or :class:`ShootingLoss` of the same shapes (they are its ``args``)."""
-    return residuals.residuals(th) if isinstance(residuals, ShootingLoss) else residuals(th)
+    return loss.residuals(th)
 
 
 def fit_equation_error(log: Log, param: Parametrisation, th0, steps: int = 100):
@@ -904,8 +904,8 @@ def identify(log: Log, prior: Vehicle, cfg: SysIdConfig, eval_log: Log | None = 
     t_sim = time.perf_counter() - t0 + earlier
 
     planar = vehicle_of(th_sim, param)
-    W = np.asarray(feature_weights_of(th_sim, param))
-    W_eq = np.asarray(feature_weights_of(th_eq, param))
+    W = np.asarray(feature_weights_jit(planar))
+    W_eq = np.asarray(feature_weights_jit(vehicle_of(th_eq, param)))
     metrics, sims = split_metrics([W, W_eq, W_lr], [fit_log, ev], cfg.substeps)
     (m_train, m_eval), (eq_train, eq_eval), (lr_train, lr_eval) = metrics
     report = {
