@@ -1,5 +1,9 @@
 """Identify a vehicle from logs: ``python -m auvjax.identify sysid.data=PATH [sysid.eval_runs=[6]]``.
 
+A log whose columns are named otherwise than auvjax's (``u v r``, ``udot vdot rdot``, the
+prior's thruster names, ``run``, ``t``) is read through ``sysid.columns``:
+``'sysid.columns={u: surge, t: time_s}'``.
+
 Writes to the Hydra output directory: ``vehicle.yaml`` (loadable as
 ``conf/vehicle/<name>.yaml``), ``report.json``, ``eval_predictions.csv``, ``fit.png``
 and ``history.json``. While it fits, ``checkpoints/simulation_error.pkl`` keeps the
@@ -60,6 +64,8 @@ def identification_key(cfg: SysIdConfig, logs: list[Path], prior) -> str:
     the same key holds this identification's outputs."""
     h = hashlib.sha256()
     settings = {k: v for k, v in dataclasses.asdict(cfg).items() if k not in ("progress", "data", "eval_data")}
+    if not settings["columns"]:  # (the key of an identification from before the setting)
+        del settings["columns"]
     h.update(json.dumps({"settings": settings, "prior": vehicle_to_dict(prior)}, sort_keys=True, default=str).encode())
     for path in logs:  # the data itself, wherever the file lies
         with open(path, "rb") as f:
@@ -135,7 +141,7 @@ def main(cfg: DictConfig) -> None:
     check_writable(out)
     prior = load_vehicle(resolve_path(scfg.prior) if Path(scfg.prior).suffix else scfg.prior)
     # the logs' command columns are named after the prior's thrusters (th1 … thn if it names none)
-    read = dict(sample_period_s=scfg.sample_period_s, command_columns=command_names(prior))
+    read = dict(sample_period_s=scfg.sample_period_s, command_columns=command_names(prior), columns=scfg.columns)
     default = SysIdConfig()
     if scfg.name == default.name and scfg.prior != default.prior and not prior.name.startswith(default.name):
         log.warning("the identified vehicle is named %r (sysid.name's default, Dagon's) though the prior is %r; "

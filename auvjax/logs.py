@@ -8,7 +8,10 @@ default, as for the Dagon logs). Runs are kept apart: nothing is ever integrated
 differenced across a run boundary.
 
 HDF5 logs hold one 1-D dataset per column, at the root or under ``/log``. Other columns
-(a timestamp string, a mode label, another sensor) are neither read nor checked.
+(a timestamp string, a mode label, another sensor) are neither read nor checked. A log whose
+columns are named otherwise is read through ``columns``, the log's name of each column by
+auvjax's (``{"u": "surge", "t": "time_s", "th1": "port"}``); the names it leaves out are read
+as they are.
 
 Every problem (missing column, NaN or inf, non-numeric cell, a run too short, time
 going backwards or stepping more than half a sample period off the log's period, an empty
@@ -19,14 +22,14 @@ file) raises :class:`~auvjax.errors.LogError` naming the file, the column and th
 from __future__ import annotations
 
 import csv
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import h5py
 import numpy as np
 
-from auvjax.errors import LogError
+from auvjax.errors import ConfigError, LogError
 
 VELOCITIES = ("u", "v", "r")
 ACCELERATIONS = ("udot", "vdot", "rdot")
@@ -161,6 +164,7 @@ def load_log(
     run_column: str = "run",
     time_column: str = "t",
     min_run_samples: int = 2,
+    columns: Mapping[str, str] | None = None,
 ) -> Log:
     """Load and validate a CSV or HDF5 log (see the module docstring).
 
@@ -168,12 +172,20 @@ def load_log(
         sample_period_s: used when the log has no time column, s.
         accel_columns: logged accelerations; None or absent columns: no accelerations.
         min_run_samples: shortest acceptable run (e.g. one fitting window).
+        columns: the log's own column names, by the names above (velocity, command,
+            acceleration, run and time columns); a name it leaves out is the log's too. The
+            returned log's ``command_columns`` are the names above, not the log's.
     """
     path = Path(path)
     if not path.is_file():
         raise LogError(f"{path}: no such log file")
     if not sample_period_s > 0:
         raise LogError(f"sample_period_s must be positive, got {sample_period_s}")
+    names = tuple(command_columns)
+    src = column_map(columns, [*velocity_columns, *names, *(accel_columns or ()), run_column, time_column])
+    velocity_columns, command_columns = [src[c] for c in velocity_columns], [src[c] for c in names]
+    accel_columns = None if accel_columns is None else [src[c] for c in accel_columns]
+    run_column, time_column = src[run_column], src[time_column]
     needed = list(velocity_columns) + list(command_columns)
     wanted = {*needed, *(accel_columns or ()), run_column, time_column}  # other columns are not read
     if path.suffix.lower() in (".h5", ".hdf5", ".hdf"):
@@ -184,7 +196,9 @@ def load_log(
         cols, present = _read_csv(path, wanted, needed)
     missing = [c for c in needed if c not in present]
     if missing:
-        raise LogError(f"{path}: missing required column(s) {missing}; columns present: {sorted(present)}")
+        renamed = {src_name: name for name, src_name in src.items() if src_name != name}
+        read_for = f" (read for {[renamed.get(c, c) for c in missing]})" if any(c in renamed for c in missing) else ""
+        raise LogError(f"{path}: missing required column(s) {missing}{read_for}; columns present: {sorted(present)}")
     use_acc = accel_columns is not None and all(c in cols for c in accel_columns)
     checked = needed + (list(accel_columns) if use_acc else [])
     checked += [c for c in (run_column, time_column) if c in cols]
@@ -239,4 +253,26 @@ def load_log(
                                f"{r.t[k + 1] - r.t[k]:.6g} s in run {r.run_id}, where the log's sample period is "
                                f"{period:.6g} s (dropped samples, or another rate); give the part after it a run "
                                f"id of its own, or resample the log to one period")
-    return Log(tuple(runs), str(path), period, tuple(command_columns))
+    return Log(tuple(runs), str(path), period, names)
+
+
+def column_map(columns: Mapping[str, str] | None, reads: Sequence[str]) -> dict[str, str]:
+    """The log's column of each name in ``reads`` (:func:`load_log`'s ``columns``, completed
+    by the names themselves); a ConfigError for a name it does not read, a column name that is
+    not a non-empty string, or two names that would read one column."""
+    columns = dict(columns or {})
+    unknown = [k for k in columns if k not in reads]
+    if unknown:
+        raise ConfigError(f"column map {columns}: {unknown} not among the columns a log is read for: {list(reads)}")
+    bad = {k: v for k, v in columns.items() if not (isinstance(v, str) and v.strip())}
+    if bad:
+        raise ConfigError(f"column map {columns}: the log's column names must be non-empty strings, got {bad}")
+    src = {name: columns.get(name, name).strip() for name in reads}
+    by_column: dict[str, list[str]] = {}
+    for name, col in src.items():
+        by_column.setdefault(col, []).append(name)
+    shared = {col: names for col, names in by_column.items() if len(names) > 1}
+    if shared:
+        col, names = next(iter(shared.items()))
+        raise ConfigError(f"column map {columns}: {names} would all read the log's column {col!r}")
+    return src

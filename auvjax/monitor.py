@@ -261,11 +261,13 @@ def plot_missions(path: Path, missions: Missions, results: dict, num: int = 4) -
 
 def read_log(cfg: DictConfig, vehicle):
     """The log of ``log=PATH``, loaded and validated (:func:`auvjax.logs.load_log`); its
-    command columns are named after ``vehicle``'s thrusters."""
+    command columns are named after ``vehicle``'s thrusters, and ``log_columns`` gives the log's
+    own names where they differ (``log_sample_period_s``: the period of a log without a time column)."""
     from auvjax.identify import resolve_path
     from auvjax.logs import load_log
 
-    return load_log(resolve_path(cfg.log), command_columns=command_names(vehicle))
+    return load_log(resolve_path(cfg.log), command_columns=command_names(vehicle),
+                    columns=cfg.get("log_columns") or {}, sample_period_s=cfg.get("log_sample_period_s", 0.25))
 
 
 def replay_log(gates: dict[str, Gate], cfg: DictConfig, data: DataConfig, out: Path, lg) -> dict[str, Any]:
@@ -354,6 +356,8 @@ class MonitorSchema:
     compare_residual: bool = True
     residual: ResidualSchema = dataclasses.field(default_factory=ResidualSchema)
     log: str | None = None
+    log_columns: dict[str, str] | None = None
+    log_sample_period_s: float = 0.25
     missions: int = 20
     mission_s: float = 2000.0
     switch_range_s: list[float] = dataclasses.field(default_factory=lambda: [500.0, 1500.0])
@@ -373,6 +377,8 @@ def check_monitor_settings(cfg: DictConfig, data: DataConfig) -> None:
     s = structured(MonitorSchema, own, "monitor", prefix="")
     K = int(s.num_classes or data.num_contexts)
     check_rule(s.k, s.min_prob)
+    if not s.log_sample_period_s > 0:
+        raise ConfigError(f"log_sample_period_s must be positive, got {s.log_sample_period_s}")
     names = ("mission_s", "switch_range_s")
     check_missions(s.missions, s.mission_s, s.switch_range_s, K, ("missions", *names))
     cal = s.calibration

@@ -78,6 +78,8 @@ class SysIdConfig:
     eval_runs: list[int] | None = field(default_factory=lambda: [6])
     val_runs: list[int] | None = None  # early-stopping runs, taken out of fit_runs; None: the last fit run
     sample_period_s: float = 0.25
+    # the logs' own column names, by auvjax's (u v r, udot vdot rdot, the thrusters' names, run, t)
+    columns: dict[str, str] | None = None
     prior: str = "dagon_provisional"  # vehicle giving M00, initial values and non-planar terms
     name: str = "dagon"
     damping: str = "coupled"  # coupled | diagonal

@@ -24,6 +24,8 @@ residual:
   fit_samples: 600          # samples per context for its experts
   memory_s: 10.0            # forgetting time constant of its streaming likelihood, s
 log: null                   # replay a log (CSV/HDF5) instead of missions
+log_columns: null           # the log's own column names by auvjax's, e.g. {u: surge, t: time_s}
+log_sample_period_s: 0.25   # the sample period of a log without a time column, s
 missions: 20                # switch missions ...
 mission_s: 2000.0           # ... of this length, s
 switch_range_s: [500.0, 1500.0]   # switch time ~ U[low, high], s

@@ -4,7 +4,7 @@ import h5py
 import numpy as np
 import pytest
 
-from auvjax.errors import LogError
+from auvjax.errors import ConfigError, LogError
 from auvjax.logs import load_log
 
 HEADER = ",".join(["run", "u", "v", "r", "th1", "th2", "th3", "udot", "vdot", "rdot"])
@@ -130,3 +130,31 @@ def test_columns_the_model_does_not_use_may_hold_anything(tmp_path):
                      "user:x:1000:1000:A User,Room 1,,:/home/user:/bin/bash\n")  # ragged rows too
     with pytest.raises(LogError, match=r"missing required column\(s\) \['u', 'v', 'r', 'th1', 'th2', 'th3'\]"):
         load_log(other)
+
+
+def test_a_log_with_column_names_of_its_own_is_read_through_a_column_map(tmp_path):
+    """``columns`` gives the log's name of each column auvjax reads (the rest keep theirs): the
+    runs are those of the same log under auvjax's names, and the command columns keep auvjax's
+    names. A map naming no such column, two columns read from one, or a mapped column the log
+    lacks is said, naming the map or both names."""
+    good = rows([(1, 4), (2, 5)])
+    own = HEADER.replace("run", "trial").replace("u,", "surge_mps,", 1)
+    own = own.replace("th1", "port").replace("rdot", "yaw_acc")
+    ref = load_log(write_csv(tmp_path / "plain.csv", good))
+    p = write_csv(tmp_path / "own.csv", good, header=own)
+    columns = {"run": "trial", "u": "surge_mps", "th1": "port", "rdot": "yaw_acc"}
+    log = load_log(p, columns=columns)
+    assert log.run_ids == [1, 2] and log.command_columns == ("th1", "th2", "th3")
+    for a, b in zip(log.runs, ref.runs):
+        for field in ("t", "nu", "cmd", "nu_dot"):
+            np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
+    with pytest.raises(LogError, match=r"missing required column\(s\) \['u', 'th1'\]"):
+        load_log(p)  # (the log's accelerations then are not all there: read without them)
+    with pytest.raises(LogError, match=r"missing required column\(s\) \['surge'\] \(read for \['u'\]\)"):
+        load_log(p, columns={**columns, "u": "surge"})
+    with pytest.raises(ConfigError, match=r"\['x'\] not among the columns a log is read for: \['u', 'v'"):
+        load_log(p, columns={"x": "surge_mps"})
+    with pytest.raises(ConfigError, match=r"\['u', 'v'\] would all read the log's column 'v'"):
+        load_log(p, columns={**columns, "u": "v"})
+    with pytest.raises(ConfigError, match="non-empty strings"):
+        load_log(p, columns={**columns, "u": " "})

@@ -309,6 +309,7 @@ def test_monitor_cli_missions_and_cached_gates(tmp_path, caplog):
                                       ("stream_training.val_missions=0", ConfigError,
                                        "stream_training.val_missions must be >= 1"),
                                       ("k=ten", ConfigError, "'ten' of type 'str' could not be converted"),
+                                      ("log_sample_period_s=0", ConfigError, "log_sample_period_s must be positive"),
                                       ("+foo=1", ConfigError, "Key 'foo' not in 'MonitorSchema'")):
         with pytest.raises(error, match=message):
             monitor(compose_monitor(override, f"data.cache_dir={fresh}"), tmp_path / "bad3")
@@ -419,7 +420,8 @@ def test_gate_cache_key_of_default_training_settings_predates_the_newer_keys():
 
 
 def test_a_replayed_log_has_the_command_columns_of_the_vehicles_thrusters(vehicle, tmp_path):
-    """``log=PATH`` on a vehicle whose thrusters have names of their own reads those columns."""
+    """``log=PATH`` on a vehicle whose thrusters have names of their own reads those columns;
+    ``log_columns`` reads a log's own names."""
     from omegaconf import OmegaConf
 
     from auvjax.monitor import read_log
@@ -433,3 +435,8 @@ def test_a_replayed_log_has_the_command_columns_of_the_vehicles_thrusters(vehicl
     np.testing.assert_array_equal(lg.runs[0].cmd[0], [1, 2, 3])
     with pytest.raises(LogError, match=r"missing required column\(s\) \['th1', 'th2', 'th3'\]"):
         read_log(OmegaConf.create({"log": str(csv)}), vehicle)
+    # the log's own names through log_columns; a log without a time column at log_sample_period_s
+    lg = read_log(OmegaConf.create({"log": str(csv), "log_columns": {"th1": "a", "th2": "b", "th3": "c"},
+                                    "log_sample_period_s": 1.0}), vehicle)
+    assert lg.command_columns == ("th1", "th2", "th3") and lg.sample_period_s == 1.0
+    np.testing.assert_array_equal(lg.runs[0].cmd[0], [1, 2, 3])

@@ -422,7 +422,8 @@ def test_identify_cli_writes_its_outputs(truth, tmp_path):
 
 def test_identify_cli_reads_the_commands_of_a_vehicle_with_thrusters_of_its_own(vehicle, tmp_path):
     """A user's vehicle: four thrusters with names of their own. The log's command columns are
-    named after the prior's thrusters, and the identified vehicle keeps the names."""
+    named after the prior's thrusters, and the identified vehicle keeps the names; the log's
+    own names of other columns are given by ``sysid.columns``."""
     import yaml
 
     names = ["port", "stbd", "bow", "stern"]
@@ -436,8 +437,8 @@ def test_identify_cli_reads_the_commands_of_a_vehicle_with_thrusters_of_its_own(
     params = jax.tree.map(lambda x: jnp.repeat(x, 3, axis=0), stack_contexts(planar, context_table(1, 4)))
     sim = simulate(params, draw_excitations(0, 3, 4, 150.0, amplitude=12.0, segment_s=50.0), 150.0, 4.0)
     csv = tmp_path / "log.csv"
-    with csv.open("w") as fh:  # other column order than the vehicle's, and a column nothing reads
-        fh.write(",".join(["run", *names[::-1], "u", "v", "r", "udot", "vdot", "rdot", "mode"]) + "\n")
+    with csv.open("w") as fh:  # other column order than the vehicle's, a column nothing reads, two names of its own
+        fh.write(",".join(["trial", *names[::-1], "surge", "v", "r", "udot", "vdot", "rdot", "mode"]) + "\n")
         for k in range(3):
             for i in range(sim.t.shape[0]):
                 row = [k + 1, *np.asarray(sim.cmd[k, i])[::-1], *np.asarray(sim.nu[k, i]),
@@ -446,7 +447,8 @@ def test_identify_cli_reads_the_commands_of_a_vehicle_with_thrusters_of_its_own(
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "auvjax.identify", f"sysid.data={csv}", "sysid.fit_runs=[1,2]",
            "sysid.eval_runs=[3]", "sysid.steps=10", "sysid.refine=none", "sysid.eq_steps=30",
-           "sysid.progress=false", f"hydra.run.dir={out}", *(f"sysid.{k}={str(v).lower()}"
+           "sysid.progress=false", "sysid.columns={run: trial, u: surge}", f"hydra.run.dir={out}",
+           *(f"sysid.{k}={str(v).lower()}"
            for k, v in FAST.items() if k != "progress")]
     r = subprocess.run([*cmd, f"sysid.prior={prior}"], cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]

@@ -5,6 +5,7 @@ fit_runs: [1, 2, 3, 4, 5]
 eval_runs: [6]
 val_runs: null           # early-stopping runs taken from fit_runs; null: the last fit run
 sample_period_s: 0.25    # used when the log has no time column
+columns: null            # the logs' own column names by auvjax's, e.g. {u: surge, t: time_s, th1: port}
 prior: dagon_provisional # vehicle for M00 (scale), initial values and heave/roll/pitch terms
 name: dagon
 damping: coupled         # coupled (D_i = B_i B_i^T) | diagonal (d_i e_i e_i^T)
