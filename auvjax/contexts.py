@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from auvjax.errors import ConfigError
-from auvjax.vehicle import PLANAR_DOF, PlanarVehicle, Vehicle
+from auvjax.vehicle import PLANAR_DOF, PlanarVehicle, Vehicle, command_names, planar_inert
 
 CONTEXT_STREAM = 1
 PLANAR_NAMES = ("surge", "sway", "yaw")
@@ -131,3 +131,25 @@ def stack_contexts(params: PlanarVehicle | Vehicle, specs: Sequence[ContextSpec]
     """One parameter pytree with a leading context axis, one entry per spec."""
     parts = [apply_context(params, s) for s in specs]
     return jax.tree.map(lambda *xs: jnp.stack(xs), *parts)
+
+
+def check_distinct_contexts(planar: PlanarVehicle, specs: Sequence[ContextSpec]) -> None:
+    """A ConfigError where two contexts of ``specs`` would be one planar vehicle for
+    ``planar`` (the nominal vehicle): the same damping and the same force from every thruster,
+    so that no gate could tell them apart (thruster 1 damaged where it gives no planar force,
+    a ``damage_factor`` or ``damping_factor`` of 1)."""
+    inert = planar_inert(planar)
+    key = lambda s: (np.asarray(s.damping_scale), np.where(inert, 1.0, np.asarray(s.thruster_gain)))  # noqa: E731
+    keys = [key(s) for s in specs]
+    for j in range(1, len(specs)):
+        for i in range(j):
+            if not all(np.array_equal(a, b) for a, b in zip(keys[i], keys[j])):
+                continue
+            names = command_names(planar)
+            if specs[i].thruster_gain != specs[j].thruster_gain:  # (differing where they push nothing)
+                why = (f"thrusters {[names[k] for k in np.flatnonzero(inert)]} give no surge, sway or yaw force, and "
+                       "the table damages thruster 1: list a thruster that does first")
+            else:
+                why = "a data.damage_factor or data.damping_factor of 1 changes nothing"
+            raise ConfigError(f"contexts {i} ({specs[i].description}) and {j} ({specs[j].description}) are one "
+                              f"planar vehicle, which no gate can tell apart: {why}")

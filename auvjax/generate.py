@@ -20,7 +20,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from auvjax._cli import check_writable, clean_errors, entry, log, output_dir
 from auvjax.config import DataConfig, check_settings, load_data_config
-from auvjax.contexts import context_table, stack_contexts
+from auvjax.contexts import ContextSpec, check_distinct_contexts, context_table, stack_contexts
 from auvjax.dataset import Dataset, read_dataset, write_dataset
 from auvjax.errors import ConfigError, DatasetError
 from auvjax.inputs import SineExcitation, draw_excitations
@@ -75,6 +75,18 @@ def data_excitations(data: DataConfig, num_thrusters: int) -> SineExcitation:
                             segment_s=data.period_hold_s)
 
 
+def data_contexts(data: DataConfig, vehicle: Vehicle, num_contexts: int | None = None) -> list[ContextSpec]:
+    """The first ``num_contexts`` (default: ``data.num_contexts``) contexts of the table as
+    ``data`` sets them, for ``vehicle``; a ConfigError where two would be one planar vehicle
+    (:func:`~auvjax.contexts.check_distinct_contexts`)."""
+    planar = to_planar(vehicle)
+    specs = context_table(num_contexts or data.num_contexts, planar.thrusters.num_thrusters, data.seed,
+                          damage_factor=data.damage_factor, damping_factor=data.damping_factor,
+                          random_range=tuple(data.random_range))
+    check_distinct_contexts(planar, specs)
+    return specs
+
+
 def build_dataset(data: DataConfig, vehicle: Vehicle, *, config_yaml: str = "",
                   progress: bool = True, excitation: SineExcitation | None = None) -> Dataset:
     """Simulate every context of ``data`` for ``vehicle`` (the nominal context).
@@ -89,9 +101,7 @@ def build_dataset(data: DataConfig, vehicle: Vehicle, *, config_yaml: str = "",
     if data.amplitude > limit:
         raise ConfigError(f"data.amplitude = {data.amplitude} exceeds the thrusters' command "
                           f"limit {limit} of vehicle {vehicle.name!r}")
-    specs = context_table(data.num_contexts, n, data.seed, damage_factor=data.damage_factor,
-                          damping_factor=data.damping_factor,
-                          random_range=tuple(data.random_range))
+    specs = data_contexts(data, vehicle)
     params = stack_contexts(planar, specs)
     exc = excitation if excitation is not None else data_excitations(data, n)
     descriptions = [s.description for s in specs]

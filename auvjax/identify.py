@@ -41,7 +41,7 @@ from auvjax.config import check_settings, structured
 from auvjax.files import write_csv_atomic, write_text_atomic
 from auvjax.logs import load_log
 from auvjax.provenance import describe, made_by
-from auvjax.sysid import DOF, Identification, SysIdConfig, identify
+from auvjax.sysid import DOF, Identification, SysIdConfig, fitted_thrusters, identify
 from auvjax.vehicle import CONF_DIR, command_names, load_vehicle, save_vehicle, vehicle_to_dict
 
 PROJECT_ROOT = CONF_DIR.parent
@@ -140,8 +140,11 @@ def main(cfg: DictConfig) -> None:
     out = output_dir()
     check_writable(out)
     prior = load_vehicle(resolve_path(scfg.prior) if Path(scfg.prior).suffix else scfg.prior)
-    # the logs' command columns are named after the prior's thrusters (th1 … thn if it names none)
-    read = dict(sample_period_s=scfg.sample_period_s, command_columns=command_names(prior), columns=scfg.columns)
+    # the logs' command columns are named after the prior's thrusters (th1 … thn if it names none);
+    # a thruster that pushes nothing in the plane (a vertical one) is not fitted, nor its column read
+    commands = [command_names(prior)[j] for j in fitted_thrusters(prior)]
+    columns = {k: v for k, v in (scfg.columns or {}).items() if k in commands or k not in command_names(prior)}
+    read = dict(sample_period_s=scfg.sample_period_s, command_columns=commands, columns=columns)
     default = SysIdConfig()
     if scfg.name == default.name and scfg.prior != default.prior and not prior.name.startswith(default.name):
         log.warning("the identified vehicle is named %r (sysid.name's default, Dagon's) though the prior is %r; "

@@ -28,9 +28,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from auvjax.config import DataConfig
-from auvjax.contexts import context_table, stack_contexts
+from auvjax.contexts import stack_contexts
 from auvjax.errors import ConfigError
-from auvjax.generate import dataset_columns
+from auvjax.generate import data_contexts, dataset_columns
 from auvjax.inputs import SineExcitation, draw_excitation
 from auvjax.simulate import simulate
 from auvjax.vehicle import Vehicle, command_names, to_planar
@@ -104,8 +104,7 @@ def simulate_missions(vehicle: Vehicle, data: DataConfig, *, num_missions: int =
     lo, hi = switch_range_s
     planar = to_planar(vehicle)
     n = planar.thrusters.num_thrusters
-    specs = context_table(K, n, data.seed, damage_factor=data.damage_factor, damping_factor=data.damping_factor,
-                          random_range=tuple(data.random_range))
+    specs = data_contexts(data, vehicle, K)
     rng = np.random.default_rng([seed, MISSION_STREAM])
     a = np.full(num_missions, before) if before is not None else rng.integers(0, K, num_missions)
     b = (a + rng.integers(1, K, num_missions)) % K  # uniform over the other contexts

@@ -44,7 +44,7 @@ import hashlib
 import json
 import logging
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -61,7 +61,8 @@ from auvjax.dynamics import is_asymmetric, planar_feature_weights, planar_featur
 from auvjax.errors import ConfigError, LogError
 from auvjax.files import read_pickle, write_pickle_atomic
 from auvjax.logs import Log, Run
-from auvjax.vehicle import PLANAR_DOF, PlanarVehicle, Thrusters, Vehicle, command_names, to_planar
+from auvjax.vehicle import (PLANAR_DOF, PlanarVehicle, Thrusters, Vehicle, command_names, planar_inert,
+                            select_thrusters, to_planar)
 
 logger = logging.getLogger("auvjax")  # (log: the Log argument of the functions below)
 
@@ -252,11 +253,13 @@ def make_parametrisation(cfg: SysIdConfig, prior: PlanarVehicle) -> Parametrisat
     )
 
 
-def embed_planar(planar: PlanarVehicle, prior: Vehicle, name: str) -> Vehicle:
+def embed_planar(planar: PlanarVehicle, prior: Vehicle, name: str, thrusters: Sequence[int] | None = None) -> Vehicle:
     """A 6-DOF vehicle whose planar restriction is ``planar``; heave, roll and pitch from ``prior``.
 
     Couplings between the plane and heave/roll/pitch are dropped, so the result is
     symmetric positive definite and :func:`~auvjax.vehicle.to_planar` returns ``planar``.
+    ``thrusters``: the prior's thrusters that ``planar``'s are, in order (default: all); the
+    others (a vertical thruster's, which push nothing in the plane) are the prior's as they are.
     """
     P = np.asarray(PLANAR_DOF)
     other = np.setdiff1d(np.arange(6), P)
@@ -272,19 +275,34 @@ def embed_planar(planar: PlanarVehicle, prior: Vehicle, name: str) -> Vehicle:
     D_lin = np.zeros((6, 6))
     D_lin[np.ix_(other, other)] = np.asarray(prior.D_lin)[np.ix_(other, other)]
     D_lin[np.ix_(P, P)] = np.asarray(planar.D_lin)
-    A = np.zeros((6, planar.thrusters.num_thrusters))
-    A[P] = np.asarray(planar.thrusters.allocation)
-    norm = np.linalg.norm(A[:2], axis=0)
+    t, tp = planar.thrusters, prior.thrusters
+    idx = np.arange(tp.num_thrusters) if thrusters is None else np.asarray(thrusters, int)
+    kept = np.setdiff1d(np.arange(tp.num_thrusters), idx)  # the prior's own
+    A_fit = np.zeros((6, t.num_thrusters))
+    A_fit[P] = np.asarray(t.allocation)
+    norm = np.linalg.norm(A_fit[:2], axis=0)
     # keep the allocation exact: unit direction in the plane, moment N scaled with it
-    t = planar.thrusters
-    scaled = lambda k: None if k is None else jnp.asarray(np.asarray(k) * norm)  # noqa: E731
-    thrusters = Thrusters(
-        allocation=jnp.asarray(A / norm), k_quad=scaled(t.k_quad), k_lin=scaled(t.k_lin),
-        gain=jnp.ones_like(t.gain), command_limit=t.command_limit,
-        k_quad_reverse=scaled(t.k_quad_reverse), k_lin_reverse=scaled(t.k_lin_reverse),
+    A = np.array(tp.allocation)
+    A[:, idx] = A_fit / norm
+    # reverse curves where the fit has them, or where a kept thruster of an asymmetric prior does
+    asymmetric = t.asymmetric or (tp.asymmetric and kept.size > 0)
+
+    def merged(fit, own):  # the fitted thrusters' coefficients (scaled with A) among the prior's
+        out = np.array(own, float)
+        out[idx] = np.asarray(fit) * norm
+        return jnp.asarray(out)
+
+    reverse = lambda k, kr: kr if kr is not None else k  # noqa: E731  (a symmetric curve's reverse)
+    out = Thrusters(
+        allocation=jnp.asarray(A), k_quad=merged(t.k_quad, tp.k_quad), k_lin=merged(t.k_lin, tp.k_lin),
+        gain=jnp.ones_like(tp.gain), command_limit=tp.command_limit,
+        k_quad_reverse=merged(reverse(t.k_quad, t.k_quad_reverse), reverse(tp.k_quad, tp.k_quad_reverse))
+        if asymmetric else None,
+        k_lin_reverse=merged(reverse(t.k_lin, t.k_lin_reverse), reverse(tp.k_lin, tp.k_lin_reverse))
+        if asymmetric else None,
     )
     return Vehicle(M=jnp.asarray(M), D=jnp.asarray(D), D_lin=jnp.asarray(D_lin), W=prior.W, B=prior.B,
-                   r_g=prior.r_g, r_b=prior.r_b, thrusters=thrusters, name=name,
+                   r_g=prior.r_g, r_b=prior.r_b, thrusters=out, name=name,
                    thruster_names=prior.thruster_names)
 
 
@@ -871,16 +889,53 @@ def split_logs(log: Log, eval_log: Log | None, cfg: SysIdConfig) -> tuple[Log, L
     return train, val, eval_log
 
 
-def check_log_commands(log: Log, prior: Vehicle) -> None:
-    """A ConfigError unless the log has one command column per thruster of ``prior``, and a
-    warning where the columns are not named after its thrusters (they are taken in order; a
-    log read with ``load_log(..., command_columns=command_names(prior))`` is)."""
-    n = prior.thrusters.num_thrusters
-    if n != len(log.command_columns):
-        raise ConfigError(f"prior vehicle has {n} thrusters, the log {len(log.command_columns)} command columns")
-    if tuple(log.command_columns) != command_names(prior):
+def fitted_thrusters(prior: Vehicle) -> tuple[int, ...]:
+    """The thrusters of ``prior`` that a planar fit identifies: those that give surge, sway or
+    yaw force (a vertical thruster gives none; it is kept as the prior has it). A ConfigError
+    where there are none."""
+    idx = tuple(int(j) for j in np.flatnonzero(~planar_inert(to_planar(prior))))
+    if not idx:
+        raise ConfigError(f"prior vehicle {prior.name!r}: none of its thrusters {list(command_names(prior))} gives "
+                          "surge, sway or yaw force, so a planar fit has nothing to identify them from")
+    return idx
+
+
+def inclined_thrusters(prior: Vehicle, fitted: Sequence[int]) -> list[str]:
+    """The names of the ``fitted`` thrusters that also push in heave, roll or pitch: the
+    identified vehicle keeps only their surge, sway and yaw force."""
+    other = np.setdiff1d(np.arange(6), np.asarray(PLANAR_DOF))
+    A = np.asarray(prior.thrusters.allocation)
+    return [command_names(prior)[j] for j in fitted if np.any(A[other, j] != 0)]
+
+
+def check_log_commands(log: Log, prior: Vehicle) -> tuple[int, ...]:
+    """The prior's thrusters that the log's command columns are: every thruster's, or those a
+    planar fit identifies (:func:`fitted_thrusters`: a log need not hold a vertical
+    thruster's). A ConfigError for another number of columns, and a warning where the columns
+    are not named after those thrusters (they are taken in order; a log read with
+    ``load_log(..., command_columns=...)`` of those names is)."""
+    n, names = prior.thrusters.num_thrusters, command_names(prior)
+    fitted = fitted_thrusters(prior)
+    cols = len(log.command_columns)
+    if cols not in (n, len(fitted)):
+        which = "" if len(fitted) == n else f" ({len(fitted)} of them push in the plane: {[names[j] for j in fitted]})"
+        raise ConfigError(f"prior vehicle has {n} thrusters{which}, the log {cols} command columns")
+    index = tuple(range(n)) if cols == n else fitted
+    if tuple(log.command_columns) != tuple(names[j] for j in index):
         logger.warning("the log's command columns %s are not the prior's thruster names %s: taken in that order",
-                       list(log.command_columns), list(command_names(prior)))
+                       list(log.command_columns), [names[j] for j in index])
+    return index
+
+
+def fitted_commands(log: Log, prior: Vehicle) -> Log:
+    """The log with the command columns of the thrusters a planar fit identifies only
+    (:func:`check_log_commands`)."""
+    index, fitted = check_log_commands(log, prior), fitted_thrusters(prior)
+    if index == fitted:
+        return log
+    keep = [index.index(j) for j in fitted]
+    runs = tuple(dataclasses.replace(r, cmd=r.cmd[:, keep]) for r in log.runs)
+    return Log(runs, log.source, log.sample_period_s, tuple(log.command_columns[k] for k in keep))
 
 
 def identify(log: Log, prior: Vehicle, cfg: SysIdConfig, eval_log: Log | None = None, *,
@@ -892,6 +947,11 @@ def identify(log: Log, prior: Vehicle, cfg: SysIdConfig, eval_log: Log | None = 
     up to its last save and says from which step it resumed."""
     cfg.validate()
     t_start = time.perf_counter()
+    fitted = fitted_thrusters(prior)  # (a vertical thruster is kept as the prior has it)
+    if inclined := inclined_thrusters(prior, fitted):
+        logger.warning("thrusters %s of the prior also push in heave, roll or pitch: the identified vehicle keeps only "
+                       "their surge, sway and yaw force (the fit is planar)", inclined)
+    log, eval_log = (None if x is None else fitted_commands(x, prior) for x in (log, eval_log))
     train, val, ev = split_logs(log, eval_log, cfg)
     if any(r.nu_dot is None for r in train.runs + val.runs) and cfg.command_lead == "auto":
         lead, lead_scores = 0, {}
@@ -901,8 +961,7 @@ def identify(log: Log, prior: Vehicle, cfg: SysIdConfig, eval_log: Log | None = 
         lead, lead_scores = int(cfg.command_lead), {}
     fit_log = shift_commands(log.select(sorted(set(train.run_ids) | set(val.run_ids))), lead)
     train, val, ev = (shift_commands(x, lead) for x in (train, val, ev))
-    check_log_commands(log, prior)
-    prior_planar = to_planar(prior)
+    prior_planar = select_thrusters(to_planar(prior), fitted)
     param = make_parametrisation(cfg, prior_planar)
     th0 = param.init(prior_planar)
 
@@ -939,7 +998,7 @@ def identify(log: Log, prior: Vehicle, cfg: SysIdConfig, eval_log: Log | None = 
                    "steps": hist.step[-1] if hist.step else 0, "refinement": hist.refined,
                    "windows": int(win_train.nu.shape[0]), **({"resumed": hist.resumed} if hist.resumed else {})},
     }
-    vehicle = embed_planar(planar, prior, cfg.name)
+    vehicle = embed_planar(planar, prior, cfg.name, fitted)
     _, eval_windows, eval_sim = sims[0][1]
     return Identification(vehicle=vehicle, planar=planar, W=W, report=report, history=hist, eval_log=ev,
                           eval_windows=eval_windows, eval_sim=eval_sim)

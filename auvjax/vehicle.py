@@ -37,6 +37,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import yaml
@@ -190,6 +191,23 @@ def to_planar(vehicle: Vehicle) -> PlanarVehicle:
         name=vehicle.name,
         thruster_names=vehicle.thruster_names,
     )
+
+
+def planar_inert(planar: PlanarVehicle) -> np.ndarray:
+    """(n,) bool: which thrusters of a planar vehicle give no surge, sway or yaw force (a zero
+    column of the planar allocation, as for a vertical thruster, or no thrust coefficient)."""
+    t = planar.thrusters
+    coefs = [t.k_quad, t.k_lin] + ([t.k_quad_reverse, t.k_lin_reverse] if t.asymmetric else [])
+    pushes = np.any(np.stack([np.asarray(c) for c in coefs]) != 0, axis=0)
+    return ~(np.any(np.asarray(t.allocation) != 0, axis=-2) & pushes)
+
+
+def select_thrusters(planar: PlanarVehicle, index: Sequence[int]) -> PlanarVehicle:
+    """The planar vehicle with only the thrusters ``index`` (in that order), and their names."""
+    idx = np.asarray(index, int)
+    names = command_names(planar)
+    return planar.replace(thrusters=jax.tree.map(lambda x: x[..., idx], planar.thrusters),
+                          thruster_names=tuple(names[j] for j in idx))
 
 
 # --------------------------------------------------------------------------- loading

@@ -1,6 +1,7 @@
 """The context table (Table I) and the excitation signals."""
 
 import os
+import re
 
 import numpy as np
 import pytest
@@ -56,6 +57,39 @@ def test_context_validation(planar):
     spec = context_table(9, 3)[8]
     with pytest.raises(ConfigError, match="thruster gains"):
         apply_context(planar, spec.__class__(8, "x", "x", (1, 1, 1), (1.0, 2.0)))
+
+
+def test_contexts_that_would_be_one_planar_vehicle_are_refused_before_any_simulation(vehicle):
+    """No gate can tell apart two contexts of one planar vehicle: thruster 1 damaged where it
+    pushes nothing in the plane (a vertical thruster listed first), or a damage or damping
+    factor of 1. The dataset and the missions refuse them, naming both contexts and why; the
+    vehicle's other contexts (random gains of every thruster, its vertical one too) stay."""
+    from auvjax.config import DataConfig
+    from auvjax.generate import build_dataset, data_contexts
+    from auvjax.missions import simulate_missions
+    from auvjax.vehicle import planar_inert, to_planar, vehicle_from_dict, vehicle_to_dict
+
+    for K in (3, 10, 100):
+        assert len(data_contexts(DataConfig(num_contexts=K), vehicle)) == K
+    d = vehicle_to_dict(vehicle)
+    lift = {"name": "lift", "position": [0.3, 0.0, 0.0], "direction": [0.0, 0.0, 1.0], "k_quad": 0.02,
+            "k_lin": 0.1, "command_limit": 13.0}
+    first = vehicle_from_dict({**d, "thrusters": [lift, *d["thrusters"]]})
+    last = vehicle_from_dict({**d, "thrusters": [*d["thrusters"], lift]})
+    assert planar_inert(to_planar(first)).tolist() == [True, False, False, False]
+    assert len(data_contexts(DataConfig(num_contexts=10), last)) == 10
+    small = DataConfig(num_contexts=3, duration_s=100.0, series_length=10)
+    cases = ((first, small, re.escape("contexts 0 (nominal) and 1 (thruster 1 damaged (gain 0.5)) are one planar "
+                                      "vehicle, which no gate can tell apart: thrusters ['lift'] give no surge")),
+             (vehicle, DataConfig(**{**small.__dict__, "damage_factor": 1.0}), "contexts 0 .* and 1 .*: a "
+              "data.damage_factor or data.damping_factor of 1 changes nothing"),
+             (vehicle, DataConfig(**{**small.__dict__, "damping_factor": 1.0}), r"contexts 0 \(nominal\) and 2 "
+              r"\(surge damping x1\)"))
+    for veh, data, message in cases:
+        with pytest.raises(ConfigError, match=message):
+            build_dataset(data, veh, progress=False)
+        with pytest.raises(ConfigError, match=message):
+            simulate_missions(veh, data, num_missions=1, duration_s=50.0, switch_range_s=(10.0, 40.0))
 
 
 def test_excitation_is_phase_continuous_and_in_range():

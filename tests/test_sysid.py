@@ -518,3 +518,42 @@ def test_the_runs_split_never_lets_the_eval_runs_steer_the_fit(caplog):
     other = Log(runs, "another vehicle's log", 0.25, ("th1", "th2", "th3"))
     _, _, ev = split_logs(log, other, SysIdConfig(fit_runs=[1, 2, 3, 4, 5], eval_runs=None))
     assert ev.run_ids == [1, 2, 3, 4, 5, 6]  # another file's runs 1-5 are other runs
+
+
+def test_a_thruster_that_pushes_nothing_in_the_plane_is_kept_as_the_prior_has_it(truth, vehicle, caplog):
+    """A vertical thruster (a 6-DOF vehicle's heave thruster) gives no surge, sway or yaw force:
+    the planar fit leaves it out, so a prior of Dagon plus one identifies exactly what Dagon's
+    prior does, the log need not hold its command, and the identified vehicle keeps it as the
+    prior has it (before: it was fitted as a surge thruster and written so). A prior of such
+    thrusters only is refused; a thruster that pushes in the plane and in heave is said."""
+    from auvjax.sysid import identify
+    from auvjax.vehicle import command_names, select_thrusters
+
+    d = vehicle_to_dict(vehicle)
+    lift = {"name": "lift", "position": [0.1, 0.0, 0.0], "direction": [0.0, 0.0, 1.0], "k_quad": 0.02,
+            "k_lin": 0.1, "command_limit": 10.0}
+    four = vehicle_from_dict({**d, "name": "four", "thrusters": [*d["thrusters"], lift]})
+    log = synthetic_log(truth, runs=3, seconds=100.0)
+    cfg = SysIdConfig(**FAST, steps=10, refine="none", eq_steps=30, fit_runs=[1, 2], eval_runs=[3])
+    three = identify(log, vehicle, cfg)
+    with_lift = identify(log, four, cfg)
+    assert command_names(with_lift.vehicle) == ("th1", "th2", "th3", "lift")
+    assert with_lift.report["eval"] == three.report["eval"]
+    got = to_planar(with_lift.vehicle)
+    np.testing.assert_array_equal(planar_feature_weights(select_thrusters(got, [0, 1, 2])),
+                                  planar_feature_weights(to_planar(three.vehicle)))
+    for field in ("allocation", "k_quad", "k_lin", "command_limit"):
+        np.testing.assert_array_equal(np.asarray(getattr(with_lift.vehicle.thrusters, field))[..., 3],
+                                      np.asarray(getattr(four.thrusters, field))[..., 3])
+    # a log with the lift thruster's command too: the same fit
+    cmd4 = lambda r: np.c_[r.cmd, np.zeros(len(r))]  # noqa: E731
+    log4 = Log(tuple(dataclasses.replace(r, cmd=cmd4(r)) for r in log.runs), "synthetic", 0.25,
+               ("th1", "th2", "th3", "lift"))
+    assert identify(log4, four, cfg).report["eval"] == three.report["eval"]
+    up = {**d, "thrusters": [{**lift, "name": f"up{j}", "position": [0.1 * j, 0, 0]} for j in range(3)]}
+    with pytest.raises(ConfigError, match=r"none of its thrusters \['up0', 'up1', 'up2'\] gives surge, sway or yaw"):
+        identify(log, vehicle_from_dict(up), cfg)
+    tilted = {**d, "thrusters": [{**d["thrusters"][0], "direction": [0.8, 0.0, 0.6]}, *d["thrusters"][1:]]}
+    with caplog.at_level("WARNING", logger="auvjax"):
+        identify(log, vehicle_from_dict(tilted), dataclasses.replace(cfg, steps=1))
+    assert "thrusters ['th1'] of the prior also push in heave, roll or pitch" in caplog.text
