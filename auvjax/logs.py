@@ -32,6 +32,9 @@ import numpy as np
 from auvjax.errors import ConfigError, LogError
 
 VELOCITIES = ("u", "v", "r")
+# |u|, |v| (m/s) and |r| (rad/s) that no hovering vehicle's log reaches in SI units: above
+# them a log is most likely in another unit (cm/s, deg/s)
+PLAUSIBLE_SPEED = {"u": 10.0, "v": 10.0, "r": 2 * np.pi}
 ACCELERATIONS = ("udot", "vdot", "rdot")
 COMMANDS = ("th1", "th2", "th3")
 
@@ -276,3 +279,28 @@ def column_map(columns: Mapping[str, str] | None, reads: Sequence[str]) -> dict[
         col, names = next(iter(shared.items()))
         raise ConfigError(f"column map {columns}: {names} would all read the log's column {col!r}")
     return src
+
+
+def unit_warnings(log: Log, command_limit: Sequence[float] | None = None, margin: float = 1.1) -> list[str]:
+    """Readable lines for what in ``log`` looks like another unit than the model's: a velocity
+    above :data:`PLAUSIBLE_SPEED` (cm/s, deg/s), or a command beyond ``margin`` times its
+    thruster's ``command_limit`` (a PWM pulse width for a thruster of commands up to 13, say).
+    The log is still read as it is; nothing is converted."""
+    out = []
+    nu, cmd = np.abs(log.concat("nu")), np.abs(log.concat("cmd"))
+    runs = np.concatenate([np.full(len(r), r.run_id) for r in log.runs])
+    for j, (name, bound) in enumerate(PLAUSIBLE_SPEED.items()):
+        k = int(np.argmax(nu[:, j]))
+        if nu[k, j] > bound:
+            unit = "rad/s; in deg/s?" if name == "r" else "m/s; in cm/s?"
+            out.append(f"{log.source}: {name} reaches {nu[k, j]:.4g} (run {runs[k]}), more than any hovering vehicle "
+                       f"moves ({bound:.3g} {unit}): auvjax reads velocities in SI units")
+    if command_limit is not None:
+        limit = np.broadcast_to(np.asarray(command_limit, float), (cmd.shape[1],))
+        for j, name in enumerate(log.command_columns):
+            k = int(np.argmax(cmd[:, j]))
+            if cmd[k, j] > margin * limit[j]:
+                out.append(f"{log.source}: command {name} reaches {cmd[k, j]:.4g} (run {runs[k]}), "
+                           f"{cmd[k, j] / limit[j]:.3g} times its thruster's command_limit {limit[j]:.4g}: are the "
+                           "log's commands in the vehicle's command units?")
+    return out

@@ -264,10 +264,13 @@ def read_log(cfg: DictConfig, vehicle):
     command columns are named after ``vehicle``'s thrusters, and ``log_columns`` gives the log's
     own names where they differ (``log_sample_period_s``: the period of a log without a time column)."""
     from auvjax.identify import resolve_path
-    from auvjax.logs import load_log
+    from auvjax.logs import load_log, unit_warnings
 
-    return load_log(resolve_path(cfg.log), command_columns=command_names(vehicle),
-                    columns=cfg.get("log_columns") or {}, sample_period_s=cfg.get("log_sample_period_s", 0.25))
+    lg = load_log(resolve_path(cfg.log), command_columns=command_names(vehicle),
+                  columns=cfg.get("log_columns") or {}, sample_period_s=cfg.get("log_sample_period_s", 0.25))
+    for line in unit_warnings(lg, np.asarray(vehicle.thrusters.command_limit)):
+        log.warning("%s", line)
+    return lg
 
 
 def replay_log(gates: dict[str, Gate], cfg: DictConfig, data: DataConfig, out: Path, lg) -> dict[str, Any]:

@@ -60,7 +60,7 @@ from tqdm.auto import tqdm
 from auvjax.dynamics import is_asymmetric, planar_feature_weights, planar_features
 from auvjax.errors import ConfigError, LogError
 from auvjax.files import read_pickle, write_pickle_atomic
-from auvjax.logs import Log, Run
+from auvjax.logs import Log, Run, unit_warnings
 from auvjax.vehicle import (PLANAR_DOF, PlanarVehicle, Thrusters, Vehicle, command_names, planar_inert,
                             select_thrusters, to_planar)
 
@@ -952,6 +952,9 @@ def identify(log: Log, prior: Vehicle, cfg: SysIdConfig, eval_log: Log | None = 
         logger.warning("thrusters %s of the prior also push in heave, roll or pitch: the identified vehicle keeps only "
                        "their surge, sway and yaw force (the fit is planar)", inclined)
     log, eval_log = (None if x is None else fitted_commands(x, prior) for x in (log, eval_log))
+    limit = np.asarray(prior.thrusters.command_limit)[list(fitted)]
+    for line in [w for x in (log, eval_log) if x is not None for w in unit_warnings(x, limit)]:
+        logger.warning("%s", line)
     train, val, ev = split_logs(log, eval_log, cfg)
     if any(r.nu_dot is None for r in train.runs + val.runs) and cfg.command_lead == "auto":
         lead, lead_scores = 0, {}

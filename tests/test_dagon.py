@@ -21,6 +21,9 @@ def test_loader_splits_the_six_runs():
     assert log.run_ids == [1, 2, 3, 4, 5, 6]
     assert [len(r) for r in log.runs] == [990, 638, 1053, 3435, 671, 1170]
     assert all(r.nu_dot is not None for r in log.runs)
+    from auvjax.logs import unit_warnings  # SI units, commands within Dagon's limits: no line
+
+    assert unit_warnings(log, load_vehicle("dagon_provisional").thrusters.command_limit) == []
 
 
 @pytest.mark.parametrize("vehicle, results", [("dagon", "sysid_dagon_symmetric"), ("dagon_asymmetric", "sysid")])

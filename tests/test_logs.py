@@ -158,3 +158,24 @@ def test_a_log_with_column_names_of_its_own_is_read_through_a_column_map(tmp_pat
         load_log(p, columns={**columns, "u": "v"})
     with pytest.raises(ConfigError, match="non-empty strings"):
         load_log(p, columns={**columns, "u": " "})
+
+
+def test_a_log_in_other_units_is_said_and_read_as_it_is(tmp_path):
+    """A yaw rate in deg/s, a speed in cm/s or PWM pulse widths as commands look like no
+    hovering vehicle's SI log: each is one line naming the column, its largest value and its
+    run; the log is still read unconverted. A log in SI units within the commands' limits (the
+    real Dagon logs too: tests/test_dagon.py) gives none."""
+    from auvjax.logs import unit_warnings
+
+    good = [[run, 0.3, -0.2, 0.9, 12.5, -13.5, 3.0, 0, 0, 0] for run in (1, 2) for _ in range(3)]
+    log = load_log(write_csv(tmp_path / "si.csv", good))
+    assert unit_warnings(log, [13.0] * 3) == [] and unit_warnings(log) == []
+    other = [[run, 30.0, -0.2, 51.6 * (run == 2), 1500 + 100 * run, -13.5, 3.0, 0, 0, 0]
+             for run in (1, 2) for _ in range(3)]
+    odd = load_log(write_csv(tmp_path / "odd.csv", other))
+    lines = unit_warnings(odd, [13.0] * 3)
+    assert len(lines) == 3 and all(line.startswith(str(tmp_path / "odd.csv")) for line in lines)
+    assert "u reaches 30 (run 1), more than any hovering vehicle moves (10 m/s; in cm/s?)" in lines[0]
+    assert "r reaches 51.6 (run 2)" in lines[1] and "deg/s?" in lines[1]
+    assert "command th1 reaches 1700 (run 2), 131 times its thruster's command_limit 13" in lines[2]
+    assert odd.runs[1].nu[0, 2] == 51.6  # (not converted)

@@ -557,3 +557,9 @@ def test_a_thruster_that_pushes_nothing_in_the_plane_is_kept_as_the_prior_has_it
     with caplog.at_level("WARNING", logger="auvjax"):
         identify(log, vehicle_from_dict(tilted), dataclasses.replace(cfg, steps=1))
     assert "thrusters ['th1'] of the prior also push in heave, roll or pitch" in caplog.text
+    assert "reaches" not in caplog.text  # (the log is in SI units, its commands within the limits)
+    deg = Log(tuple(dataclasses.replace(r, nu=r.nu * [1, 1, 180 / np.pi]) for r in log.runs), "deg.csv", 0.25,
+              log.command_columns)
+    with caplog.at_level("WARNING", logger="auvjax"):
+        identify(deg, vehicle, dataclasses.replace(cfg, steps=1))
+    assert "deg.csv: r reaches" in caplog.text and "in deg/s?" in caplog.text
