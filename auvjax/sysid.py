@@ -384,7 +384,8 @@ def shift_commands(log: Log, lead: int) -> Log:
 
 
 def choose_command_lead(train: Log, val: Log, max_lead: int) -> tuple[int, dict[int, float]]:
-    """The lead (samples) whose linear-regression acceleration fit is best on ``val``."""
+    """The lead (samples) whose linear-regression acceleration fit is best on ``val`` (its
+    logged accelerations, or central differences of its velocities where it has none)."""
     scores = {}
     for lead in range(max_lead + 1):
         W = fit_linear_regression(shift_commands(train, lead))
@@ -956,9 +957,7 @@ def identify(log: Log, prior: Vehicle, cfg: SysIdConfig, eval_log: Log | None = 
     for line in [w for x in (log, eval_log) if x is not None for w in unit_warnings(x, limit)]:
         logger.warning("%s", line)
     train, val, ev = split_logs(log, eval_log, cfg)
-    if any(r.nu_dot is None for r in train.runs + val.runs) and cfg.command_lead == "auto":
-        lead, lead_scores = 0, {}
-    elif cfg.command_lead == "auto":
+    if cfg.command_lead == "auto":  # (on central differences of ν where a run logs no accelerations)
         lead, lead_scores = choose_command_lead(train, val, cfg.max_command_lead)
     else:
         lead, lead_scores = int(cfg.command_lead), {}

@@ -563,3 +563,21 @@ def test_a_thruster_that_pushes_nothing_in_the_plane_is_kept_as_the_prior_has_it
     with caplog.at_level("WARNING", logger="auvjax"):
         identify(deg, vehicle, dataclasses.replace(cfg, steps=1))
     assert "deg.csv: r reaches" in caplog.text and "in deg/s?" in caplog.text
+
+
+def test_the_command_lead_is_found_with_or_without_logged_accelerations(truth, vehicle):
+    """Commands logged 2 samples after the motion responds to them (the Dagon logs' offset):
+    ``command_lead=auto`` finds the 2 on logged accelerations and on central differences of the
+    velocities alike (before session 56 a log without accelerations got lead 0, untried)."""
+    from auvjax.sysid import choose_command_lead, identify
+
+    log = synthetic_log(truth, runs=3, seconds=200.0)
+    late = lambda r, acc: dataclasses.replace(r, cmd=np.r_[r.cmd[:1], r.cmd[:1], r.cmd[:-2]],  # noqa: E731
+                                              nu_dot=r.nu_dot if acc else None)
+    for acc in (True, False):
+        lagged = Log(tuple(late(r, acc) for r in log.runs), "lagged", 0.25, log.command_columns)
+        lead, scores = choose_command_lead(lagged.select([1, 2]), lagged.select([3]), 4)
+        assert lead == 2 and scores[2] < 0.2 * min(scores[0], scores[4]), scores
+    cfg = SysIdConfig(**{**FAST, "command_lead": "auto"}, max_command_lead=4, steps=1, refine="none", eq_steps=5,
+                      fit_runs=[1, 2], eval_runs=[3])
+    assert identify(lagged, vehicle, cfg).report["command_lead"]["samples"] == 2
