@@ -259,18 +259,42 @@ def plot_missions(path: Path, missions: Missions, results: dict, num: int = 4) -
     fig.tight_layout(), fig.savefig(path, dpi=110), plt.close(fig)
 
 
-def read_log(cfg: DictConfig, vehicle):
+def read_log(cfg: DictConfig, vehicle, data: DataConfig | None = None):
     """The log of ``log=PATH``, loaded and validated (:func:`auvjax.logs.load_log`); its
     command columns are named after ``vehicle``'s thrusters, and ``log_columns`` gives the log's
-    own names where they differ (``log_sample_period_s``: the period of a log without a time column)."""
+    own names where they differ (``log_sample_period_s``: the period of a log without a time
+    column). With the gates' ``data``: a ConfigError, before any gate is trained, where the log
+    cannot give a feature, and warnings where it is sampled at another rate or logs no
+    accelerations (the gates then get :func:`log_features`' differences)."""
     from auvjax.identify import resolve_path
-    from auvjax.logs import load_log, unit_warnings
+    from auvjax.logs import ACCELERATIONS, load_log, unit_warnings
 
     lg = load_log(resolve_path(cfg.log), command_columns=command_names(vehicle),
                   columns=cfg.get("log_columns") or {}, sample_period_s=cfg.get("log_sample_period_s", 0.25))
     for line in unit_warnings(lg, np.asarray(vehicle.thrusters.command_limit)):
         log.warning("%s", line)
+    if data is None:
+        return lg
+    missing = [n for n in data.features if n not in ("u", "v", "r", *ACCELERATIONS, *lg.command_columns)]
+    if missing:
+        raise ConfigError(f"{lg.source}: the gates need features {missing} that the log lacks")
+    if abs(lg.sample_period_s * data.sample_rate_hz - 1.0) > 1e-6:
+        log.warning("the log is sampled every %.3g s, the gates were trained at %.3g Hz", lg.sample_period_s,
+                    data.sample_rate_hz)
+    bare = [r.run_id for r in lg.runs if r.nu_dot is None]
+    if bare and set(ACCELERATIONS) & set(data.features):
+        log.warning("%s: runs %s log no accelerations: the gates get central differences of the velocities instead "
+                    "(each sample's uses the next one; the gates were trained on exact accelerations)", lg.source, bare)
     return lg
+
+
+def log_features(run, command_columns) -> dict[str, np.ndarray]:
+    """A log run's columns by feature name: velocities, accelerations (the logged ones, or
+    central differences of the velocities where the run logs none; one-sided at its ends) and
+    the commands."""
+    nu_dot = run.nu_dot if run.nu_dot is not None else np.gradient(run.nu, run.t, axis=0)
+    cols = dict(zip(("u", "v", "r"), run.nu.T)) | dict(zip(("udot", "vdot", "rdot"), nu_dot.T))
+    return cols | dict(zip(command_columns, run.cmd.T))
 
 
 def replay_log(gates: dict[str, Gate], cfg: DictConfig, data: DataConfig, out: Path, lg) -> dict[str, Any]:
@@ -279,9 +303,6 @@ def replay_log(gates: dict[str, Gate], cfg: DictConfig, data: DataConfig, out: P
     names = list(data.features)
     report: dict[str, Any] = {"log": str(cfg.log), "sample_period_s": lg.sample_period_s, "k": int(cfg.k),
                               "min_prob": float(cfg.min_prob), **made_by(), "runs": {}}
-    if abs(lg.sample_period_s * data.sample_rate_hz - 1.0) > 1e-6:
-        log.warning("the log is sampled every %.3g s, the gates were trained at %.3g Hz", lg.sample_period_s,
-                    data.sample_rate_hz)
     import matplotlib
 
     matplotlib.use("Agg")
@@ -289,14 +310,7 @@ def replay_log(gates: dict[str, Gate], cfg: DictConfig, data: DataConfig, out: P
 
     fig, axes = plt.subplots(len(lg.runs), 1, figsize=(8, 1.8 * len(lg.runs) + 0.6), squeeze=False)
     for ax, run in zip(axes[:, 0], lg.runs):
-        cols = {"u": run.nu[:, 0], "v": run.nu[:, 1], "r": run.nu[:, 2]}
-        if run.nu_dot is None:
-            raise ConfigError(f"{lg.source}: run {run.run_id} has no accelerations (udot, vdot, rdot)")
-        cols.update(udot=run.nu_dot[:, 0], vdot=run.nu_dot[:, 1], rdot=run.nu_dot[:, 2])
-        cols.update(zip(lg.command_columns, run.cmd.T))
-        missing = [n for n in names if n not in cols]
-        if missing:
-            raise ConfigError(f"{lg.source}: the gates need features {missing} that the log lacks")
+        cols = log_features(run, lg.command_columns)
         X = np.stack([cols[n] for n in names], -1)[None]
         entry = {}
         for name, gate in gates.items():
@@ -413,7 +427,7 @@ def monitor(cfg: DictConfig, out: Path) -> dict[str, Any]:
     check_monitor_settings(cfg, data)
     vehicle = load_vehicle(OmegaConf.to_container(cfg.vehicle, resolve=True))
     noise_std = data.condition_noise_std() if cfg.noise else 0.0
-    lg = read_log(cfg, vehicle) if cfg.log else None  # a bad log stops the job before any gate is trained
+    lg = read_log(cfg, vehicle, data) if cfg.log else None  # a bad log stops the job before any gate is trained
     gates = prepare_gates(cfg, data, vehicle, noise_std)
     if cfg.log:
         return replay_log(gates, cfg, data, out, lg)

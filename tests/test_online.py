@@ -348,7 +348,7 @@ def test_monitor_streams_a_saved_ensemble(tmp_path, caplog):
     assert not (tmp_path / "cache").exists()
 
 
-def test_monitor_replays_a_log_through_a_saved_gate(tmp_path):
+def test_monitor_replays_a_log_through_a_saved_gate(tmp_path, caplog):
     """A saved residual gate, streamed on a mission written as a log file."""
     from auvjax.vehicle import load_vehicle
 
@@ -376,6 +376,24 @@ def test_monitor_replays_a_log_through_a_saved_gate(tmp_path):
     assert changes and changes[-1]["context"] == int(ms.after[0])
     assert 0 <= changes[-1]["t_s"] - ms.switch[0] <= 30
     assert (out2 / "log_replay.png").exists()
+    # a log with names of its own, no time column and no accelerations: the gates get central
+    # differences of the velocities (before session 56: refused, after the gates were ready)
+    from auvjax.monitor import monitor
+
+    bare = tmp_path / "bare.csv"
+    bare.write_text("trial,surge,v,r,th1,th2,th3\n" + "\n".join(
+        ",".join(["1", *(f"{x[i, j]:.10g}" for j in order[:6])]) for i in range(len(x))) + "\n")
+    with caplog.at_level("WARNING", logger="auvjax"):
+        rep = monitor(compose_monitor(f"gate={tmp_path / 'residual_gate'}", f"log={bare}", "log_sample_period_s=1",
+                                      "log_columns={run: trial, u: surge}", f"data.cache_dir={tmp_path / 'cache'}"),
+                      tmp_path / "bare")
+    assert "runs [1] log no accelerations: the gates get central differences" in caplog.text
+    changes = rep["runs"]["1"]["residual"]["declared_changes"]
+    assert changes and changes[-1]["context"] == int(ms.after[0]) and 0 <= changes[-1]["t_s"] - ms.switch[0] <= 30
+    with pytest.raises(ConfigError, match=r"the gates need features \['x'\] that the log lacks"):  # (before any gate)
+        monitor(compose_monitor(f"log={bare}", "log_columns={run: trial, u: surge}", "data.features=[u,x]",
+                                f"data.cache_dir={tmp_path / 'fresh'}"), tmp_path / "bad_features")
+    assert not (tmp_path / "fresh").exists()
     # the same 4-context gate on missions among 6 contexts: one line, before any mission
     r = run(["auvjax.monitor", *SMALL, f"gate={tmp_path / 'residual_gate'}", "data.num_contexts=6",
              f"hydra.run.dir={tmp_path / 'six'}", f"data.cache_dir={tmp_path / 'cache'}"])
