@@ -61,6 +61,14 @@ class Run:
     def duration_s(self) -> float:
         return float(self.t[-1] - self.t[0])
 
+    def columns(self, command_columns: Sequence[str]) -> dict[str, np.ndarray]:
+        """The run's (T,) signals by name: ``u v r``, ``udot vdot rdot`` (the logged
+        accelerations, or central differences of the velocities where the run logs none;
+        one-sided at its ends) and the commands, named ``command_columns``."""
+        nu_dot = self.nu_dot if self.nu_dot is not None else np.gradient(self.nu, self.t, axis=0)
+        cols = dict(zip(VELOCITIES, self.nu.T)) | dict(zip(ACCELERATIONS, nu_dot.T))
+        return cols | dict(zip(command_columns, self.cmd.T))
+
     def __len__(self) -> int:
         return self.t.shape[0]
 
@@ -88,6 +96,10 @@ class Log:
     @property
     def run_ids(self) -> list[int]:
         return [r.run_id for r in self.runs]
+
+    def columns(self, run: Run) -> dict[str, np.ndarray]:
+        """One of its runs' signals by name (:meth:`Run.columns`, commands by this log's names)."""
+        return run.columns(self.command_columns)
 
     def concat(self, field: str) -> np.ndarray:
         """One field of all runs, concatenated along time (for statistics only)."""

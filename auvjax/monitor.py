@@ -265,7 +265,7 @@ def read_log(cfg: DictConfig, vehicle, data: DataConfig | None = None):
     own names where they differ (``log_sample_period_s``: the period of a log without a time
     column). With the gates' ``data``: a ConfigError, before any gate is trained, where the log
     cannot give a feature, and warnings where it is sampled at another rate or logs no
-    accelerations (the gates then get :func:`log_features`' differences)."""
+    accelerations (the gates then get differences: :meth:`auvjax.logs.Run.columns`)."""
     from auvjax.identify import resolve_path
     from auvjax.logs import ACCELERATIONS, load_log, unit_warnings
 
@@ -288,15 +288,6 @@ def read_log(cfg: DictConfig, vehicle, data: DataConfig | None = None):
     return lg
 
 
-def log_features(run, command_columns) -> dict[str, np.ndarray]:
-    """A log run's columns by feature name: velocities, accelerations (the logged ones, or
-    central differences of the velocities where the run logs none; one-sided at its ends) and
-    the commands."""
-    nu_dot = run.nu_dot if run.nu_dot is not None else np.gradient(run.nu, run.t, axis=0)
-    cols = dict(zip(("u", "v", "r"), run.nu.T)) | dict(zip(("udot", "vdot", "rdot"), nu_dot.T))
-    return cols | dict(zip(command_columns, run.cmd.T))
-
-
 def replay_log(gates: dict[str, Gate], cfg: DictConfig, data: DataConfig, out: Path, lg) -> dict[str, Any]:
     """Stream the log ``lg`` (:func:`read_log`) through the gates; per run, the declared
     context changes."""
@@ -310,7 +301,7 @@ def replay_log(gates: dict[str, Gate], cfg: DictConfig, data: DataConfig, out: P
 
     fig, axes = plt.subplots(len(lg.runs), 1, figsize=(8, 1.8 * len(lg.runs) + 0.6), squeeze=False)
     for ax, run in zip(axes[:, 0], lg.runs):
-        cols = log_features(run, lg.command_columns)
+        cols = lg.columns(run)
         X = np.stack([cols[n] for n in names], -1)[None]
         entry = {}
         for name, gate in gates.items():

@@ -20,6 +20,8 @@ Protocol (the paper's, made explicit):
   the training windows stay clean, for a training loop that draws fresh noise of the
   same std every batch: ``data.train_noise=resample``.)
 * **Scaling**: standardisation fitted on the training windows only (:class:`Scaler`).
+* **Logs** (:func:`log_windows`): a gate of one's own, from runs of a real vehicle in known
+  contexts, one label per run; windows never straddle two runs.
 * **Evaluation cap** (:func:`spread_windows`): for a model too slow to score every window
   (the 100-class SVM), evenly spaced windows of each class, so the subset still spans the
   whole block in time.
@@ -27,13 +29,14 @@ Protocol (the paper's, made explicit):
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from auvjax.dataset import Dataset
 from auvjax.errors import ConfigError
+from auvjax.logs import Log
 
 SPLITS = ("train", "val", "test")
 
@@ -158,3 +161,32 @@ def make_splits(
             out["train_clean"] = Split(np.concatenate(
                 [_windows(clean[c, bounds[i]:bounds[i + 1]], length, step) for c in range(K)]), y)
     return out
+
+
+def log_windows(log: Log, labels: Mapping[int, int], features: Sequence[str], series_length: int,
+                stride: int | None = None) -> Split:
+    """Windows of a log's runs, each run in the context ``labels[run_id]``: X (n, l, f) of
+    ``features`` (by :meth:`auvjax.logs.Run.columns`' names: velocities, accelerations, logged
+    or differenced, and the log's command columns) and y (n,), run by run in the log's order,
+    windows starting every ``stride`` samples (default: the length) within a run. Pass it the
+    runs of one split (``log.select([...])``) and give the gate's ``fit`` the splits."""
+    stride = series_length if stride is None else int(stride)
+    if series_length < 1 or stride < 1:
+        raise ConfigError(f"series_length and stride must be >= 1, got {series_length} and {stride}")
+    unlabelled = [r.run_id for r in log.runs if r.run_id not in labels]
+    if unlabelled:
+        raise ConfigError(f"{log.source}: runs {unlabelled} have no label (labels name runs {sorted(labels)}); "
+                          "pass log.select([...]) of the labelled runs")
+    Xs, ys = [], []
+    for run in log.runs:
+        cols = log.columns(run)
+        unknown = [f for f in features if f not in cols]
+        if unknown:
+            raise ConfigError(f"{log.source}: no column for features {unknown}; a log gives {list(cols)}")
+        w = _windows(np.stack([cols[f] for f in features], -1), series_length, stride)
+        Xs.append(w), ys.append(np.full(len(w), int(labels[run.run_id]), dtype=np.int64))
+    X = np.concatenate(Xs)
+    if not len(X):
+        raise ConfigError(f"{log.source}: runs {log.run_ids} are all shorter than one window of {series_length} "
+                          "samples")
+    return Split(X, np.concatenate(ys))

@@ -179,3 +179,31 @@ def test_a_log_in_other_units_is_said_and_read_as_it_is(tmp_path):
     assert "r reaches 51.6 (run 2)" in lines[1] and "deg/s?" in lines[1]
     assert "command th1 reaches 1700 (run 2), 131 times its thruster's command_limit 13" in lines[2]
     assert odd.runs[1].nu[0, 2] == 51.6  # (not converted)
+
+
+def test_a_gates_windows_from_labelled_log_runs():
+    """``log_windows``: a run's windows are its samples (the features by name, commands by the
+    log's names), one label per run, none across two runs; a run without accelerations gets
+    central differences of its velocities; unlabelled runs and unknown features are said."""
+    from auvjax.errors import ConfigError
+    from auvjax.logs import Log, Run
+    from auvjax.windows import log_windows
+
+    rng = np.random.default_rng(0)
+    t = np.arange(50) * 0.5
+    nu = np.cumsum(rng.normal(size=(50, 3)), 0)
+    runs = (Run(3, t, nu, rng.normal(size=(50, 2)), rng.normal(size=(50, 3))),
+            Run(7, t[:23], nu[:23], rng.normal(size=(23, 2)), None))
+    log = Log(runs, "own.csv", 0.5, ("port", "stbd"))
+    w = log_windows(log, {3: 1, 7: 0}, ["stbd", "rdot", "u"], 10, stride=4)
+    assert w.X.shape == (11 + 4, 10, 3) and w.y.tolist() == [1] * 11 + [0] * 4
+    np.testing.assert_array_equal(w.X[1], np.c_[runs[0].cmd[4:14, 1], runs[0].nu_dot[4:14, 2], nu[4:14, 0]])
+    diff = (nu[2:16, 2] - nu[0:14, 2]) / 1.0  # central differences inside the run (2 dt = 1 s)
+    np.testing.assert_allclose(w.X[11 + 1, :, 1], diff[3:13])
+    assert log_windows(log.select([7]), {7: 2}, ["u"], 23).X.shape == (1, 23, 1)
+    with pytest.raises(ConfigError, match=r"runs \[7\] have no label"):
+        log_windows(log, {3: 1}, ["u"], 10)
+    with pytest.raises(ConfigError, match=r"no column for features \['th1'\]"):
+        log_windows(log, {3: 1, 7: 0}, ["u", "th1"], 10)
+    with pytest.raises(ConfigError, match="all shorter than one window of 60"):
+        log_windows(log, {3: 1, 7: 0}, ["u"], 60)
