@@ -26,7 +26,7 @@ from auvjax.errors import ConfigError, DatasetError
 from auvjax.inputs import SineExcitation, draw_excitations
 from auvjax.provenance import made_by
 from auvjax.simulate import simulate
-from auvjax.vehicle import CONF_DIR, Vehicle, command_names, load_vehicle, to_planar, vehicle_to_dict
+from auvjax.vehicle import CONF_DIR, Vehicle, command_names, load_vehicle, planar_inert, to_planar, vehicle_to_dict
 
 
 def dataset_columns(thruster_names: tuple[str, ...]) -> list[str]:
@@ -55,7 +55,9 @@ def check_features(features, vehicle: Vehicle) -> None:
         raise ConfigError(f"data.features: no column {unknown[0]!r} in a dataset of vehicle {vehicle.name!r}; "
                           f"its columns: {columns}")
     # some thrusters' commands but not all: most likely the default list on a vehicle of other thrusters
-    left_out = [c for c in command_names(vehicle) if c not in features]
+    # (a thruster that pushes nothing in the plane, a vertical one, leaves the planar motion alone)
+    inert = planar_inert(to_planar(vehicle))
+    left_out = [c for c, still in zip(command_names(vehicle), inert) if c not in features and not still]
     if left_out and len(left_out) < vehicle.thrusters.num_thrusters:
         log.warning("data.features leaves out the commands of thrusters %s of vehicle %r: the gates will not "
                     "see them (add them to data.features, and a std each to data.noise_condition_std)",

@@ -680,14 +680,17 @@ def test_a_vehicle_whose_thrusters_have_names_of_their_own_gets_a_residual_gate(
 
 
 def test_features_that_leave_out_some_thrusters_commands_are_said(vehicle, caplog):
-    """The default features name th1-th3: on a vehicle with a fourth thruster, one warning line."""
+    """The default features name th1-th3: on a vehicle with a fourth thruster, one warning line
+    (none for a vertical fourth thruster: its command moves nothing in the plane)."""
     from auvjax.config import DEFAULT_FEATURES as FEATURES
     from auvjax.generate import check_features
     from auvjax.vehicle import vehicle_from_dict, vehicle_to_dict
 
     d = vehicle_to_dict(vehicle)
     four = vehicle_from_dict({**d, "thrusters": [*d["thrusters"], {**d["thrusters"][2], "name": "th4"}]})
-    for veh, features, said in ((four, FEATURES, True), (vehicle, FEATURES, False),
+    lift = {**d["thrusters"][2], "name": "th4", "position": [0.0, 0.0, 0.0], "direction": [0.0, 0.0, 1.0]}
+    vertical = vehicle_from_dict({**d, "thrusters": [*d["thrusters"], lift]})
+    for veh, features, said in ((four, FEATURES, True), (vehicle, FEATURES, False), (vertical, FEATURES, False),
                                 (four, ["udot", "vdot", "rdot", "u", "v", "r"], False)):  # no commands: a choice
         caplog.clear()
         with caplog.at_level("WARNING", logger="auvjax"):
