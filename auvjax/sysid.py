@@ -260,6 +260,8 @@ def embed_planar(planar: PlanarVehicle, prior: Vehicle, name: str, thrusters: Se
     symmetric positive definite and :func:`~auvjax.vehicle.to_planar` returns ``planar``.
     ``thrusters``: the prior's thrusters that ``planar``'s are, in order (default: all); the
     others (a vertical thruster's, which push nothing in the plane) are the prior's as they are.
+    A fitted thruster that is horizontal in the prior keeps its mounting height (the roll and
+    pitch moments of its thrust); an inclined one keeps only its planar terms.
     """
     P = np.asarray(PLANAR_DOF)
     other = np.setdiff1d(np.arange(6), P)
@@ -284,6 +286,13 @@ def embed_planar(planar: PlanarVehicle, prior: Vehicle, name: str, thrusters: Se
     # keep the allocation exact: unit direction in the plane, moment N scaled with it
     A = np.array(tp.allocation)
     A[:, idx] = A_fit / norm
+    # a horizontal thruster keeps its mounting height z: the roll and pitch moments of its thrust
+    # (with e_z = 0, r × e = (-z e_y, z e_x, ·); any line of action of it is such a pair)
+    for j in idx:
+        e, m = np.asarray(tp.allocation)[:3, j], np.asarray(tp.allocation)[3:, j]
+        z = (m[1] * e[0] - m[0] * e[1]) / (e[0] ** 2 + e[1] ** 2) if e[2] == 0 else 0.0
+        if z != 0:  # (z = 0 leaves the rows as they were, signs of zero included)
+            A[3, j], A[4, j] = -z * A[1, j], z * A[0, j]
     # reverse curves where the fit has them, or where a kept thruster of an asymmetric prior does
     asymmetric = t.asymmetric or (tp.asymmetric and kept.size > 0)
 
@@ -902,11 +911,11 @@ def fitted_thrusters(prior: Vehicle) -> tuple[int, ...]:
 
 
 def inclined_thrusters(prior: Vehicle, fitted: Sequence[int]) -> list[str]:
-    """The names of the ``fitted`` thrusters that also push in heave, roll or pitch: the
-    identified vehicle keeps only their surge, sway and yaw force."""
-    other = np.setdiff1d(np.arange(6), np.asarray(PLANAR_DOF))
+    """The names of the ``fitted`` thrusters that also push in heave (inclined ones): the
+    identified vehicle keeps their fitted horizontal force only (a horizontal thruster keeps
+    its mounting height, :func:`embed_planar`)."""
     A = np.asarray(prior.thrusters.allocation)
-    return [command_names(prior)[j] for j in fitted if np.any(A[other, j] != 0)]
+    return [command_names(prior)[j] for j in fitted if A[2, j] != 0]
 
 
 def check_log_commands(log: Log, prior: Vehicle) -> tuple[int, ...]:
@@ -950,8 +959,8 @@ def identify(log: Log, prior: Vehicle, cfg: SysIdConfig, eval_log: Log | None = 
     t_start = time.perf_counter()
     fitted = fitted_thrusters(prior)  # (a vertical thruster is kept as the prior has it)
     if inclined := inclined_thrusters(prior, fitted):
-        logger.warning("thrusters %s of the prior also push in heave, roll or pitch: the identified vehicle keeps only "
-                       "their surge, sway and yaw force (the fit is planar)", inclined)
+        logger.warning("thrusters %s of the prior also push in heave: the identified vehicle keeps only their fitted "
+                       "horizontal force and yaw moment (the fit is planar)", inclined)
     log, eval_log = (None if x is None else fitted_commands(x, prior) for x in (log, eval_log))
     limit = np.asarray(prior.thrusters.command_limit)[list(fitted)]
     for line in [w for x in (log, eval_log) if x is not None for w in unit_warnings(x, limit)]:

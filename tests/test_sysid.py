@@ -553,10 +553,22 @@ def test_a_thruster_that_pushes_nothing_in_the_plane_is_kept_as_the_prior_has_it
     up = {**d, "thrusters": [{**lift, "name": f"up{j}", "position": [0.1 * j, 0, 0]} for j in range(3)]}
     with pytest.raises(ConfigError, match=r"none of its thrusters \['up0', 'up1', 'up2'\] gives surge, sway or yaw"):
         identify(log, vehicle_from_dict(up), cfg)
+    # thrusters mounted above or below the origin: their roll and pitch moments are kept
+    z = np.array([0.15, -0.1, 0.05])
+    low = [{**t, "position": [*t["position"][:2], float(h)]} for t, h in zip(d["thrusters"], z)]
+    mounted = identify(log, vehicle_from_dict({**d, "thrusters": low}), cfg)
+    assert mounted.report["eval"] == three.report["eval"]
+    again = vehicle_from_dict(vehicle_to_dict(mounted.vehicle))  # (through the YAML schema)
+    np.testing.assert_allclose([t["position"][2] for t in vehicle_to_dict(again)["thrusters"]], z, atol=1e-12)
+    np.testing.assert_allclose(planar_feature_weights(to_planar(again)),
+                               planar_feature_weights(to_planar(three.vehicle)), rtol=1e-10, atol=1e-12)
+    A = np.asarray(again.thrusters.allocation)
+    np.testing.assert_allclose(A[3:5], np.stack([-z * A[1], z * A[0]]), atol=1e-12)  # K = -z e_y, M = z e_x
+    assert not np.any(np.asarray(three.vehicle.thrusters.allocation)[2:5])  # (Dagon's prior: z = 0)
     tilted = {**d, "thrusters": [{**d["thrusters"][0], "direction": [0.8, 0.0, 0.6]}, *d["thrusters"][1:]]}
     with caplog.at_level("WARNING", logger="auvjax"):
         identify(log, vehicle_from_dict(tilted), dataclasses.replace(cfg, steps=1))
-    assert "thrusters ['th1'] of the prior also push in heave, roll or pitch" in caplog.text
+    assert "thrusters ['th1'] of the prior also push in heave" in caplog.text
     assert "reaches" not in caplog.text  # (the log is in SI units, its commands within the limits)
     deg = Log(tuple(dataclasses.replace(r, nu=r.nu * [1, 1, 180 / np.pi]) for r in log.runs), "deg.csv", 0.25,
               log.command_columns)
