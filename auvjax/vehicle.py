@@ -194,12 +194,10 @@ def to_planar(vehicle: Vehicle) -> PlanarVehicle:
 
 
 def planar_inert(planar: PlanarVehicle) -> np.ndarray:
-    """(n,) bool: which thrusters of a planar vehicle give no surge, sway or yaw force (a zero
-    column of the planar allocation, as for a vertical thruster, or no thrust coefficient)."""
-    t = planar.thrusters
-    coefs = [t.k_quad, t.k_lin] + ([t.k_quad_reverse, t.k_lin_reverse] if t.asymmetric else [])
-    pushes = np.any(np.stack([np.asarray(c) for c in coefs]) != 0, axis=0)
-    return ~(np.any(np.asarray(t.allocation) != 0, axis=-2) & pushes)
+    """(n,) bool: which thrusters of a planar vehicle give no surge, sway or yaw force: a zero
+    column of the planar allocation (a vertical thruster; a thruster's coefficients are never
+    both zero, :func:`vehicle_from_dict`)."""
+    return ~np.any(np.asarray(planar.thrusters.allocation) != 0, axis=-2)
 
 
 def select_thrusters(planar: PlanarVehicle, index: Sequence[int]) -> PlanarVehicle:
