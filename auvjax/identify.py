@@ -143,7 +143,8 @@ def main(cfg: DictConfig) -> None:
     # the logs' command columns are named after the prior's thrusters (th1 … thn if it names none);
     # a thruster that pushes nothing in the plane (a vertical one) is not fitted, nor its column read
     commands = [command_names(prior)[j] for j in fitted_thrusters(prior)]
-    columns = {k: v for k, v in (scfg.columns or {}).items() if k in commands or k not in command_names(prior)}
+    unread = set(command_names(prior)) - set(commands)
+    columns = {k: v for k, v in (scfg.columns or {}).items() if k not in unread}
     read = dict(sample_period_s=scfg.sample_period_s, command_columns=commands, columns=columns)
     default = SysIdConfig()
     if scfg.name == default.name and scfg.prior != default.prior and not prior.name.startswith(default.name):

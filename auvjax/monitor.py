@@ -275,7 +275,7 @@ def read_log(cfg: DictConfig, vehicle, data: DataConfig | None = None):
         log.warning("%s", line)
     if data is None:
         return lg
-    missing = [n for n in data.features if n not in ("u", "v", "r", *ACCELERATIONS, *lg.command_columns)]
+    missing = [n for n in data.features if n not in lg.columns(lg.runs[0])]
     if missing:
         raise ConfigError(f"{lg.source}: the gates need features {missing} that the log lacks")
     if abs(lg.sample_period_s * data.sample_rate_hz - 1.0) > 1e-6:
