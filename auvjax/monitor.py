@@ -124,6 +124,7 @@ def prepare_gates(cfg: DictConfig, data: DataConfig, vehicle, noise_std) -> dict
             if kind == "windows":
                 where = gate_cache_dir(data, vehicle, cfg.gate_model, train, noise_std, opts)
                 gate, loaded = fit_or_load(where, tr.X, tr.y, va.X, va.y, model=cfg.gate_model,
+                                           feature_names=list(data.features),
                                            **{**dataclasses.asdict(train), **opts, **crop})
             else:
                 st = OmegaConf.to_container(cfg.stream_training, resolve=True)
@@ -158,6 +159,9 @@ def _check_gates(gates: dict[str, Gate], data: DataConfig, K: int) -> None:
         if g.num_features != len(data.features):
             raise ConfigError(f"{name} gate expects {g.num_features} features, data.features has "
                               f"{len(data.features)}")
+        if g.feature_names is not None and list(g.feature_names) != list(data.features):
+            raise ConfigError(f"{name} gate reads the features {list(g.feature_names)}, data.features is "
+                              f"{list(data.features)}: give it the features it was trained on, in that order")
         if g.num_classes < K:
             raise ConfigError(f"{name} gate tells {g.num_classes} contexts apart, the missions switch among {K} "
                               "(data.num_contexts, or num_classes)")

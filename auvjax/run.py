@@ -145,6 +145,7 @@ def train_and_evaluate(cfg: DictConfig, workdir: Path) -> dict[str, Any]:
         if name == "residual":
             opts["features"] = list(data.features)
             opts.setdefault("commands", commands)
+        opts["feature_names"] = list(data.features)  # (kept with the saved gate)
         return opts, per_class, members
 
     for name in models:  # before any work: a bad option stops the job at once, not at the model's turn

@@ -1285,3 +1285,26 @@ def test_distillation_from_a_teacher_that_agrees_with_the_labels_trains_the_same
         fit(X, y, Xv, yv, **{**kw, "model": "mlp"}, distill_weight=0.5, teacher_proba=np.eye(3)[y])
     with pytest.raises(ConfigError, match=r"train.distill_weight must be in \[0, 1\]"):
         fit(X, y, Xv, yv, distill_weight=1.5, teacher_proba=np.eye(3)[y], **kw)
+
+
+def test_a_gate_keeps_the_names_of_its_features(tmp_path):
+    """``fit(..., feature_names=...)``: the names go with the gate, saved and loaded, both twins
+    of one fit and an ensemble's members; a gate told none has None. Names of the wrong number,
+    repeated or empty, a residual gate whose two lists differ, or an ensemble of gates reading
+    other features are GateErrors."""
+    from auvjax.gate import Ensemble, fit_twins
+
+    X, y = toy()
+    names = ["level", "sine"]
+    kw = {"max_epochs": 1, "progress": False}
+    g = fit(X, y, X, y, model="light_lstm", feature_names=names, **kw)
+    assert g.feature_names == names and load(g.save(tmp_path / "g")).feature_names == names
+    assert fit(X, y, X, y, model="rf").feature_names is None
+    assert {m: t.feature_names for m, t in fit_twins(X, y, X, y, model="rf", feature_names=names).items()} == \
+        {"rf": names, "rf_window": names}
+    assert Ensemble([g, g]).feature_names == names
+    for bad in (["level"], ["level", "level"], ["level", ""]):
+        with pytest.raises(GateError, match="feature_names must name each of the 2 features once"):
+            fit(X, y, X, y, model="rf", feature_names=bad)
+    with pytest.raises(GateError, match="the gates of an ensemble must read the same features"):
+        Ensemble([g, fit(X, y, X, y, model="light_lstm", feature_names=names[::-1], **kw)])

@@ -394,6 +394,12 @@ def test_monitor_replays_a_log_through_a_saved_gate(tmp_path, caplog):
         monitor(compose_monitor(f"log={bare}", "log_columns={run: trial, u: surge}", "data.features=[u,x]",
                                 f"data.cache_dir={tmp_path / 'fresh'}"), tmp_path / "bad_features")
     assert not (tmp_path / "fresh").exists()
+    # the gate knows its features: given them in another order, one line before any mission
+    swapped = ["u", "v", "r", "udot", "vdot", "rdot", "th1", "th2", "th3"]
+    with pytest.raises(ConfigError, match=r"residual gate reads the features \['udot', 'vdot', 'rdot', 'u'"):
+        monitor(compose_monitor(f"gate={tmp_path / 'residual_gate'}", f"data.features=[{','.join(swapped)}]",
+                                f"data.cache_dir={tmp_path / 'fresh'}"), tmp_path / "swapped")
+    assert not (tmp_path / "fresh").exists()
     # the same 4-context gate on missions among 6 contexts: one line, before any mission
     r = run(["auvjax.monitor", *SMALL, f"gate={tmp_path / 'residual_gate'}", "data.num_contexts=6",
              f"hydra.run.dir={tmp_path / 'six'}", f"data.cache_dir={tmp_path / 'cache'}"])

@@ -38,6 +38,7 @@ import os
 import shutil
 import tempfile
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, fields
 from pathlib import Path
 from typing import Any
@@ -149,6 +150,12 @@ class Gate:
     @property
     def num_features(self) -> int:
         return int(self.scaler.mean.shape[0])
+
+    @property
+    def feature_names(self) -> list[str] | None:
+        """The names of the features the gate reads, in order (:func:`fit`'s
+        ``feature_names``, or the residual gate's ``features``); None where it was not told."""
+        return self.info.get("feature_names")
 
     def _inputs(self, X) -> np.ndarray:
         """Standardised windows (n, l, f), flattened to (n·l, f) for per-sample classifiers."""
@@ -306,6 +313,10 @@ class Ensemble:
             raise GateError(f"the gates of an ensemble must share their classes and features; got (classes, "
                             f"features) {shapes}")
         self.num_classes, self.num_features = shapes[0]
+        named = {tuple(g.feature_names) for g in self.gates if getattr(g, "feature_names", None) is not None}
+        if len(named) > 1:
+            raise GateError(f"the gates of an ensemble must read the same features; got {sorted(named)}")
+        self.feature_names = list(named.pop()) if named else None
 
     @property
     def model(self) -> str:
@@ -458,7 +469,21 @@ ESTIMATOR_OPTIONS = {
     "residual": ("features", "commands", "fit_samples", "ridge", "sigma_floor"),
 }
 # fit()'s keywords that are not a model's options (check_options passes them by)
-FIT_KEYWORDS = ("workdir", "crop_length", "restart_mismatched", "teacher_proba")
+FIT_KEYWORDS = ("workdir", "crop_length", "restart_mismatched", "teacher_proba", "feature_names")
+
+
+def _feature_names(names, num_features: int, residual_features=None) -> list[str] | None:
+    """:func:`fit`'s ``feature_names``, checked (one distinct, non-empty name per feature), or the
+    residual gate's ``features`` where not given (which that gate checks itself)."""
+    if names is None:
+        return None if residual_features is None else list(residual_features)
+    names = list(names)
+    named = all(isinstance(n, str) and n for n in names)
+    if len(names) != num_features or len(set(names)) != len(names) or not named:
+        raise GateError(f"feature_names must name each of the {num_features} features once, got {names}")
+    if residual_features is not None and list(residual_features) != names:
+        raise GateError(f"feature_names {names} and the residual gate's features {list(residual_features)} differ")
+    return names
 
 
 def _estimator_options(model: str, overrides: dict[str, Any]) -> dict[str, Any]:
@@ -532,8 +557,12 @@ def _fit_estimator(model, Ztr, y_train, Zva, y_val, overrides, twin: str | None 
 
 def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: str | Path | None = None,
         crop_length: int | None = None, restart_mismatched: bool = False, teacher_proba=None,
-        **overrides) -> Gate:
+        feature_names: Sequence[str] | None = None, **overrides) -> Gate:
     """Train a gate.
+
+    ``feature_names``: the names of X's features, in order; kept with the gate
+    (:attr:`Gate.feature_names`, saved), so that whoever streams or scores it later can check
+    that they give it the same features (``python -m auvjax.monitor gate=PATH`` does).
 
     ``workdir``: where the training keeps its progress, so that a killed fit resumes there: the
     neural gates' orbax checkpoints, the SVM's and the forest's grid searches (the points
@@ -557,7 +586,8 @@ def fit(X_train, y_train, X_val, y_val, model: str = "light_lstm", *, workdir: s
     (SVM, RF), ``n_kernels``, ``seed``, ``n_jobs`` (MiniRocket) or ``features``,
     ``fit_samples``, ``ridge``, ``sigma_floor`` (residual)."""
     return _fit_gates(X_train, y_train, X_val, y_val, model, workdir=workdir, crop_length=crop_length,
-                      restart_mismatched=restart_mismatched, teacher_proba=teacher_proba, **overrides)[model]
+                      restart_mismatched=restart_mismatched, teacher_proba=teacher_proba, feature_names=feature_names,
+                      **overrides)[model]
 
 
 def fit_twins(X_train, y_train, X_val, y_val, model: str, **options) -> dict[str, Gate]:
@@ -573,11 +603,14 @@ def fit_twins(X_train, y_train, X_val, y_val, model: str, **options) -> dict[str
 
 def _fit_gates(X_train, y_train, X_val, y_val, model: str, *, workdir: str | Path | None = None,
                crop_length: int | None = None, restart_mismatched: bool = False, teacher_proba=None,
-               twin: bool = False, **overrides) -> dict[str, Gate]:
+               twin: bool = False, feature_names: Sequence[str] | None = None, **overrides) -> dict[str, Gate]:
     """:func:`fit`'s work: {model: gate}, with ``twin`` also {TWINS[model]: gate} (:func:`fit_twins`)."""
     if model not in MODELS:
         raise GateError(f"unknown model {model!r}; valid models: {list(MODELS)}")
     X_train, y_train = _check_inputs(X_train, y_train, name="X_train")
+    checked = _feature_names(feature_names, X_train.shape[2],
+                             overrides.get("features") if model == "residual" else None)
+    named = {} if checked is None else {"feature_names": checked}  # (kept in every gate's info)
     classes = np.unique(y_train)
     K = int(classes.max()) + 1
     if K < 2:
@@ -607,7 +640,8 @@ def _fit_gates(X_train, y_train, X_val, y_val, model: str, *, workdir: str | Pat
         fitted = _fit_estimator(model, Ztr, y_train, Zva, y_val, overrides, twin=names[1] if twin else None,
                                 workdir=workdir)
         fit_s = time.perf_counter() - t0 + fitted[0][1].get("resumed", {}).get("seconds", 0.0)
-        return {m: Gate(m, K, scaler, est, info=info, train_time_s=fit_s) for m, (est, info) in zip(names, fitted)}
+        return {m: Gate(m, K, scaler, est, info={**info, **named}, train_time_s=fit_s)
+                for m, (est, info) in zip(names, fitted)}
     tcfg, arch, augment = _network_options(model, overrides, X_train.shape[2])
     if (teacher_proba is None) != (tcfg.distill_weight == 0):
         raise GateError("knowledge distillation needs both teacher_proba and distill_weight > 0, got "
@@ -625,7 +659,7 @@ def _fit_gates(X_train, y_train, X_val, y_val, model: str, *, workdir: str | Pat
     params, hist = train_network(net, Ztr, ytr, Zva, yva, tcfg, workdir=workdir, desc=f"training {model}",
                                  augment_std=None if augment is None else augment / scaler.std,
                                  crop_length=crop_length, restart_mismatched=restart_mismatched)
-    info = {"train": asdict(tcfg)}
+    info = {"train": asdict(tcfg), **named}
     if augment is not None:
         info["augment_noise_std"] = augment.tolist()
     if crop_length is not None:

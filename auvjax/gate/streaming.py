@@ -207,6 +207,6 @@ def train_streaming_gate(vehicle, data, model: str = "light_lstm", train=None, *
                                  desc=f"training {model} on missions",
                                  init_params=None if init_gate is None else init_gate.params)
     info = {"train": dataclasses.asdict(train), "training": "stream", "missions": num_missions, "mission_s": mission_s,
-            "fine_tuned": init_gate is not None}
+            "fine_tuned": init_gate is not None, "feature_names": list(data.features)}
     return Gate(model, K, scaler, build_model(model, K), params=params, history=hist, info=info,
                 train_time_s=time.perf_counter() - t0 + hist.restored_s)
