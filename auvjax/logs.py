@@ -97,6 +97,24 @@ class Log:
     def run_ids(self) -> list[int]:
         return [r.run_id for r in self.runs]
 
+    def resampled(self, period_s: float) -> Log:
+        """The log at another sample period: each run's signals linearly interpolated at
+        ``t0, t0 + period_s, ...`` up to its last sample; a run without accelerations gets central
+        differences of its velocities at its own rate first (:meth:`Run.columns`). A run shorter
+        than two new samples is a LogError."""
+        if not period_s > 0:
+            raise LogError(f"the resampling period must be positive, got {period_s}")
+        runs = []
+        for r in self.runs:
+            t = r.t[0] + np.arange(int(np.floor((r.t[-1] - r.t[0]) / period_s + 1e-9)) + 1) * period_s
+            if len(t) < 2:
+                raise LogError(f"{self.source}: run {r.run_id} ({r.duration_s:.3g} s) is shorter than two samples "
+                               f"at {period_s:.3g} s")
+            nu_dot = r.nu_dot if r.nu_dot is not None else np.gradient(r.nu, r.t, axis=0)
+            at = lambda x: np.stack([np.interp(t, r.t, col) for col in x.T], -1)  # noqa: E731
+            runs.append(Run(r.run_id, t, at(r.nu), at(r.cmd), at(nu_dot)))
+        return Log(tuple(runs), self.source, float(period_s), self.command_columns)
+
     def columns(self, run: Run) -> dict[str, np.ndarray]:
         """One of its runs' signals by name (:meth:`Run.columns`, commands by this log's names)."""
         return run.columns(self.command_columns)

@@ -282,13 +282,18 @@ def read_log(cfg: DictConfig, vehicle, data: DataConfig | None = None):
     missing = [n for n in data.features if n not in lg.columns(lg.runs[0])]
     if missing:
         raise ConfigError(f"{lg.source}: the gates need features {missing} that the log lacks")
-    if abs(lg.sample_period_s * data.sample_rate_hz - 1.0) > 1e-6:
-        log.warning("the log is sampled every %.3g s, the gates were trained at %.3g Hz", lg.sample_period_s,
-                    data.sample_rate_hz)
     bare = [r.run_id for r in lg.runs if r.nu_dot is None]
     if bare and set(ACCELERATIONS) & set(data.features):
         log.warning("%s: runs %s log no accelerations: the gates get central differences of the velocities instead "
                     "(each sample's uses the next one; the gates were trained on exact accelerations)", lg.source, bare)
+    if abs(lg.sample_period_s * data.sample_rate_hz - 1.0) > 1e-6:
+        if cfg.get("log_resample", True):
+            log.info("the log is sampled every %.3g s, the gates were trained at %.3g Hz: replaying it resampled to "
+                     "their rate (linear interpolation; log_resample=false streams it at its own)",
+                     lg.sample_period_s, data.sample_rate_hz)
+            return lg.resampled(1.0 / data.sample_rate_hz)
+        log.warning("the log is sampled every %.3g s, the gates were trained at %.3g Hz", lg.sample_period_s,
+                    data.sample_rate_hz)
     return lg
 
 
@@ -370,6 +375,7 @@ class MonitorSchema:
     log: str | None = None
     log_columns: dict[str, str] | None = None
     log_sample_period_s: float = 0.25
+    log_resample: bool = True
     missions: int = 20
     mission_s: float = 2000.0
     switch_range_s: list[float] = dataclasses.field(default_factory=lambda: [500.0, 1500.0])

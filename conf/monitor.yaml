@@ -26,6 +26,7 @@ residual:
 log: null                   # replay a log (CSV/HDF5) instead of missions
 log_columns: null           # the log's own column names by auvjax's, e.g. {u: surge, t: time_s}
 log_sample_period_s: 0.25   # the sample period of a log without a time column, s
+log_resample: true          # a log at another rate than the gates': replayed resampled to theirs
 missions: 20                # switch missions ...
 mission_s: 2000.0           # ... of this length, s
 switch_range_s: [500.0, 1500.0]   # switch time ~ U[low, high], s

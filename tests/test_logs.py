@@ -207,3 +207,24 @@ def test_a_gates_windows_from_labelled_log_runs():
         log_windows(log, {3: 1, 7: 0}, ["u", "th1"], 10)
     with pytest.raises(ConfigError, match="all shorter than one window of 60"):
         log_windows(log, {3: 1, 7: 0}, ["u"], 60)
+
+
+def test_a_log_resampled_to_another_period():
+    """``Log.resampled``: linear interpolation at the new sample times of each run (exact on
+    linear signals), accelerations differenced at the log's own rate first where it has none;
+    a run too short for two new samples is said."""
+    from auvjax.logs import Log, Run
+
+    t = np.arange(13) * 0.25  # 0 .. 3 s
+    lin = np.stack([1 + 2 * t, -t, 0.5 * t], -1)
+    runs = (Run(1, t, lin, np.c_[t, 3 * t], None), Run(2, t[:5] + 7.0, lin[:5], np.c_[t, t][:5], lin[:5] * 0 + 2))
+    out = Log(runs, "fast.csv", 0.25, ("a", "b")).resampled(1.0)
+    assert out.sample_period_s == 1.0 and [len(r) for r in out.runs] == [4, 2]
+    np.testing.assert_allclose(out.runs[0].t, [0, 1, 2, 3])
+    np.testing.assert_allclose(out.runs[0].nu, lin[::4], atol=1e-12)
+    np.testing.assert_allclose(out.runs[0].cmd[:, 1], 3 * np.arange(4.0), atol=1e-12)
+    np.testing.assert_allclose(out.runs[0].nu_dot, np.tile([2.0, -1.0, 0.5], (4, 1)), atol=1e-12)  # (differenced)
+    np.testing.assert_allclose(out.runs[1].t, [7, 8])
+    np.testing.assert_allclose(out.runs[1].nu_dot, 2.0)
+    with pytest.raises(LogError, match=r"run 2 \(1 s\) is shorter than two samples at 2 s"):
+        Log(runs, "fast.csv", 0.25, ("a", "b")).resampled(2.0)

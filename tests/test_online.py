@@ -464,3 +464,8 @@ def test_a_replayed_log_has_the_command_columns_of_the_vehicles_thrusters(vehicl
                                     "log_sample_period_s": 1.0}), vehicle)
     assert lg.command_columns == ("th1", "th2", "th3") and lg.sample_period_s == 1.0
     np.testing.assert_array_equal(lg.runs[0].cmd[0], [1, 2, 3])
+    # for gates of another rate: resampled to theirs (log_resample, the default), or streamed as it is
+    cfg = OmegaConf.create({"log": str(csv), "log_columns": {"th1": "a", "th2": "b", "th3": "c"}})
+    assert read_log(cfg, vehicle, DataConfig(sample_rate_hz=2.0)).sample_period_s == 0.5
+    assert read_log(OmegaConf.merge(cfg, {"log_resample": False}), vehicle, DataConfig(sample_rate_hz=2.0)) \
+        .sample_period_s == 0.25
