@@ -2,8 +2,9 @@
 # The six real Dagon runs streamed through gates trained on simulated contexts of the identified
 # Dagon model (conf/vehicle/dagon.yaml, the nominal context 0 of the D10 table). The runs are
 # ordinary operation of the vehicle, so a gate that carries over from simulation to the real
-# vehicle says context 0. Run from the project root; ~3 min on a 2-core CPU with the D10 dataset
-# cached (~5 min more to simulate it first). Writes experiments/results/dagon_replay/.
+# vehicle says context 0. Run from the project root; about 1.5 min on a 2-core CPU with the D10
+# dataset cached (26 s with the monitor's light LSTM gate cached too, session 56). Writes
+# experiments/results/dagon_replay/.
 set -euo pipefail
 out=experiments/results/dagon_replay
 log=../shared/data/dagon/dagon_runs.csv

@@ -1,0 +1,3 @@
+- gate=outputs/dagon_replay_gates/clean/gates/residual
+- log=../shared/data/dagon/dagon_runs.csv
+- compare_residual=false
