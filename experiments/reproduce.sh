@@ -417,6 +417,8 @@ if [ "$mode" = quick ]; then
   python -m auvjax.monitor 'gate_training=[]' residual.fit_samples=24000 hydra.run.dir="$out/monitor_residual_fit24000"
   python -m auvjax.monitor 'gate_training=[]' noise=true residual.fit_samples=24000 \
     hydra.run.dir="$out/monitor_noise_residual_fit24000"
+  #    the real Dagon runs through gates trained on the simulated contexts (session 56, ~2 min)
+  bash experiments/dagon_replay.sh
   python -m auvjax.monitor data.num_contexts=100 'gate_training=[]' residual.fit_samples=24000 \
     hydra.run.dir="$out/monitor_d100_residual_fit24000"
   python -m auvjax.monitor data.num_contexts=100 'gate_training=[]' noise=true residual.fit_samples=24000 \

@@ -24,6 +24,16 @@ def test_loader_splits_the_six_runs():
     from auvjax.logs import unit_warnings  # SI units, commands within Dagon's limits: no line
 
     assert unit_warnings(log, load_vehicle("dagon_provisional").thrusters.command_limit) == []
+    # for the monitor's gates (1 Hz): replayed resampled to their rate, each run from its first sample
+    from omegaconf import OmegaConf
+
+    from auvjax.config import DataConfig
+    from auvjax.monitor import read_log
+
+    at_1hz = read_log(OmegaConf.create({"log": DAGON_CSV}), load_vehicle("dagon"), DataConfig())
+    assert at_1hz.sample_period_s == 1.0 and at_1hz.run_ids == log.run_ids
+    assert [len(r) for r in at_1hz.runs] == [int((len(r) - 1) * 0.25) + 1 for r in log.runs]
+    np.testing.assert_allclose(at_1hz.runs[0].nu[1], log.runs[0].nu[4])  # (t = 1 s: a logged sample)
 
 
 @pytest.mark.parametrize("vehicle, results", [("dagon", "sysid_dagon_symmetric"), ("dagon_asymmetric", "sysid")])
