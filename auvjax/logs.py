@@ -61,12 +61,16 @@ class Run:
     def duration_s(self) -> float:
         return float(self.t[-1] - self.t[0])
 
+    @property
+    def accelerations(self) -> np.ndarray:
+        """(T, 3) the logged accelerations, or central differences of the velocities where the
+        run logs none (one-sided at its ends), m/s² and rad/s²."""
+        return self.nu_dot if self.nu_dot is not None else np.gradient(self.nu, self.t, axis=0)
+
     def columns(self, command_columns: Sequence[str]) -> dict[str, np.ndarray]:
-        """The run's (T,) signals by name: ``u v r``, ``udot vdot rdot`` (the logged
-        accelerations, or central differences of the velocities where the run logs none;
-        one-sided at its ends) and the commands, named ``command_columns``."""
-        nu_dot = self.nu_dot if self.nu_dot is not None else np.gradient(self.nu, self.t, axis=0)
-        cols = dict(zip(VELOCITIES, self.nu.T)) | dict(zip(ACCELERATIONS, nu_dot.T))
+        """The run's (T,) signals by name: ``u v r``, ``udot vdot rdot`` (:attr:`accelerations`)
+        and the commands, named ``command_columns``."""
+        cols = dict(zip(VELOCITIES, self.nu.T)) | dict(zip(ACCELERATIONS, self.accelerations.T))
         return cols | dict(zip(command_columns, self.cmd.T))
 
     def __len__(self) -> int:
@@ -100,8 +104,8 @@ class Log:
     def resampled(self, period_s: float) -> Log:
         """The log at another sample period: each run's signals linearly interpolated at
         ``t0, t0 + period_s, ...`` up to its last sample; a run without accelerations gets central
-        differences of its velocities at its own rate first (:meth:`Run.columns`). A run shorter
-        than two new samples is a LogError."""
+        differences of its velocities at its own rate first (:attr:`Run.accelerations`). A run
+        shorter than two new samples is a LogError."""
         if not period_s > 0:
             raise LogError(f"the resampling period must be positive, got {period_s}")
         runs = []
@@ -110,9 +114,8 @@ class Log:
             if len(t) < 2:
                 raise LogError(f"{self.source}: run {r.run_id} ({r.duration_s:.3g} s) is shorter than two samples "
                                f"at {period_s:.3g} s")
-            nu_dot = r.nu_dot if r.nu_dot is not None else np.gradient(r.nu, r.t, axis=0)
             at = lambda x: np.stack([np.interp(t, r.t, col) for col in x.T], -1)  # noqa: E731
-            runs.append(Run(r.run_id, t, at(r.nu), at(r.cmd), at(nu_dot)))
+            runs.append(Run(r.run_id, t, at(r.nu), at(r.cmd), at(r.accelerations)))
         return Log(tuple(runs), self.source, float(period_s), self.command_columns)
 
     def columns(self, run: Run) -> dict[str, np.ndarray]:
