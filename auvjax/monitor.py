@@ -43,10 +43,11 @@ from omegaconf import DictConfig, OmegaConf
 
 from auvjax._cli import check_writable, clean_errors, entry, log, output_dir
 from auvjax.config import DataConfig, load_data_config, structured
-from auvjax.errors import ConfigError
+from auvjax.errors import ConfigError, GateError
 from auvjax.files import write_text_atomic
 from auvjax.gate import Ensemble, Gate, cached_gate, fit, fit_or_load, load, load_saved
 from auvjax.gate.models import TEMPORAL
+from auvjax.gate.residual import check_residual_options
 from auvjax.gate.streaming import streaming_gate, train_streaming_gate
 from auvjax.gate.train import LATER_KEYS, TrainConfig
 from auvjax.generate import cache_key, cached_dataset, check_features, command_features, default_cache_dir
@@ -148,7 +149,8 @@ def prepare_gates(cfg: DictConfig, data: DataConfig, vehicle, noise_std) -> dict
     if cfg.compare_residual and "residual" not in gates:
         gates["residual"] = fit(tr.X, tr.y, va.X, va.y, model="residual", features=list(data.features),
                                 commands=command_features(data.features, vehicle),
-                                fit_samples=int(cfg.residual.fit_samples), **crop)
+                                fit_samples=int(cfg.residual.fit_samples),
+                                sigma_floor=float(cfg.residual.sigma_floor), **crop)
     _check_gates(gates, data, K)
     return gates
 
@@ -350,6 +352,7 @@ class StreamTrainingSchema:
 class ResidualSchema:
     fit_samples: int = 600
     memory_s: float = 10.0
+    sigma_floor: float = 1e-3
 
 
 @dataclasses.dataclass
@@ -397,6 +400,10 @@ def check_monitor_settings(cfg: DictConfig, data: DataConfig) -> None:
     check_rule(s.k, s.min_prob)
     if not s.log_sample_period_s > 0:
         raise ConfigError(f"log_sample_period_s must be positive, got {s.log_sample_period_s}")
+    try:  # the residual gate's options, as fit will take them
+        check_residual_options(fit_samples=s.residual.fit_samples, sigma_floor=s.residual.sigma_floor)
+    except GateError as exc:
+        raise ConfigError(f"residual: {exc}") from None
     names = ("mission_s", "switch_range_s")
     check_missions(s.missions, s.mission_s, s.switch_range_s, K, ("missions", *names))
     cal = s.calibration

@@ -23,6 +23,8 @@ compare_residual: true      # also stream the physics-residual gate
 residual:
   fit_samples: 600          # samples per context for its experts
   memory_s: 10.0            # forgetting time constant of its streaming likelihood, s
+  sigma_floor: 1.0e-3       # its experts' smallest residual std, relative to the accelerations' std
+                            # (a real log: the identified model's own error, e.g. 0.43 for Dagon)
 log: null                   # replay a log (CSV/HDF5) instead of missions
 log_columns: null           # the log's own column names by auvjax's, e.g. {u: surge, t: time_s}
 log_sample_period_s: 0.25   # the sample period of a log without a time column, s

@@ -18,6 +18,10 @@ python -m auvjax.monitor gate=outputs/dagon_replay_gates/clean/gates/residual lo
 # 3. through gates trained with sensor noise: the monitor's light LSTM on the dataset's windows
 #    (its quick recipe) and the residual gate
 python -m auvjax.monitor log=$log gate_training=windows noise=true hydra.run.dir=$out/noise
+# 4. the clean-trained residual gate with its experts' residual std floored at the simulated nominal
+#    vehicle's own one-step error on the fitted runs (the mean acceleration NRMSE of conf/vehicle/dagon.yaml
+#    on runs 1-5, experiments/results/sysid_dagon_symmetric/report.json: 0.43)
+python -m auvjax.monitor log=$log 'gate_training=[]' residual.sigma_floor=0.43 hydra.run.dir=$out/residual_floor
 
 python - "$out" <<'PY'
 import json, sys
@@ -26,7 +30,8 @@ from pathlib import Path
 out = Path(sys.argv[1])
 lines = ["| gates trained | gate | run 1 | run 2 | run 3 | run 4 | run 5 | run 6 (unseen by the fit) | all runs | "
          "declared changes |", "|---|---|---|---|---|---|---|---|---|---|"]
-for name, label in (("residual_clean", "clean"), ("noise", "with sensor noise")):
+for name, label in (("residual_clean", "clean"), ("noise", "with sensor noise"),
+                    ("residual_floor", "clean, std floor 0.43")):
     rep = json.loads((out / name / "log_replay.json").read_text())
     for gate in rep["runs"][next(iter(rep["runs"]))]:
         share = [rep["runs"][r][gate]["context_share"] for r in rep["runs"]]

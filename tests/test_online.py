@@ -291,6 +291,11 @@ def test_monitor_cli_missions_and_cached_gates(tmp_path, caplog):
                               load_vehicle(OmegaConf.to_container(cfg.vehicle, resolve=True)), 0.0)
     assert caplog.text.count("reusing cached light_lstm gate") == 2
     assert set(gates) == {"light_lstm_stream", "light_lstm_windows", "residual"}
+    # residual.sigma_floor: the residual gate's experts' smallest residual std (relative to the accelerations')
+    floored = prepare_gates(compose_monitor(f"data.cache_dir={cache}", "gate_training=[]", "residual.sigma_floor=0.5"),
+                            load_data_config(cfg.data), load_vehicle(OmegaConf.to_container(cfg.vehicle, resolve=True)),
+                            0.0)["residual"]
+    assert np.all(np.asarray(floored.info["sigma"]) > np.asarray(gates["residual"].info["sigma"]))
 
     bad = run(["auvjax.monitor", *SMALL, "k=0", f"hydra.run.dir={tmp_path / 'bad'}", f"data.cache_dir={cache}"])
     assert bad.returncode == 2 and "k must be >= 1" in bad.stderr and "Traceback" not in bad.stderr
@@ -310,6 +315,7 @@ def test_monitor_cli_missions_and_cached_gates(tmp_path, caplog):
                                        "stream_training.val_missions must be >= 1"),
                                       ("k=ten", ConfigError, "'ten' of type 'str' could not be converted"),
                                       ("log_sample_period_s=0", ConfigError, "log_sample_period_s must be positive"),
+                                      ("residual.sigma_floor=0", ConfigError, "residual: sigma_floor"),
                                       ("+foo=1", ConfigError, "Key 'foo' not in 'MonitorSchema'")):
         with pytest.raises(error, match=message):
             monitor(compose_monitor(override, f"data.cache_dir={fresh}"), tmp_path / "bad3")
