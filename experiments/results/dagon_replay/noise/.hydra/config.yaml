@@ -432,6 +432,7 @@ compare_residual: true
 residual:
   fit_samples: 600
   memory_s: 10.0
+  sigma_floor: 0.001
 log: ../shared/data/dagon/dagon_runs.csv
 log_columns: null
 log_sample_period_s: 0.25

@@ -1,0 +1,3 @@
+- log=../shared/data/dagon/dagon_runs.csv
+- gate_training=[]
+- residual.sigma_floor=0.43
