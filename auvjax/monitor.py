@@ -275,8 +275,8 @@ def read_log(cfg: DictConfig, vehicle, data: DataConfig | None = None):
     from auvjax.identify import resolve_path
     from auvjax.logs import ACCELERATIONS, load_log, unit_warnings
 
-    lg = load_log(resolve_path(cfg.log), command_columns=command_names(vehicle),
-                  columns=cfg.get("log_columns") or {}, sample_period_s=cfg.get("log_sample_period_s", 0.25))
+    lg = load_log(resolve_path(cfg.log), command_columns=command_names(vehicle), columns=cfg.get("log_columns"),
+                  sample_period_s=cfg.get("log_sample_period_s", MonitorSchema.log_sample_period_s))
     for line in unit_warnings(lg, np.asarray(vehicle.thrusters.command_limit)):
         log.warning("%s", line)
     if data is None:
@@ -289,7 +289,7 @@ def read_log(cfg: DictConfig, vehicle, data: DataConfig | None = None):
         log.warning("%s: runs %s log no accelerations: the gates get central differences of the velocities instead "
                     "(each sample's uses the next one; the gates were trained on exact accelerations)", lg.source, bare)
     if abs(lg.sample_period_s * data.sample_rate_hz - 1.0) > 1e-6:
-        if cfg.get("log_resample", True):
+        if cfg.get("log_resample", MonitorSchema.log_resample):
             log.info("the log is sampled every %.3g s, the gates were trained at %.3g Hz: replaying it resampled to "
                      "their rate (linear interpolation; log_resample=false streams it at its own)",
                      lg.sample_period_s, data.sample_rate_hz)

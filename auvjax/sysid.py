@@ -284,12 +284,13 @@ def embed_planar(planar: PlanarVehicle, prior: Vehicle, name: str, thrusters: Se
     A_fit[P] = np.asarray(t.allocation)
     norm = np.linalg.norm(A_fit[:2], axis=0)
     # keep the allocation exact: unit direction in the plane, moment N scaled with it
-    A = np.array(tp.allocation)
+    A_prior = np.asarray(tp.allocation)
+    A = A_prior.copy()
     A[:, idx] = A_fit / norm
     # a horizontal thruster keeps its mounting height z: the roll and pitch moments of its thrust
     # (with e_z = 0, r × e = (-z e_y, z e_x, ·); any line of action of it is such a pair)
     for j in idx:
-        e, m = np.asarray(tp.allocation)[:3, j], np.asarray(tp.allocation)[3:, j]
+        e, m = A_prior[:3, j], A_prior[3:, j]
         z = (m[1] * e[0] - m[0] * e[1]) / (e[0] ** 2 + e[1] ** 2) if e[2] == 0 else 0.0
         if z != 0:  # (z = 0 leaves the rows as they were, signs of zero included)
             A[3, j], A[4, j] = -z * A[1, j], z * A[0, j]
@@ -918,14 +919,14 @@ def inclined_thrusters(prior: Vehicle, fitted: Sequence[int]) -> list[str]:
     return [command_names(prior)[j] for j in fitted if A[2, j] != 0]
 
 
-def check_log_commands(log: Log, prior: Vehicle) -> tuple[int, ...]:
+def check_log_commands(log: Log, prior: Vehicle, fitted: Sequence[int] | None = None) -> tuple[int, ...]:
     """The prior's thrusters that the log's command columns are: every thruster's, or those a
-    planar fit identifies (:func:`fitted_thrusters`: a log need not hold a vertical
-    thruster's). A ConfigError for another number of columns, and a warning where the columns
-    are not named after those thrusters (they are taken in order; a log read with
+    planar fit identifies (``fitted``, default :func:`fitted_thrusters`: a log need not hold a
+    vertical thruster's). A ConfigError for another number of columns, and a warning where the
+    columns are not named after those thrusters (they are taken in order; a log read with
     ``load_log(..., command_columns=...)`` of those names is)."""
     n, names = prior.thrusters.num_thrusters, command_names(prior)
-    fitted = fitted_thrusters(prior)
+    fitted = fitted_thrusters(prior) if fitted is None else tuple(fitted)
     cols = len(log.command_columns)
     if cols not in (n, len(fitted)):
         which = "" if len(fitted) == n else f" ({len(fitted)} of them push in the plane: {[names[j] for j in fitted]})"
@@ -937,10 +938,11 @@ def check_log_commands(log: Log, prior: Vehicle) -> tuple[int, ...]:
     return index
 
 
-def fitted_commands(log: Log, prior: Vehicle) -> Log:
+def fitted_commands(log: Log, prior: Vehicle, fitted: Sequence[int] | None = None) -> Log:
     """The log with the command columns of the thrusters a planar fit identifies only
-    (:func:`check_log_commands`)."""
-    index, fitted = check_log_commands(log, prior), fitted_thrusters(prior)
+    (``fitted``, default :func:`fitted_thrusters`; :func:`check_log_commands`)."""
+    fitted = fitted_thrusters(prior) if fitted is None else tuple(fitted)
+    index = check_log_commands(log, prior, fitted)
     if index == fitted:
         return log
     keep = [index.index(j) for j in fitted]
@@ -961,7 +963,7 @@ def identify(log: Log, prior: Vehicle, cfg: SysIdConfig, eval_log: Log | None = 
     if inclined := inclined_thrusters(prior, fitted):
         logger.warning("thrusters %s of the prior also push in heave: the identified vehicle keeps only their fitted "
                        "horizontal force and yaw moment (the fit is planar)", inclined)
-    log, eval_log = (None if x is None else fitted_commands(x, prior) for x in (log, eval_log))
+    log, eval_log = (None if x is None else fitted_commands(x, prior, fitted) for x in (log, eval_log))
     limit = np.asarray(prior.thrusters.command_limit)[list(fitted)]
     for line in [w for x in (log, eval_log) if x is not None for w in unit_warnings(x, limit)]:
         logger.warning("%s", line)
